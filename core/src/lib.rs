@@ -14,13 +14,18 @@
 extern crate alloc;
 
 pub mod config;
+// pub mod engine; // enabled once kernels/topology land
 pub mod error;
 pub mod format;
 pub mod kernels;
 pub mod mesh;
+// pub mod nn; // enabled once kernels/topology land
+// pub mod pipeline; // enabled once kernels/topology land
+pub mod preprocess;
 pub mod simd;
 pub mod topology;
 
 pub use config::ModelConfig;
+pub use preprocess::{AlphaMode, ImageView, PixelFormat};
 pub use error::{Error, ErrorKind, Result};
 pub use format::{DType, TensorView, Weights, WeightsWriter};

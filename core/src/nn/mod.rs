@@ -1,0 +1,82 @@
+//! The networks: the ResNet-18 image encoder, the PointNet point encoder and the per-point MLP heads,
+//! built from [`crate::kernels`]. Parameters are borrowed from the weights file when stored as aligned
+//! f32 and converted once at load otherwise.
+
+mod mlp;
+mod pointnet;
+mod resnet18;
+
+pub use mlp::Head;
+pub use pointnet::PointNet;
+pub use resnet18::ResNet18;
+
+use alloc::borrow::Cow;
+use alloc::vec::Vec;
+
+use crate::error::Result;
+use crate::format::Weights;
+
+/// Where a parameter's f32 values live.
+#[derive(Debug)]
+enum Param {
+    /// `len` f32 values at byte `offset` of the weights file (zero-copy).
+    File { offset: usize, len: usize },
+    /// Converted at load (f16, bf16, i8, or a misaligned buffer).
+    Owned(Vec<f32>),
+}
+
+/// A parameter tensor of a loaded model.
+#[derive(Debug)]
+pub struct Tensor {
+    param: Param,
+    shape: Vec<usize>,
+}
+
+impl Tensor {
+    /// Load `name` with `shape` from `w`, borrowing when possible.
+    pub fn load(w: &Weights<'_>, name: &str, shape: &[usize]) -> Result<Tensor> {
+        let offset = w.expect(name, shape)?.info.offset;
+        let param = match w.f32(name, shape)? {
+            Cow::Borrowed(s) => Param::File { offset, len: s.len() },
+            Cow::Owned(v) => Param::Owned(v),
+        };
+        Ok(Tensor { param, shape: shape.into() })
+    }
+
+    /// A tensor from values computed at load.
+    pub fn owned(values: Vec<f32>, shape: &[usize]) -> Tensor {
+        Tensor { param: Param::Owned(values), shape: shape.into() }
+    }
+
+    /// Dimensions.
+    pub fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+
+    /// True when the values are borrowed from the weights file.
+    pub fn is_borrowed(&self) -> bool {
+        matches!(self.param, Param::File { .. })
+    }
+}
+
+/// The bytes that borrowed parameters point into (the weights file the model was loaded from).
+#[derive(Debug, Clone, Copy)]
+pub struct Store<'b> {
+    file: &'b [u8],
+}
+
+impl<'b> Store<'b> {
+    /// A store over the weights file `w` (the one the model was loaded from).
+    pub fn new(w: &'b Weights<'_>) -> Self {
+        Store { file: w.as_bytes() }
+    }
+
+    /// The values of `t`.
+    pub fn get<'s>(&'s self, t: &'s Tensor) -> &'s [f32] {
+        match &t.param {
+            // Alignment was checked when the tensor was loaded from this same buffer.
+            Param::File { offset, len } => bytemuck::cast_slice(&self.file[*offset..*offset + len * 4]),
+            Param::Owned(v) => v,
+        }
+    }
+}

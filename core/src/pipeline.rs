@@ -1,0 +1,263 @@
+//! The TMNet stages in the authors' order (`generate.py`):
+//!
+//! 1. stage 1: `V1 = deform1([V0 ; z])` (absolute coordinates);
+//!    sample the surface, estimate the error, prune faces with `max e^2 > tau1 / 10`, clean up;
+//! 2. stage 2: `V2 = V1 + deform2([V1 ; z])` (all vertices); sample, estimate, prune with tau2, clean up;
+//! 3. stage 3: move every open-boundary vertex by `alpha u1 + beta u2` in the plane of its two
+//!    boundary edges, `(alpha, beta) = refine([v ; z])`.
+//!
+//! Sampling uses the seeded stream of `docs/sampling.md`, so one input and one seed give one mesh.
+
+use alloc::vec;
+use alloc::vec::Vec;
+
+use crate::engine::{Engine, Head};
+use crate::error::{bail, Result};
+use crate::kernels::Scratch;
+use crate::mesh::Mesh;
+use crate::simd::Isa;
+use crate::topology::{boundary, prune, refine, rng::SplitMix64, sampling};
+
+/// Default seed of the sampling stream.
+pub const DEFAULT_SEED: u64 = 0x5EED_7A4E_7000_0001;
+
+/// Options of one reconstruction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReconstructOptions {
+    /// Stages to run (1..=3); `None` runs every stage the model has.
+    pub stages: Option<usize>,
+    /// Prune faces (false: the deform-only baseline, no pruning and no refinement).
+    pub prune: bool,
+    /// Thresholds for stages 1 and 2 (`None`: the model's, by default 0.1 and 0.05).
+    pub tau: Option<[f32; 2]>,
+    /// Surface samples per estimate (`None`: the model's, by default 10 000).
+    pub num_samples: Option<usize>,
+    /// Extra samples every live face gets before the area-weighted ones (0 = the authors' scheme).
+    pub min_samples_per_face: usize,
+    /// Seed of the sampling stream.
+    pub seed: u64,
+    /// Also return each stage's mesh.
+    pub keep_stages: bool,
+}
+
+impl Default for ReconstructOptions {
+    fn default() -> Self {
+        ReconstructOptions { stages: None, prune: true, tau: None, num_samples: None, min_samples_per_face: 0, seed: DEFAULT_SEED, keep_stages: false }
+    }
+}
+
+/// Which intermediate mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageKind {
+    /// V1 on every template face.
+    Stage1,
+    /// V1 after the first prune.
+    Pruned1,
+    /// V2 on the faces kept by the first prune.
+    Stage2,
+    /// V2 after the second prune.
+    Pruned2,
+    /// V3 (boundary refined) on the faces kept by the second prune.
+    Refined,
+}
+
+impl StageKind {
+    /// File-name suffix (`_gen`, `_gen_pruned`, ... in the authors' `generate.py`).
+    pub fn name(self) -> &'static str {
+        match self {
+            StageKind::Stage1 => "stage1",
+            StageKind::Pruned1 => "pruned1",
+            StageKind::Stage2 => "stage2",
+            StageKind::Pruned2 => "pruned2",
+            StageKind::Refined => "refined",
+        }
+    }
+}
+
+/// One intermediate mesh.
+#[derive(Debug, Clone)]
+pub struct StageMesh {
+    /// Which stage.
+    pub kind: StageKind,
+    /// The compacted mesh.
+    pub mesh: Mesh,
+}
+
+/// Milliseconds spent in each step (zeros when no clock is available).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[allow(missing_docs)]
+pub struct Timings {
+    pub encoder_ms: f64,
+    pub deform1_ms: f64,
+    pub sample1_ms: f64,
+    pub estimate1_ms: f64,
+    pub prune1_ms: f64,
+    pub deform2_ms: f64,
+    pub sample2_ms: f64,
+    pub estimate2_ms: f64,
+    pub prune2_ms: f64,
+    pub refine_ms: f64,
+    pub total_ms: f64,
+}
+
+/// Counts describing the result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Stages that ran.
+    pub stages: usize,
+    /// Faces removed by threshold + cleanup at stage 1.
+    pub pruned1: usize,
+    /// Faces removed at stage 2.
+    pub pruned2: usize,
+    /// Open-boundary vertices refined at stage 3.
+    pub refined_vertices: usize,
+}
+
+/// The result of one reconstruction.
+#[derive(Debug, Clone)]
+pub struct Reconstruction {
+    /// The final mesh (unreferenced vertices dropped, indices remapped).
+    pub mesh: Mesh,
+    /// Every intermediate mesh, when asked for.
+    pub stages: Vec<StageMesh>,
+    /// Final positions of every template vertex (before compaction), for viewers.
+    pub template_positions: Vec<[f32; 3]>,
+    /// Per template face: 0 kept, 1 pruned at stage 1, 2 pruned at stage 2.
+    pub face_stage: Vec<u8>,
+    /// Per template face predicted error (max e^2 over its samples) at stages 1 and 2 (empty if not run).
+    pub face_errors: [Vec<f32>; 2],
+    /// Per-step timings.
+    pub timings: Timings,
+    /// The instruction set used.
+    pub isa: Isa,
+    /// Counts.
+    pub stats: Stats,
+}
+
+fn stage_rng(seed: u64, stage: u64) -> SplitMix64 {
+    SplitMix64::new(seed ^ 0x9E37_79B9_7F4A_7C15u64.wrapping_mul(stage))
+}
+
+/// Run the decoders for latent `z`.
+pub(crate) fn run(engine: &Engine<'_>, z: &[f32], opts: &ReconstructOptions, encoder_ms: f64) -> Result<Reconstruction> {
+    let cfg = engine.config();
+    let stages = opts.stages.unwrap_or(cfg.stages);
+    if !(1..=3).contains(&stages) {
+        bail!(InvalidOptions, "stages must be 1, 2 or 3, got {}", stages);
+    }
+    if stages > cfg.stages {
+        bail!(InvalidOptions, "{} stage(s) asked, but the model was trained for {}", stages, cfg.stages);
+    }
+    let tau = opts.tau.unwrap_or(cfg.tau);
+    if tau.iter().any(|t| !t.is_finite() || *t < 0.0) {
+        bail!(InvalidOptions, "thresholds {:?} must be finite and non-negative", tau);
+    }
+    let n_samples = opts.num_samples.unwrap_or(cfg.num_samples);
+    if n_samples == 0 || n_samples > 10_000_000 || opts.min_samples_per_face > 1000 {
+        bail!(InvalidOptions, "num_samples {} must be in 1..=10000000 and min_samples_per_face {} in 0..=1000", n_samples, opts.min_samples_per_face);
+    }
+
+    let t_start = engine.now() - encoder_ms;
+    let mut t = Timings { encoder_ms, ..Timings::default() };
+    let mut stats = Stats { stages, ..Stats::default() };
+    let mut scratch = Scratch::default();
+    let (v0, faces) = engine.template();
+    let nf = faces.len();
+    let mut alive = vec![true; nf];
+    let mut face_stage = vec![0u8; nf];
+    let mut face_errors: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
+    let mut kept: Vec<StageMesh> = Vec::new();
+    let keep = |kept: &mut Vec<StageMesh>, kind, pos: &[[f32; 3]], alive: &[bool]| {
+        if opts.keep_stages {
+            kept.push(StageMesh { kind, mesh: Mesh::compact(pos, faces, alive) });
+        }
+    };
+    let mut clock = engine.now();
+    let mut lap = |slot: &mut f64| {
+        let now = engine.now();
+        *slot = now - clock;
+        clock = now;
+    };
+
+    // Stage 1: absolute deformation of the template.
+    let out = engine.head_with(Head::Deform1, z, v0, &mut scratch)?;
+    let mut pos: Vec<[f32; 3]> = out.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    lap(&mut t.deform1_ms);
+    keep(&mut kept, StageKind::Stage1, &pos, &alive);
+
+    let estimate = |pos: &[[f32; 3]], alive: &mut [bool], head: Head, stage: u64, tau: f32, t_sample: &mut f64, t_est: &mut f64, t_prune: &mut f64, errs: &mut Vec<f32>, scratch: &mut Scratch| -> Result<usize> {
+        let c0 = engine.now();
+        let mut rng = stage_rng(opts.seed, stage);
+        let samples = sampling::sample_surface(pos, faces, alive, n_samples, opts.min_samples_per_face, &mut rng)?;
+        let c1 = engine.now();
+        let e = engine.head_with(head, z, &samples.points, scratch)?;
+        let c2 = engine.now();
+        let fe = prune::face_errors(nf, &samples.face, &e);
+        let before = alive.iter().filter(|&&a| a).count();
+        prune::prune(alive, &fe, tau);
+        prune::cleanup(faces, alive);
+        let after = alive.iter().filter(|&&a| a).count();
+        *errs = fe;
+        let c3 = engine.now();
+        *t_sample = c1 - c0;
+        *t_est = c2 - c1;
+        *t_prune = c3 - c2;
+        Ok(before - after)
+    };
+
+    if opts.prune && (stages >= 2 || engine.has_head(Head::Estimate1)) {
+        let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+        stats.pruned1 = estimate(&pos, &mut alive, Head::Estimate1, 1, tau[0], &mut a, &mut b, &mut c, &mut face_errors[0], &mut scratch)?;
+        (t.sample1_ms, t.estimate1_ms, t.prune1_ms) = (a, b, c);
+        for (s, &al) in face_stage.iter_mut().zip(&alive) {
+            if !al {
+                *s = 1;
+            }
+        }
+        keep(&mut kept, StageKind::Pruned1, &pos, &alive);
+    }
+    clock = engine.now();
+
+    if stages >= 2 {
+        let off = engine.head_with(Head::Deform2, z, &pos, &mut scratch)?;
+        for (p, d) in pos.iter_mut().zip(off.chunks_exact(3)) {
+            p[0] += d[0];
+            p[1] += d[1];
+            p[2] += d[2];
+        }
+        lap(&mut t.deform2_ms);
+        keep(&mut kept, StageKind::Stage2, &pos, &alive);
+        if opts.prune {
+            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+            stats.pruned2 = estimate(&pos, &mut alive, Head::Estimate2, 2, tau[1], &mut a, &mut b, &mut c, &mut face_errors[1], &mut scratch)?;
+            (t.sample2_ms, t.estimate2_ms, t.prune2_ms) = (a, b, c);
+            for (s, &al) in face_stage.iter_mut().zip(&alive) {
+                if !al && *s == 0 {
+                    *s = 2;
+                }
+            }
+            keep(&mut kept, StageKind::Pruned2, &pos, &alive);
+        }
+        clock = engine.now();
+    }
+
+    if stages >= 3 && opts.prune {
+        let pairs = boundary::boundary_pairs(faces, &alive);
+        if !pairs.is_empty() {
+            let inputs = refine::boundary_refine_inputs(&pos, &pairs);
+            let ab = engine.head_with(Head::Refine, z, &inputs, &mut scratch)?;
+            let ab: Vec<[f32; 2]> = ab.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+            refine::apply(&mut pos, &pairs, &ab);
+            let mut moved: Vec<u32> = pairs.iter().map(|p| p[0]).collect();
+            moved.sort_unstable();
+            moved.dedup();
+            stats.refined_vertices = moved.len();
+        }
+        lap(&mut t.refine_ms);
+        keep(&mut kept, StageKind::Refined, &pos, &alive);
+    }
+
+    let mesh = Mesh::compact(&pos, faces, &alive);
+    t.total_ms = engine.now() - t_start;
+    Ok(Reconstruction { mesh, stages: kept, template_positions: pos, face_stage, face_errors, timings: t, isa: engine.isa(), stats })
+}

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Builds and runs every test suite: native, no_std, wasm (Node), browser (headless Chromium), C.
+# Installs what it needs on a fresh Debian machine (rustup targets, wasm-bindgen-cli pinned to
+# Cargo.lock, Debian and npm packages). Usage: bash scripts/test.sh [--quick]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+export CARGO_TERM_COLOR=never
+export TMNET_SHARED="${TMNET_SHARED:-$ROOT/../shared}"
+QUICK=0
+[ "${1:-}" = "--quick" ] && QUICK=1
+
+step() { echo; echo "==== $* ($(date +%T))"; }
+have_member() { grep -q "\"$1\"" Cargo.toml; }
+
+step "toolchain"
+rustup target add wasm32-unknown-unknown thumbv7em-none-eabihf >/dev/null 2>&1 || rustup target add wasm32-unknown-unknown thumbv7em-none-eabihf
+rustc --version
+
+step "native tests (workspace, default features)"
+cargo test --workspace --exclude tmnet-lite-train 2>&1 | tail -n 400
+
+step "core without std: thumbv7em-none-eabihf and wasm32"
+cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf
+cargo build -p tmnet-lite --no-default-features --target wasm32-unknown-unknown
+RUSTFLAGS="-C target-feature=+simd128" cargo build -p tmnet-lite --no-default-features --target wasm32-unknown-unknown --target-dir target/simd128
+if [ -d tests/ensure-no-std ]; then
+  cargo build --manifest-path tests/ensure-no-std/Cargo.toml --target thumbv7em-none-eabihf --release
+fi
+
+for s in scripts/test-*.sh; do
+  [ -e "$s" ] || continue
+  step "$s"
+  QUICK=$QUICK bash "$s"
+done
+step "all suites passed"
