@@ -8,6 +8,7 @@
 //! | `encoder` | str | `resnet18` / `pointnet` | image or point encoder |
 //! | `input_size` | u32 | 224 | square input side in pixels |
 //! | `latent` | u32 | 1024 | latent size |
+//! | `encoder_width` | u32 | 64 | ResNet-18 base width (stages are w, 2w, 4w, 8w channels) |
 //! | `head_widths` | u32[] | [1027, 513, 256] | hidden widths of every MLP head |
 //! | `stages` | u32 | from tensors | number of trained stages (1: deform only, 2: + stage 2, 3: + refine) |
 //! | `tau` | f32[] | [0.1, 0.05] | pruning thresholds (face pruned if max e^2 > tau/10) |
@@ -50,6 +51,8 @@ pub struct ModelConfig {
     pub input_size: usize,
     /// Latent size.
     pub latent: usize,
+    /// ResNet-18 base width (64 in the authors' model).
+    pub encoder_width: usize,
     /// Hidden widths of each MLP head (3 layers in the authors' layout).
     pub head_widths: Vec<usize>,
     /// Number of stages the file has weights for (1..=3).
@@ -77,6 +80,7 @@ impl ModelConfig {
             encoder: EncoderKind::ResNet18,
             input_size: 224,
             latent: 1024,
+            encoder_width: 64,
             head_widths: alloc::vec![1027, 513, 256],
             stages: 3,
             tau: [0.1, 0.05],
@@ -104,6 +108,7 @@ impl ModelConfig {
         let u = |k: &str, d: usize| meta.u32(k).map(|v| v as usize).unwrap_or(d);
         c.input_size = u("input_size", 224);
         c.latent = u("latent", 1024);
+        c.encoder_width = u("encoder_width", 64);
         if let Some(w) = meta.u32s("head_widths") {
             c.head_widths = w.iter().map(|&v| v as usize).collect();
         }
@@ -150,6 +155,9 @@ impl ModelConfig {
         if self.encoder == EncoderKind::ResNet18 && !(32..=1024).contains(&self.input_size) {
             bail!(Config, "input_size {} is out of range 32..=1024", self.input_size);
         }
+        if !(1..=512).contains(&self.encoder_width) {
+            bail!(Config, "encoder_width {} is out of range 1..=512", self.encoder_width);
+        }
         if !(1..=8192).contains(&self.latent) {
             bail!(Config, "latent {} is out of range 1..=8192", self.latent);
         }
@@ -179,6 +187,7 @@ impl ModelConfig {
         m.set("encoder", MetaValue::Str(enc.into()));
         m.set("input_size", MetaValue::U32(self.input_size as u32));
         m.set("latent", MetaValue::U32(self.latent as u32));
+        m.set("encoder_width", MetaValue::U32(self.encoder_width as u32));
         m.set("head_widths", MetaValue::U32s(self.head_widths.iter().map(|&w| w as u32).collect()));
         m.set("stages", MetaValue::U32(self.stages as u32));
         m.set("tau", MetaValue::F32s(self.tau.to_vec()));

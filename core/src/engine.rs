@@ -127,7 +127,14 @@ impl<'w> Engine<'w> {
     /// Build an engine from parsed weights: validates the architecture metadata and every tensor's
     /// presence and shape, and borrows aligned f32 tensors without copying.
     pub fn new(weights: Weights<'w>, opts: EngineOptions) -> Result<Self> {
-        let cfg = ModelConfig::from_metadata(weights.metadata())?;
+        let mut cfg = ModelConfig::from_metadata(weights.metadata())?;
+        if weights.metadata().get("encoder_width").is_none() {
+            // Files written before the key existed: the stem's output channels are the base width.
+            if let Some(t) = weights.get("encoder.conv1.weight") {
+                cfg.encoder_width = t.info.shape.first().copied().unwrap_or(64);
+                cfg.validate()?;
+            }
+        }
         let isa = match opts.isa {
             Some(i) if !i.is_available() => bail!(InvalidOptions, "instruction set '{}' is not available on this machine", i.name()),
             Some(i) => i,
@@ -135,7 +142,7 @@ impl<'w> Engine<'w> {
         };
         let threads = if opts.threads == 0 { default_threads() } else { opts.threads.min(64) };
         let encoder = match cfg.encoder {
-            EncoderKind::ResNet18 => Encoder::Image(ResNet18::load(&weights, cfg.input_size, cfg.latent)?),
+            EncoderKind::ResNet18 => Encoder::Image(ResNet18::load(&weights, cfg.input_size, cfg.encoder_width, cfg.latent)?),
             EncoderKind::PointNet => Encoder::Points(PointNet::load(&weights, cfg.latent)?),
         };
         let mut heads: [Option<nn::Head>; 5] = Default::default();
@@ -151,8 +158,8 @@ impl<'w> Engine<'w> {
         }
         let template = match cfg.template {
             TemplateKind::Sphere2562 => {
-                let (v, f) = crate::mesh::template::sphere2562();
-                Template { positions: v, faces: f }
+                let m = crate::mesh::template::sphere2562();
+                Template { positions: m.positions, faces: m.faces }
             }
             TemplateKind::Embedded => load_template(&weights)?,
         };

@@ -14,18 +14,22 @@
 extern crate alloc;
 
 pub mod config;
-// pub mod engine; // enabled once kernels/topology land
+pub mod engine;
 pub mod error;
 pub mod format;
 pub mod kernels;
 pub mod mesh;
-// pub mod nn; // enabled once kernels/topology land
-// pub mod pipeline; // enabled once kernels/topology land
+pub mod nn;
+pub mod pipeline;
 pub mod preprocess;
 pub mod simd;
 pub mod topology;
 
 pub use config::ModelConfig;
+pub use engine::{Engine, EngineOptions, Head};
+pub use mesh::Mesh;
+pub use pipeline::{ReconstructOptions, Reconstruction, StageKind, StageMesh, Stats, Timings};
+pub use simd::Isa;
 pub use preprocess::{AlphaMode, ImageView, PixelFormat};
 pub use error::{Error, ErrorKind, Result};
 pub use format::{DType, TensorView, Weights, WeightsWriter};

@@ -18,6 +18,7 @@ use crate::mesh::Mesh;
 use crate::simd::Isa;
 use crate::topology::{boundary, prune, refine, rng::SplitMix64, sampling};
 
+
 /// Default seed of the sampling stream.
 pub const DEFAULT_SEED: u64 = 0x5EED_7A4E_7000_0001;
 
@@ -134,11 +135,9 @@ pub struct Reconstruction {
     pub stats: Stats,
 }
 
-fn stage_rng(seed: u64, stage: u64) -> SplitMix64 {
-    SplitMix64::new(seed ^ 0x9E37_79B9_7F4A_7C15u64.wrapping_mul(stage))
-}
 
 /// Run the decoders for latent `z`.
+#[allow(unused_assignments)]
 pub(crate) fn run(engine: &Engine<'_>, z: &[f32], opts: &ReconstructOptions, encoder_ms: f64) -> Result<Reconstruction> {
     let cfg = engine.config();
     let stages = opts.stages.unwrap_or(cfg.stages);
@@ -167,97 +166,153 @@ pub(crate) fn run(engine: &Engine<'_>, z: &[f32], opts: &ReconstructOptions, enc
     let mut face_stage = vec![0u8; nf];
     let mut face_errors: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
     let mut kept: Vec<StageMesh> = Vec::new();
-    let keep = |kept: &mut Vec<StageMesh>, kind, pos: &[[f32; 3]], alive: &[bool]| {
+    let keep = |kept: &mut Vec<StageMesh>, kind, pos: &[[f32; 3]], alive: &[bool]| -> Result<()> {
         if opts.keep_stages {
-            kept.push(StageMesh { kind, mesh: Mesh::compact(pos, faces, alive) });
+            kept.push(StageMesh { kind, mesh: Mesh::compact(pos, faces, alive)? });
         }
+        Ok(())
     };
     let mut clock = engine.now();
-    let mut lap = |slot: &mut f64| {
-        let now = engine.now();
-        *slot = now - clock;
-        clock = now;
-    };
+    macro_rules! lap {
+        ($slot:expr) => {{
+            let now = engine.now();
+            $slot = now - clock;
+            clock = now;
+        }};
+    }
 
     // Stage 1: absolute deformation of the template.
     let out = engine.head_with(Head::Deform1, z, v0, &mut scratch)?;
     let mut pos: Vec<[f32; 3]> = out.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    lap(&mut t.deform1_ms);
-    keep(&mut kept, StageKind::Stage1, &pos, &alive);
+    lap!(t.deform1_ms);
+    keep(&mut kept, StageKind::Stage1, &pos, &alive)?;
 
-    let estimate = |pos: &[[f32; 3]], alive: &mut [bool], head: Head, stage: u64, tau: f32, t_sample: &mut f64, t_est: &mut f64, t_prune: &mut f64, errs: &mut Vec<f32>, scratch: &mut Scratch| -> Result<usize> {
-        let c0 = engine.now();
-        let mut rng = stage_rng(opts.seed, stage);
-        let samples = sampling::sample_surface(pos, faces, alive, n_samples, opts.min_samples_per_face, &mut rng)?;
-        let c1 = engine.now();
-        let e = engine.head_with(head, z, &samples.points, scratch)?;
-        let c2 = engine.now();
-        let fe = prune::face_errors(nf, &samples.face, &e);
-        let before = alive.iter().filter(|&&a| a).count();
-        prune::prune(alive, &fe, tau);
-        prune::cleanup(faces, alive);
-        let after = alive.iter().filter(|&&a| a).count();
-        *errs = fe;
-        let c3 = engine.now();
-        *t_sample = c1 - c0;
-        *t_est = c2 - c1;
-        *t_prune = c3 - c2;
-        Ok(before - after)
-    };
-
-    if opts.prune && (stages >= 2 || engine.has_head(Head::Estimate1)) {
-        let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
-        stats.pruned1 = estimate(&pos, &mut alive, Head::Estimate1, 1, tau[0], &mut a, &mut b, &mut c, &mut face_errors[0], &mut scratch)?;
-        (t.sample1_ms, t.estimate1_ms, t.prune1_ms) = (a, b, c);
+    let sampling = Sampling { num_samples: n_samples, min_samples_per_face: opts.min_samples_per_face, seed: opts.seed };
+    if opts.prune {
+        let o = estimate_and_prune(engine, z, &pos, &mut alive, 1, tau[0], &sampling, &mut scratch)?;
+        (stats.pruned1, face_errors[0]) = (o.pruned, o.face_errors);
+        (t.sample1_ms, t.estimate1_ms, t.prune1_ms) = (o.sample_ms, o.estimate_ms, o.prune_ms);
         for (s, &al) in face_stage.iter_mut().zip(&alive) {
             if !al {
                 *s = 1;
             }
         }
-        keep(&mut kept, StageKind::Pruned1, &pos, &alive);
+        keep(&mut kept, StageKind::Pruned1, &pos, &alive)?;
     }
     clock = engine.now();
 
     if stages >= 2 {
-        let off = engine.head_with(Head::Deform2, z, &pos, &mut scratch)?;
-        for (p, d) in pos.iter_mut().zip(off.chunks_exact(3)) {
-            p[0] += d[0];
-            p[1] += d[1];
-            p[2] += d[2];
-        }
-        lap(&mut t.deform2_ms);
-        keep(&mut kept, StageKind::Stage2, &pos, &alive);
+        pos = deform2(engine, z, &pos, &mut scratch)?;
+        lap!(t.deform2_ms);
+        keep(&mut kept, StageKind::Stage2, &pos, &alive)?;
         if opts.prune {
-            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
-            stats.pruned2 = estimate(&pos, &mut alive, Head::Estimate2, 2, tau[1], &mut a, &mut b, &mut c, &mut face_errors[1], &mut scratch)?;
-            (t.sample2_ms, t.estimate2_ms, t.prune2_ms) = (a, b, c);
+            let o = estimate_and_prune(engine, z, &pos, &mut alive, 2, tau[1], &sampling, &mut scratch)?;
+            (stats.pruned2, face_errors[1]) = (o.pruned, o.face_errors);
+            (t.sample2_ms, t.estimate2_ms, t.prune2_ms) = (o.sample_ms, o.estimate_ms, o.prune_ms);
             for (s, &al) in face_stage.iter_mut().zip(&alive) {
                 if !al && *s == 0 {
                     *s = 2;
                 }
             }
-            keep(&mut kept, StageKind::Pruned2, &pos, &alive);
+            keep(&mut kept, StageKind::Pruned2, &pos, &alive)?;
         }
         clock = engine.now();
     }
 
     if stages >= 3 && opts.prune {
-        let pairs = boundary::boundary_pairs(faces, &alive);
-        if !pairs.is_empty() {
-            let inputs = refine::boundary_refine_inputs(&pos, &pairs);
-            let ab = engine.head_with(Head::Refine, z, &inputs, &mut scratch)?;
-            let ab: Vec<[f32; 2]> = ab.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-            refine::apply(&mut pos, &pairs, &ab);
-            let mut moved: Vec<u32> = pairs.iter().map(|p| p[0]).collect();
-            moved.sort_unstable();
-            moved.dedup();
-            stats.refined_vertices = moved.len();
-        }
-        lap(&mut t.refine_ms);
-        keep(&mut kept, StageKind::Refined, &pos, &alive);
+        stats.refined_vertices = refine_boundary(engine, z, &mut pos, &alive, &mut scratch)?;
+        lap!(t.refine_ms);
+        keep(&mut kept, StageKind::Refined, &pos, &alive)?;
     }
 
-    let mesh = Mesh::compact(&pos, faces, &alive);
+    let mesh = Mesh::compact(&pos, faces, &alive)?;
     t.total_ms = engine.now() - t_start;
     Ok(Reconstruction { mesh, stages: kept, template_positions: pos, face_stage, face_errors, timings: t, isa: engine.isa(), stats })
+}
+
+/// How the surface is sampled for the error estimates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sampling {
+    /// Area-weighted samples per estimate.
+    pub num_samples: usize,
+    /// Extra samples per live face (0 = the authors' scheme).
+    pub min_samples_per_face: usize,
+    /// Seed of the stream (mixed with the stage number).
+    pub seed: u64,
+}
+
+/// What one estimate-and-prune step did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PruneOutcome {
+    /// Faces removed by the threshold and the cleanup.
+    pub pruned: usize,
+    /// Per template face: max e^2 over its samples (0 where unsampled).
+    pub face_errors: Vec<f32>,
+    /// Time spent sampling, estimating and pruning (ms).
+    pub sample_ms: f64,
+    #[allow(missing_docs)]
+    pub estimate_ms: f64,
+    #[allow(missing_docs)]
+    pub prune_ms: f64,
+}
+
+/// One topology-modification step at `stage` (1 or 2): sample the live faces of (`positions`,
+/// template faces) per `docs/sampling.md`, run the stage's error estimator, remove faces whose
+/// max e^2 exceeds `tau / 10`, then the authors' cleanup. Updates `alive`.
+#[allow(clippy::too_many_arguments)]
+pub fn estimate_and_prune(
+    engine: &Engine<'_>,
+    z: &[f32],
+    positions: &[[f32; 3]],
+    alive: &mut [bool],
+    stage: u32,
+    tau: f32,
+    sampling: &Sampling,
+    scratch: &mut Scratch,
+) -> Result<PruneOutcome> {
+    let faces = &engine.template.faces;
+    let head = match stage {
+        1 => Head::Estimate1,
+        2 => Head::Estimate2,
+        s => bail!(InvalidOptions, "topology modification runs at stage 1 or 2, not {}", s),
+    };
+    if positions.len() != engine.template.positions.len() || alive.len() != faces.len() {
+        bail!(InvalidOptions, "positions/alive must cover the template ({} vertices, {} faces)", engine.template.positions.len(), faces.len());
+    }
+    let c0 = engine.now();
+    let mut rng = SplitMix64::for_stage(sampling.seed, stage);
+    let samples = sampling::sample_surface(positions, faces, alive, sampling.num_samples, sampling.min_samples_per_face, &mut rng)?;
+    let c1 = engine.now();
+    let e = engine.head_with(head, z, &samples.points, scratch)?;
+    let c2 = engine.now();
+    let face_errors = prune::face_errors(faces.len(), &samples.face, &e);
+    let before = alive.iter().filter(|&&a| a).count();
+    prune::prune(alive, &face_errors, tau);
+    prune::cleanup(faces, alive);
+    let pruned = before - alive.iter().filter(|&&a| a).count();
+    let c3 = engine.now();
+    Ok(PruneOutcome { pruned, face_errors, sample_ms: c1 - c0, estimate_ms: c2 - c1, prune_ms: c3 - c2 })
+}
+
+/// Stage 2's deformation: `V2 = V1 + deform2([V1 ; z])` for every template vertex.
+pub fn deform2(engine: &Engine<'_>, z: &[f32], v1: &[[f32; 3]], scratch: &mut Scratch) -> Result<Vec<[f32; 3]>> {
+    let off = engine.head_with(Head::Deform2, z, v1, scratch)?;
+    Ok(v1.iter().zip(off.chunks_exact(3)).map(|(p, d)| [p[0] + d[0], p[1] + d[1], p[2] + d[2]]).collect())
+}
+
+/// Stage 3: move every open-boundary vertex of the live faces by `alpha u1 + beta u2` in the plane
+/// of its two boundary edges. Returns the number of vertices moved.
+pub fn refine_boundary(engine: &Engine<'_>, z: &[f32], positions: &mut [[f32; 3]], alive: &[bool], scratch: &mut Scratch) -> Result<usize> {
+    let pairs = boundary::boundary_pairs(&engine.template.faces, alive);
+    if pairs.is_empty() {
+        return Ok(0);
+    }
+    let inputs = refine::boundary_refine_inputs(positions, &pairs);
+    let ab = engine.head_with(Head::Refine, z, &inputs, scratch)?;
+    let ab: Vec<[f32; 2]> = ab.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    refine::apply(positions, &pairs, &ab);
+    let mut moved: Vec<u32> = pairs.iter().map(|p| p[0]).collect();
+    moved.sort_unstable();
+    moved.dedup();
+    Ok(moved.len())
 }

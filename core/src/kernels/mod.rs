@@ -1,1 +1,230 @@
-//! (being written)
+//! Numeric kernels for the encoder and the MLP heads, written once over [`crate::simd::Simd`]
+//! and dispatched on [`Ctx::isa`].
+//!
+//! * [`gemm`]: `C = A * B` with a fused epilogue (bias per row, residual, activation). Cache
+//!   blocked (KC x NC panels of B packed into [`Scratch`], A read in place), with an
+//!   `MR x (NV * LANES)` register-blocked micro-kernel per ISA (see [`kernel_name`]); tails are
+//!   handled by narrower instantiations and masked loads/stores, never by reading out of bounds.
+//! * [`conv2d`]: NCHW convolution. 1x1 stride-1 unpadded convolutions are a GEMM on the input;
+//!   every other shape copies the zero-padded input once into stride phases (space-to-depth), after
+//!   which each (channel, ky, kx) row of the implicit im2col matrix is a contiguous run, so B
+//!   panels are packed with plain vector copies.
+//! * [`gemv`], [`max_pool2d`], [`global_avg_pool`], [`act_inplace`].
+//! * [`reference`]: plain scalar twins used by the tests.
+//!
+//! Multi-threading (`std` only): [`Ctx::threads`] > 1 splits the output of [`gemm`] (and so of
+//! [`conv2d`]) along N or M; every element is computed by the same sequence of operations
+//! whatever the thread count, so results are bit-identical to a single thread.
+//!
+//! The functions panic (with a message naming the argument) when a slice is shorter than the
+//! shapes require; that is a caller bug, never undefined behaviour.
+
+mod act;
+mod conv;
+mod gemm;
+mod gemv;
+mod pool;
+pub mod reference;
+#[cfg(test)]
+mod tests;
+mod winograd;
+
+use alloc::vec::Vec;
+
+use crate::simd::{self, Isa};
+
+pub use conv::{conv2d, conv2d_prepared, ConvWeights};
+pub use gemm::{gemm, gemm_packed, PackedMatrix};
+pub use gemv::gemv;
+pub use pool::{global_avg_pool, max_pool2d};
+
+/// Activation applied by an [`Epilogue`] or by [`act_inplace`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Act {
+    /// Identity.
+    #[default]
+    None,
+    /// `max(x, 0)` (NaN gives 0).
+    Relu,
+    /// `tanh(x)`, within a few ULP of `libm::tanhf`.
+    Tanh,
+    /// `1 / (1 + e^{-x})`, within a few ULP of the exact value.
+    Sigmoid,
+}
+
+/// What [`gemm`] does to each element of `C` as it is stored: `act(acc + bias[row] + residual)`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Epilogue<'a> {
+    /// One value per row of `C` (`len >= m`).
+    pub bias: Option<&'a [f32]>,
+    /// Added before the activation; same layout as `C` (row stride `ldc`).
+    pub residual: Option<&'a [f32]>,
+    /// Applied last.
+    pub act: Act,
+}
+
+/// Which ISA to run on and how many threads to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ctx {
+    /// ISA for the micro-kernels; an ISA this host lacks falls back to [`Isa::Generic`].
+    pub isa: Isa,
+    /// Worker threads (only effective with `std`; 0 is treated as 1).
+    pub threads: usize,
+}
+
+impl Ctx {
+    /// The best ISA ([`simd::detect`]) on one thread.
+    pub fn new() -> Self {
+        Ctx { isa: simd::detect(), threads: 1 }
+    }
+
+    /// `isa` on `threads` threads.
+    pub fn with(isa: Isa, threads: usize) -> Self {
+        Ctx { isa, threads }
+    }
+
+    /// The ISA the kernels will really use (`isa`, or generic when it is unavailable).
+    pub fn effective_isa(&self) -> Isa {
+        effective(self.isa)
+    }
+
+    fn thread_count(&self) -> usize {
+        if cfg!(feature = "std") {
+            self.threads.max(1)
+        } else {
+            1
+        }
+    }
+}
+
+impl Default for Ctx {
+    fn default() -> Self {
+        Ctx::new()
+    }
+}
+
+fn effective(isa: Isa) -> Isa {
+    if isa.is_available() {
+        isa
+    } else {
+        Isa::Generic
+    }
+}
+
+/// Name of the GEMM micro-kernel that runs for `isa` on this host, `{isa}-gemm-f32-{MR}x{NR}`
+/// (an unavailable ISA reports the generic kernel it falls back to).
+pub fn kernel_name(isa: Isa) -> &'static str {
+    gemm::kernel_name(effective(isa))
+}
+
+/// Applies `act` to every element of `x` in place (vectorised for `isa`).
+pub fn act_inplace(isa: Isa, x: &mut [f32], act: Act) {
+    act::act_inplace(effective(isa), x, act)
+}
+
+/// Shape of a 2-D convolution on one `c_in x h x w` image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    /// Input channels.
+    pub c_in: usize,
+    /// Input height.
+    pub h: usize,
+    /// Input width.
+    pub w: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// Kernel height.
+    pub kh: usize,
+    /// Kernel width.
+    pub kw: usize,
+    /// Stride (both directions).
+    pub stride: usize,
+    /// Zero padding (both directions, both sides).
+    pub pad: usize,
+}
+
+impl ConvShape {
+    /// Output height, `(h + 2 pad - kh) / stride + 1` (0 when the kernel does not fit).
+    pub fn out_h(&self) -> usize {
+        out_dim(self.h, self.kh, self.stride, self.pad)
+    }
+
+    /// Output width, `(w + 2 pad - kw) / stride + 1` (0 when the kernel does not fit).
+    pub fn out_w(&self) -> usize {
+        out_dim(self.w, self.kw, self.stride, self.pad)
+    }
+
+    /// Multiply-accumulates done by the convolution.
+    pub fn macs(&self) -> usize {
+        self.c_out * self.out_h() * self.out_w() * self.c_in * self.kh * self.kw
+    }
+}
+
+fn out_dim(size: usize, k: usize, stride: usize, pad: usize) -> usize {
+    let padded = size + 2 * pad;
+    if stride == 0 || k == 0 || padded < k {
+        0
+    } else {
+        (padded - k) / stride + 1
+    }
+}
+
+/// Reusable buffers for packing and convolution staging: grow as needed, never shrink.
+#[derive(Default, Debug)]
+pub struct Scratch {
+    /// One packing buffer per worker thread.
+    pack: Vec<AlignedBuf>,
+    /// Stride-phase copy of the padded convolution input.
+    conv_in: AlignedBuf,
+    /// Convolution output on the phase grid, before compaction.
+    conv_out: AlignedBuf,
+    /// Row offsets of the implicit im2col matrix.
+    offsets: Vec<usize>,
+    /// Winograd transformed input and GEMM output.
+    wino_v: AlignedBuf,
+    wino_m: AlignedBuf,
+}
+
+impl Scratch {
+    /// An empty scratch (allocates on first use).
+    pub fn new() -> Self {
+        Scratch::default()
+    }
+
+    /// Bytes currently held.
+    pub fn capacity_bytes(&self) -> usize {
+        let f = |b: &AlignedBuf| b.data.capacity() * 4;
+        self.pack.iter().map(f).sum::<usize>()
+            + f(&self.conv_in)
+            + f(&self.conv_out)
+            + f(&self.wino_v)
+            + f(&self.wino_m)
+            + self.offsets.capacity() * core::mem::size_of::<usize>()
+    }
+}
+
+/// A growable `f32` buffer whose usable part starts on a 64-byte boundary.
+#[derive(Default, Debug)]
+struct AlignedBuf {
+    data: Vec<f32>,
+}
+
+impl AlignedBuf {
+    /// A 64-byte-aligned slice of `len` floats (contents unspecified).
+    fn get(&mut self, len: usize) -> &mut [f32] {
+        const PAD: usize = 16;
+        if self.data.len() < len + PAD {
+            self.data.resize(len + PAD, 0.0);
+        }
+        let addr = self.data.as_ptr() as usize;
+        let skip = ((64 - addr % 64) % 64) / 4;
+        &mut self.data[skip..skip + len]
+    }
+}
+
+#[track_caller]
+fn check_len(name: &str, len: usize, need: usize) {
+    if len < need {
+        panic!("tmnet-lite kernels: `{name}` has {len} elements, the shapes need {need}");
+    }
+}

@@ -64,16 +64,18 @@ pub struct ResNet18 {
     fc_w: Tensor,
     fc_b: Tensor,
     latent: usize,
+    width: usize,
     input_size: usize,
 }
 
 impl ResNet18 {
-    /// Load `encoder.*` for an input of `input_size` pixels and a `latent`-d output.
-    pub fn load(w: &Weights<'_>, input_size: usize, latent: usize) -> Result<Self> {
-        let conv1 = Conv::load(w, "encoder.conv1", 3, 64, 7, 2, 3)?;
+    /// Load `encoder.*` for an input of `input_size` pixels, base width `width` (64 in the authors'
+    /// model) and a `latent`-d output.
+    pub fn load(w: &Weights<'_>, input_size: usize, width: usize, latent: usize) -> Result<Self> {
+        let conv1 = Conv::load(w, "encoder.conv1", 3, width, 7, 2, 3)?;
         let mut blocks = Vec::new();
-        let mut c_in = 64;
-        for (li, c) in [64usize, 128, 256, 512].into_iter().enumerate() {
+        let mut c_in = width;
+        for (li, c) in [width, 2 * width, 4 * width, 8 * width].into_iter().enumerate() {
             let layer = li + 1;
             for b in 0..2 {
                 let stride = if b == 0 && layer > 1 { 2 } else { 1 };
@@ -95,9 +97,10 @@ impl ResNet18 {
         Ok(ResNet18 {
             conv1,
             blocks,
-            fc_w: Tensor::load(w, "encoder.fc.weight", &[latent, 512])?,
+            fc_w: Tensor::load(w, "encoder.fc.weight", &[latent, 8 * width])?,
             fc_b: Tensor::load(w, "encoder.fc.bias", &[latent])?,
             latent,
+            width,
             input_size,
         })
     }
@@ -127,7 +130,7 @@ impl ResNet18 {
                 conv(d, &mut hd);
             }
         }
-        total + (self.latent * 512) as u64
+        total + (self.latent * 8 * self.width) as u64
     }
 
     /// Encode a preprocessed CHW input (`3 x input_size x input_size`) to the latent vector.
@@ -138,8 +141,9 @@ impl ResNet18 {
         }
         let (x, h, w) = self.conv1.run(st, ctx, s, input, n, n, None, true);
         let (ph, pw) = ((h + 2 - 3) / 2 + 1, (w + 2 - 3) / 2 + 1);
-        let mut cur = vec![0f32; 64 * ph * pw];
-        kernels::max_pool2d(&x, 64, h, w, 3, 2, 1, &mut cur);
+        let c0 = self.width;
+        let mut cur = vec![0f32; c0 * ph * pw];
+        kernels::max_pool2d(&x, c0, h, w, 3, 2, 1, &mut cur);
         let (mut h, mut w) = (ph, pw);
         for b in &self.blocks {
             let (y, oh, ow) = b.conv1.run(st, ctx, s, &cur, h, w, None, true);
@@ -152,10 +156,11 @@ impl ResNet18 {
             h = oh;
             w = ow;
         }
-        let mut pooled = vec![0f32; 512];
-        kernels::global_avg_pool(&cur, 512, h, w, &mut pooled);
+        let c4 = 8 * self.width;
+        let mut pooled = vec![0f32; c4];
+        kernels::global_avg_pool(&cur, c4, h, w, &mut pooled);
         let mut z = st.get(&self.fc_b).to_vec();
-        kernels::gemv(ctx, self.latent, 512, st.get(&self.fc_w), 512, &pooled, &mut z, true);
+        kernels::gemv(ctx, self.latent, c4, st.get(&self.fc_w), c4, &pooled, &mut z, true);
         Ok(z)
     }
 }

@@ -1,1 +1,35 @@
-//! (being written)
+//! Topology modification: seeded surface sampling, per-face error pruning with the authors' cleanup,
+//! boundary extraction and boundary refinement.
+//!
+//! The face array of the template never changes; each stage flips entries of a per-face `alive`
+//! mask (`true` = kept), which carries over from stage to stage (topology only ever shrinks).
+//!
+//! One stage, as the pipeline runs it:
+//! ```text
+//! let mut rng = SplitMix64::for_stage(seed, stage);                       // rng
+//! let s = sample_surface(&v, &faces, &alive, 10_000, 0, &mut rng)?;       // sampling
+//! let e = /* estimator MLP at s.points */;
+//! let fe = face_errors(faces.len(), &s.face, &e);                         // prune
+//! prune(&mut alive, &fe, tau);        // tau = 0.1 (stage 1), 0.05 (stage 2)
+//! cleanup(&faces, &mut alive);
+//! // stage 3:
+//! let pairs = boundary_pairs(&faces, &alive);                             // boundary
+//! let x = boundary_refine_inputs(&v, &pairs);  /* refine MLP at x -> alpha_beta */
+//! refine::apply(&mut v, &pairs, &alpha_beta);                             // refine
+//! ```
+#![forbid(unsafe_code)]
+
+pub mod boundary;
+pub mod prune;
+pub mod refine;
+pub mod rng;
+pub mod sampling;
+
+#[cfg(test)]
+mod tests;
+
+pub use boundary::{boundary_edges, boundary_loops, boundary_pairs, boundary_vertices};
+pub use prune::{cleanup, face_errors, prune, CleanupReport};
+pub use refine::boundary_refine_inputs;
+pub use rng::SplitMix64;
+pub use sampling::{sample_surface, Samples};

@@ -1,0 +1,438 @@
+//! `tmnet_engine`: load a model, then reconstruct meshes from images.
+
+use std::ffi::CStr;
+use std::os::raw::c_char;
+
+use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, PixelFormat, ReconstructOptions, Weights};
+
+use crate::ffi::{self, invalid, FfiResult, Failure};
+use crate::handle::{self, Handle, Kind};
+use crate::mesh::tmnet_mesh;
+use crate::result::tmnet_result;
+
+/// A loaded model, ready to reconstruct. Made by `tmnet_engine_new_from_memory` or
+/// `tmnet_engine_new_from_path`, released by `tmnet_engine_free`.
+///
+/// An engine is immutable once made: any number of threads may call `tmnet_engine_reconstruct` on
+/// one engine at the same time.
+pub struct tmnet_engine {
+    engine: Engine<'static>,
+}
+
+impl Handle for tmnet_engine {
+    const KIND: Kind = Kind::Engine;
+    const NAME: &'static str = "tmnet_engine";
+}
+
+/// Pixel layout of a `tmnet_image` (one of the `TMNET_PIXEL_FORMAT_*` values).
+pub type tmnet_pixel_format = u32;
+/// 4 bytes per pixel: red, green, blue, straight (not premultiplied) alpha.
+pub const TMNET_PIXEL_FORMAT_RGBA8: tmnet_pixel_format = 0;
+/// 3 bytes per pixel: red, green, blue (opaque).
+pub const TMNET_PIXEL_FORMAT_RGB8: tmnet_pixel_format = 1;
+
+/// `tau1` / `tau2` value meaning "the model's default threshold".
+pub const TMNET_TAU_DEFAULT: f32 = -1.0;
+/// The default seed of the surface-sampling stream (the engine's).
+pub const TMNET_DEFAULT_SEED: u64 = 0x5EED7A4E70000001;
+
+/// How an engine runs. Initialise with `tmnet_engine_options_default`, then change fields.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tmnet_engine_options {
+    /// `sizeof(tmnet_engine_options)`, set by `tmnet_engine_options_default`; any other value is
+    /// `TMNET_RESULT_INVALID_ARGUMENT` (catches an uninitialised struct and a header/library mismatch).
+    pub struct_size: usize,
+    /// Kernel worker threads; 0 (the default) uses every core, at most 16.
+    pub threads: u32,
+    /// Instruction set by name: "generic", "avx2", "avx512", "neon" (case-insensitive), or NULL /
+    /// "" (the default) for the best this CPU has, which the environment variable `TMNET_ISA` can
+    /// override. An unknown or unavailable name is `TMNET_RESULT_INVALID_OPTIONS`. Only read during
+    /// the call that takes the options.
+    pub isa: *const c_char,
+}
+
+/// Options of one reconstruction. Initialise with `tmnet_reconstruct_options_default`, then change
+/// fields.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tmnet_reconstruct_options {
+    /// `sizeof(tmnet_reconstruct_options)`, set by `tmnet_reconstruct_options_default`; any other
+    /// value is `TMNET_RESULT_INVALID_ARGUMENT`.
+    pub struct_size: usize,
+    /// Stages to run, 1..=3; 0 (the default) runs every stage the model has.
+    pub stages: u32,
+    /// Non-zero (the default): prune faces at stages 1 and 2 and refine the boundary at stage 3.
+    /// 0: deformation only (no pruning, no refinement).
+    pub prune: u32,
+    /// Stage-1 pruning threshold (a face goes if its largest predicted squared error is above
+    /// `tau1 / 10`); `TMNET_TAU_DEFAULT` (the default) takes the model's (usually 0.1).
+    pub tau1: f32,
+    /// Stage-2 threshold; `TMNET_TAU_DEFAULT` takes the model's (usually 0.05).
+    pub tau2: f32,
+    /// Surface samples per error estimate, 1..=10000000; 0 (the default) takes the model's.
+    pub num_samples: u32,
+    /// Extra samples every live face gets before the area-weighted ones, 0..=1000 (default 0, the
+    /// authors' scheme).
+    pub min_samples_per_face: u32,
+    /// Seed of the sampling stream (default `TMNET_DEFAULT_SEED`): one image, one model, one set of
+    /// options and one seed give one mesh.
+    pub seed: u64,
+}
+
+/// An input image: `height` rows of `width` pixels, row `y` starting at `data + y * stride`.
+/// Only read during the call.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tmnet_image {
+    /// Pixel bytes.
+    pub data: *const u8,
+    /// Length of `data` in bytes; must be at least `stride * (height - 1) + width * channels`.
+    pub data_len: usize,
+    /// Width in pixels (> 0).
+    pub width: u32,
+    /// Height in pixels (> 0).
+    pub height: u32,
+    /// Bytes from the start of one row to the next; 0 means tightly packed (`width * channels`).
+    pub stride: usize,
+    /// `TMNET_PIXEL_FORMAT_RGBA8` or `TMNET_PIXEL_FORMAT_RGB8`.
+    pub format: tmnet_pixel_format,
+}
+
+impl Default for tmnet_engine_options {
+    fn default() -> Self {
+        tmnet_engine_options { struct_size: std::mem::size_of::<Self>(), threads: 0, isa: std::ptr::null() }
+    }
+}
+
+impl Default for tmnet_reconstruct_options {
+    fn default() -> Self {
+        tmnet_reconstruct_options {
+            struct_size: std::mem::size_of::<Self>(),
+            stages: 0,
+            prune: 1,
+            tau1: TMNET_TAU_DEFAULT,
+            tau2: TMNET_TAU_DEFAULT,
+            num_samples: 0,
+            min_samples_per_face: 0,
+            seed: TMNET_DEFAULT_SEED,
+        }
+    }
+}
+
+/// Fill `*out_options` with the defaults (and its `struct_size`).
+///
+/// Thread safety: may be called from any thread.
+///
+/// # Safety
+///
+/// `out_options` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_options_default(out_options: *mut tmnet_engine_options) -> tmnet_result {
+    ffi::guard("tmnet_engine_options_default", || {
+        let out = ffi::out_ptr(out_options, "out_options")?;
+        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
+        unsafe { out.write(tmnet_engine_options::default()) };
+        Ok(())
+    })
+}
+
+/// Fill `*out_options` with the defaults (and its `struct_size`).
+///
+/// Thread safety: may be called from any thread.
+///
+/// # Safety
+///
+/// `out_options` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_reconstruct_options_default(out_options: *mut tmnet_reconstruct_options) -> tmnet_result {
+    ffi::guard("tmnet_reconstruct_options_default", || {
+        let out = ffi::out_ptr(out_options, "out_options")?;
+        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
+        unsafe { out.write(tmnet_reconstruct_options::default()) };
+        Ok(())
+    })
+}
+
+/// Read optional engine options (NULL = defaults).
+///
+/// # Safety
+///
+/// `p` must be NULL or point to a readable `tmnet_engine_options` whose `isa` is NULL or a
+/// NUL-terminated string.
+unsafe fn engine_options(p: *const tmnet_engine_options) -> FfiResult<EngineOptions> {
+    if p.is_null() {
+        return Ok(EngineOptions::default());
+    }
+    // Safety: forwarded contract.
+    let o = unsafe { ffi::in_ref(p, "options")? };
+    ffi::check_struct_size(o.struct_size, std::mem::size_of::<tmnet_engine_options>(), "tmnet_engine_options")?;
+    let isa = if o.isa.is_null() {
+        None
+    } else {
+        // Safety: not NULL; NUL-terminated by the caller's contract.
+        let name = unsafe { CStr::from_ptr(o.isa) };
+        let name = name.to_str().map_err(|_| invalid("options->isa is not valid UTF-8"))?;
+        if name.trim().is_empty() {
+            None
+        } else {
+            Some(Isa::from_name(name).ok_or_else(|| {
+                Failure::new(
+                    tmnet_result::InvalidOptions,
+                    format!("unknown instruction set '{name}' (known: generic, avx2, avx512, neon, simd128)"),
+                )
+            })?)
+        }
+    };
+    Ok(EngineOptions { isa, threads: o.threads as usize, clock: None })
+}
+
+fn new_engine(weights: Weights<'static>, opts: EngineOptions, out: *mut *mut tmnet_engine) -> FfiResult {
+    let engine = Engine::new(weights, opts)?;
+    let h = handle::publish(tmnet_engine { engine });
+    // Safety: `out` was checked non-NULL and aligned before any work; the caller guarantees it is
+    // writable.
+    unsafe { out.write(h) };
+    Ok(())
+}
+
+/// Load a model from the `len` bytes of a weights file (`.tmw`) at `data` and write a new engine
+/// to `*out_engine`. The bytes are copied: the caller may free them as soon as this returns.
+/// Checks the file's format, checksum, architecture and every tensor's shape.
+/// `options` may be NULL (defaults).
+///
+/// Errors: `NULL_ARGUMENT` (`data`, `out_engine`), `INVALID_ARGUMENT` (options not initialised),
+/// `FORMAT`, `UNSUPPORTED_VERSION`, `CHECKSUM`, `MISSING_TENSOR`, `SHAPE_MISMATCH`, `CONFIG`,
+/// `LIMIT_EXCEEDED` (the weights), `INVALID_OPTIONS` (threads, isa).
+///
+/// Thread safety: may be called from any thread, concurrently with any other call.
+///
+/// # Safety
+///
+/// `data` must be NULL or valid for reads of `len` bytes; `options` NULL or a valid options
+/// struct; `out_engine` NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_new_from_memory(
+    data: *const u8,
+    len: usize,
+    options: *const tmnet_engine_options,
+    out_engine: *mut *mut tmnet_engine,
+) -> tmnet_result {
+    ffi::guard("tmnet_engine_new_from_memory", || {
+        // Safety (all three): forwarded contracts.
+        let bytes = unsafe { ffi::in_slice(data, len, "data")? };
+        let out = ffi::out_ptr(out_engine, "out_engine")?;
+        let opts = unsafe { engine_options(options)? };
+        new_engine(Weights::from_vec(bytes.to_vec())?, opts, out)
+    })
+}
+
+/// Load a model from the weights file at `path` (NUL-terminated; any bytes on Unix, UTF-8 on
+/// other systems) and write a new engine to `*out_engine`. `options` may be NULL (defaults).
+///
+/// Errors: as `tmnet_engine_new_from_memory`, plus `IO` when the file cannot be read.
+///
+/// Thread safety: may be called from any thread, concurrently with any other call.
+///
+/// # Safety
+///
+/// `path` must be NULL or a NUL-terminated string; `options` NULL or a valid options struct;
+/// `out_engine` NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_new_from_path(
+    path: *const c_char,
+    options: *const tmnet_engine_options,
+    out_engine: *mut *mut tmnet_engine,
+) -> tmnet_result {
+    ffi::guard("tmnet_engine_new_from_path", || {
+        // Safety (all three): forwarded contracts.
+        let path = unsafe { ffi::in_path(path, "path")? };
+        let out = ffi::out_ptr(out_engine, "out_engine")?;
+        let opts = unsafe { engine_options(options)? };
+        let bytes = std::fs::read(path).map_err(|e| Failure::new(tmnet_result::Io, format!("cannot read '{}': {e}", path.display())))?;
+        new_engine(Weights::from_vec(bytes).map_err(|e| Failure::from(e.context(path.display())))?, opts, out)
+    })
+}
+
+/// Release an engine. NULL is a no-op (`TMNET_RESULT_OK`). A pointer that is not a live engine
+/// (freed already, never returned by this library, a mesh) is `TMNET_RESULT_INVALID_HANDLE` and
+/// is not touched. Meshes made by the engine stay valid.
+///
+/// Thread safety: may be called from any thread. A reconstruction running on another thread with
+/// this engine finishes normally (the engine is released when it returns); calls made after this
+/// one get `TMNET_RESULT_INVALID_HANDLE`.
+///
+/// # Safety
+///
+/// `engine` must be NULL or a pointer value (live or not) that this library returned.
+/// Any other pointer value is also refused without being dereferenced.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_free(engine: *mut tmnet_engine) -> tmnet_result {
+    ffi::guard("tmnet_engine_free", || handle::release(engine, "engine"))
+}
+
+/// The static NUL-terminated name of an instruction set.
+pub(crate) fn isa_cname(isa: Isa) -> &'static CStr {
+    match isa {
+        Isa::Generic => c"generic",
+        Isa::Avx2 => c"avx2",
+        Isa::Avx512 => c"avx512",
+        Isa::Neon => c"neon",
+        Isa::Simd128 => c"simd128",
+    }
+}
+
+/// Write the name of the instruction set the engine's kernels use ("generic", "avx2", "avx512",
+/// "neon") to `*out_name`: a static string, never freed.
+///
+/// Thread safety: may be called from any thread, concurrently with any other call.
+///
+/// # Safety
+///
+/// `out_name` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_isa_name(engine: *const tmnet_engine, out_name: *mut *const c_char) -> tmnet_result {
+    ffi::guard("tmnet_engine_isa_name", || {
+        let e = handle::acquire(engine, "engine")?;
+        let out = ffi::out_ptr(out_name, "out_name")?;
+        // Safety: checked non-NULL and aligned; writable by the caller's contract.
+        unsafe { out.write(isa_cname(e.engine.isa()).as_ptr()) };
+        Ok(())
+    })
+}
+
+/// Write the number of kernel worker threads the engine uses to `*out_threads`.
+///
+/// Thread safety: may be called from any thread, concurrently with any other call.
+///
+/// # Safety
+///
+/// `out_threads` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_threads(engine: *const tmnet_engine, out_threads: *mut usize) -> tmnet_result {
+    ffi::guard("tmnet_engine_threads", || {
+        let e = handle::acquire(engine, "engine")?;
+        let out = ffi::out_ptr(out_threads, "out_threads")?;
+        // Safety: checked non-NULL and aligned; writable by the caller's contract.
+        unsafe { out.write(e.engine.threads()) };
+        Ok(())
+    })
+}
+
+/// Write the number of stages the model was trained for (1..=3) to `*out_stages`.
+///
+/// Thread safety: may be called from any thread, concurrently with any other call.
+///
+/// # Safety
+///
+/// `out_stages` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_stages(engine: *const tmnet_engine, out_stages: *mut u32) -> tmnet_result {
+    ffi::guard("tmnet_engine_stages", || {
+        let e = handle::acquire(engine, "engine")?;
+        let out = ffi::out_ptr(out_stages, "out_stages")?;
+        // Safety: checked non-NULL and aligned; writable by the caller's contract.
+        unsafe { out.write(e.engine.config().stages as u32) };
+        Ok(())
+    })
+}
+
+/// Convert optional reconstruct options (NULL = defaults).
+///
+/// # Safety
+///
+/// `p` must be NULL or point to a readable `tmnet_reconstruct_options`.
+unsafe fn reconstruct_options(p: *const tmnet_reconstruct_options, engine: &Engine<'_>) -> FfiResult<ReconstructOptions> {
+    let o = if p.is_null() {
+        tmnet_reconstruct_options::default()
+    } else {
+        // Safety: forwarded contract.
+        *unsafe { ffi::in_ref(p, "options")? }
+    };
+    ffi::check_struct_size(o.struct_size, std::mem::size_of::<tmnet_reconstruct_options>(), "tmnet_reconstruct_options")?;
+    let model_tau = engine.config().tau;
+    let pick = |v: f32, d: f32| if v == TMNET_TAU_DEFAULT { d } else { v };
+    let tau = if o.tau1 == TMNET_TAU_DEFAULT && o.tau2 == TMNET_TAU_DEFAULT {
+        None
+    } else {
+        Some([pick(o.tau1, model_tau[0]), pick(o.tau2, model_tau[1])])
+    };
+    Ok(ReconstructOptions {
+        stages: if o.stages == 0 { None } else { Some(o.stages as usize) },
+        prune: o.prune != 0,
+        tau,
+        num_samples: if o.num_samples == 0 { None } else { Some(o.num_samples as usize) },
+        min_samples_per_face: o.min_samples_per_face as usize,
+        seed: o.seed,
+        keep_stages: false,
+    })
+}
+
+/// Reconstruct a mesh from `image` and write a new mesh handle to `*out_mesh` (release it with
+/// `tmnet_mesh_free`). `options` may be NULL (defaults). The image is resized to the model's input
+/// exactly as the authors' Pillow pipeline does; transparent pixels take the model's background.
+///
+/// Errors: `NULL_ARGUMENT` (`image`, `image->data`, `out_mesh`), `INVALID_HANDLE`,
+/// `INVALID_ARGUMENT` (options not initialised, unknown `image->format`), `INVALID_IMAGE`
+/// (zero size, short buffer, stride smaller than a row), `LIMIT_EXCEEDED` (more than 2^26 pixels),
+/// `INVALID_OPTIONS` (stages, tau, num_samples, min_samples_per_face out of range).
+///
+/// Thread safety: may be called from any number of threads at once on the same engine.
+///
+/// # Safety
+///
+/// `image` must be NULL or point to a readable `tmnet_image` whose `data` is NULL or valid for
+/// reads of `data_len` bytes; `options` NULL or a valid options struct; `out_mesh` NULL or valid
+/// for one write. None of them may be written by another thread during the call.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_reconstruct(
+    engine: *const tmnet_engine,
+    image: *const tmnet_image,
+    options: *const tmnet_reconstruct_options,
+    out_mesh: *mut *mut tmnet_mesh,
+) -> tmnet_result {
+    ffi::guard("tmnet_engine_reconstruct", || {
+        let e = handle::acquire(engine, "engine")?;
+        // Safety (image, data, options): forwarded contracts.
+        let img = unsafe { ffi::in_ref(image, "image")? };
+        let out = ffi::out_ptr(out_mesh, "out_mesh")?;
+        let opts = unsafe { reconstruct_options(options, &e.engine)? };
+        let data = unsafe { ffi::in_slice(img.data, img.data_len, "image->data")? };
+        let format = match img.format {
+            TMNET_PIXEL_FORMAT_RGBA8 => PixelFormat::Rgba8,
+            TMNET_PIXEL_FORMAT_RGB8 => PixelFormat::Rgb8,
+            other => return Err(invalid(format!("image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"))),
+        };
+        let (width, height) = (img.width as usize, img.height as usize);
+        let stride = if img.stride == 0 {
+            width.checked_mul(format.channels()).ok_or_else(|| invalid("image width overflows the row size"))?
+        } else {
+            img.stride
+        };
+        let view = ImageView { data, width, height, stride, format };
+        let rec = e.engine.reconstruct(&view, &opts)?;
+        let h = handle::publish(tmnet_mesh::new(rec));
+        // Safety: checked non-NULL and aligned; writable by the caller's contract.
+        unsafe { out.write(h) };
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_seed_is_the_engines() {
+        assert_eq!(TMNET_DEFAULT_SEED, tmnet_lite::pipeline::DEFAULT_SEED);
+        let d = ReconstructOptions::default();
+        assert!(d.prune && d.stages.is_none() && d.tau.is_none() && d.num_samples.is_none() && d.min_samples_per_face == 0);
+    }
+
+    #[test]
+    fn isa_names_match_the_engine() {
+        for isa in [Isa::Generic, Isa::Avx2, Isa::Avx512, Isa::Neon, Isa::Simd128] {
+            assert_eq!(isa_cname(isa).to_str().unwrap(), isa.name());
+        }
+    }
+}

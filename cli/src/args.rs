@@ -1,0 +1,179 @@
+//! The command line (clap derive). `docs/cli.md` documents every flag.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::output::Format;
+
+/// Single RGB image -> triangle mesh, with topology modification (TMNet, Pan et al., ICCV 2019).
+#[derive(Debug, Parser)]
+#[command(name = "tmnet-lite", version, about, long_about = None, propagate_version = true)]
+#[command(after_help = "Exit codes: 0 ok, 1 failure, 2 usage, 3 bad input image, 4 image over the pixel limit, 5 model, 6 output not written.\nDocs: docs/cli.md")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Reconstruct a mesh from each image (OBJ, PLY or GLB by the output's extension).
+    Reconstruct(ReconstructArgs),
+    /// Show a model file: header, configuration, tensors and checksum.
+    Inspect(InspectArgs),
+    /// Time every stage (best of N runs), the ISA used and the encoder's GFLOP/s.
+    Bench(BenchArgs),
+    /// Train a model (built with `--features train` only).
+    #[cfg(feature = "train")]
+    Train(tmnet_lite_train::TrainArgs),
+}
+
+/// Options shared by every command that runs the model.
+#[derive(Debug, Clone, Args)]
+pub struct EngineArgs {
+    /// Model weights (.tmw). Default: $TMNET_MODEL, else the bundled default model, else
+    /// models/tmnet-lite-default.tmw in the current directory or above the executable.
+    #[arg(short, long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Kernel threads (0 = all cores).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub threads: usize,
+    /// Force an instruction set (generic, avx2, avx512, neon, simd128); default: the best available.
+    #[arg(long, value_name = "ISA")]
+    pub isa: Option<String>,
+}
+
+/// Options of the reconstruction itself.
+#[derive(Debug, Clone, Args)]
+pub struct PipelineArgs {
+    /// Skip face pruning and boundary refinement: the deform-only baseline.
+    #[arg(long)]
+    pub no_prune: bool,
+    /// Stages to run: 1 (deform + prune), 2 (+ second deform + prune), 3 (+ boundary refinement).
+    /// Default: every stage the model has.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=3))]
+    pub stages: Option<u8>,
+    /// Seed of the surface sampling (decimal or 0x-hex); one image and one seed give one mesh.
+    #[arg(long, value_name = "SEED", value_parser = parse_seed)]
+    pub seed: Option<u64>,
+    /// Pruning thresholds of stages 1 and 2 (default: the model's).
+    #[arg(long, value_name = "T1,T2", value_delimiter = ',', num_args = 2)]
+    pub tau: Option<Vec<f32>>,
+    /// Surface samples per error estimate (default: the model's, normally 10000).
+    #[arg(long, value_name = "N")]
+    pub samples: Option<usize>,
+}
+
+/// Options of how images are read and framed.
+#[derive(Debug, Clone, Args)]
+pub struct ImageArgs {
+    /// A mask image (white = object), one per input in order. Default: the image's alpha channel,
+    /// else an estimate of the background from the border (with a warning).
+    #[arg(long, value_name = "FILE")]
+    pub mask: Vec<PathBuf>,
+    /// Larger side of the object's bounding box, as a fraction of the frame the model sees
+    /// (the training renders: 0.6-0.8).
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.7, value_parser = parse_fill)]
+    pub fill: f32,
+    /// Do not crop or centre the object: use the whole image, padded to a square.
+    #[arg(long)]
+    pub no_crop: bool,
+    /// Largest image accepted, in pixels (width x height, read from the header before decoding).
+    #[arg(long, value_name = "N", default_value_t = tmnet_lite::preprocess::MAX_PIXELS as u64)]
+    pub max_pixels: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct ReconstructArgs {
+    /// Input images (PNG, JPEG, WebP, GIF, BMP, TIFF, PNM, TGA, QOI, ICO, HDR, DDS, farbfeld).
+    #[arg(required = true, value_name = "IMAGE")]
+    pub images: Vec<PathBuf>,
+    /// Output mesh: a file (.obj, .ply, .glb) for one image; a directory (or a template with
+    /// {stem} / {index}) for several.
+    #[arg(short, long, value_name = "OUT")]
+    pub output: PathBuf,
+    /// Format of the files written into an output directory (default obj; a file's extension wins).
+    #[arg(long, value_enum)]
+    pub format: Option<Format>,
+    /// Also write each stage's mesh beside the output (OUT.stage1.EXT, OUT.pruned1.EXT, ...).
+    #[arg(long)]
+    pub keep_intermediate: bool,
+    /// Write a watertight mesh: screened Poisson surface reconstruction from oriented samples of
+    /// the reconstructed surface.
+    #[arg(long)]
+    pub closed: bool,
+    /// Oriented samples for --closed.
+    #[arg(long, value_name = "N", default_value_t = 100_000, value_parser = clap::value_parser!(u64).range(1000..=10_000_000))]
+    pub closed_samples: u64,
+    /// Octree depth for --closed (2^depth cells along the longest side).
+    #[arg(long, value_name = "D", default_value_t = 7, value_parser = clap::value_parser!(u8).range(3..=10))]
+    pub closed_depth: u8,
+    /// Save the framed image the model sees (PNG), for checking the crop and the mask.
+    /// With several inputs use {stem} / {index}.
+    #[arg(long, value_name = "FILE")]
+    pub save_input: Option<PathBuf>,
+    /// No progress and no messages on stderr (errors are still printed).
+    #[arg(short, long)]
+    pub quiet: bool,
+    /// Print one JSON object per input on stdout (per-stage timings, ISA, counts, output path).
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+    #[command(flatten)]
+    pub image: ImageArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Model file (default: the model `reconstruct` would use).
+    #[arg(value_name = "MODEL")]
+    pub model: Option<PathBuf>,
+    /// List every tensor.
+    #[arg(long)]
+    pub tensors: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Image to reconstruct (default: a synthetic test image).
+    #[arg(long, value_name = "IMAGE")]
+    pub image: Option<PathBuf>,
+    /// Timed runs (the best time of each stage is reported).
+    #[arg(long, short = 'n', value_name = "N", default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub runs: u32,
+    /// Untimed warm-up runs.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub warmup: u32,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+    #[command(flatten)]
+    pub image_opts: ImageArgs,
+}
+
+fn parse_seed(s: &str) -> Result<u64, String> {
+    let r = match s.strip_prefix("0x").or_else(|| s.strip_prefix("0X")) {
+        Some(h) => u64::from_str_radix(h, 16),
+        None => s.parse(),
+    };
+    r.map_err(|e| format!("not a 64-bit unsigned integer: {e}"))
+}
+
+fn parse_fill(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
+    if v > 0.05 && v <= 1.0 {
+        Ok(v)
+    } else {
+        Err("must be in (0.05, 1]".into())
+    }
+}

@@ -1,0 +1,74 @@
+//! The subcommands.
+
+pub mod bench;
+pub mod inspect;
+pub mod reconstruct;
+#[cfg(feature = "train")]
+pub mod train;
+
+use tmnet_lite::engine::{Engine, EngineOptions};
+use tmnet_lite::pipeline::{ReconstructOptions, DEFAULT_SEED};
+use tmnet_lite::simd::Isa;
+
+use crate::args::{EngineArgs, PipelineArgs};
+use crate::exit::{CliError, CliResult, Code};
+use crate::model;
+use crate::report::ModelJson;
+
+/// Load the model (see [`model::load`]) and build the engine.
+pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
+    let isa = match &a.isa {
+        None => None,
+        Some(name) => {
+            let isa = Isa::from_name(name).ok_or_else(|| CliError::msg(Code::Usage, format!("--isa {name}: unknown instruction set (generic, avx2, avx512, neon, simd128)")))?;
+            if !isa.is_available() {
+                return Err(CliError::msg(Code::Usage, format!("--isa {name}: not available on this machine")));
+            }
+            Some(isa)
+        }
+    };
+    let (weights, source) = model::load(a.model.as_deref())?;
+    let (major, minor) = weights.version();
+    let checksum = format!("{:016x}", weights.checksum());
+    let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None })
+        .map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
+    let cfg = engine.config();
+    let path = match &source {
+        model::Source::Flag { path } | model::Source::Env { path } | model::Source::Search { path } => Some(path.display().to_string()),
+        model::Source::Bundled => None,
+    };
+    let m = ModelJson {
+        name: cfg.name.clone(),
+        source: match &source {
+            model::Source::Flag { .. } => "flag",
+            model::Source::Env { .. } => "env",
+            model::Source::Bundled => "bundled",
+            model::Source::Search { .. } => "search",
+        }
+        .to_string(),
+        path,
+        checksum,
+        version: format!("{major}.{minor}"),
+        input_size: cfg.input_size,
+        stages: cfg.stages,
+    };
+    Ok((engine, m))
+}
+
+/// The engine options from the flags.
+pub fn reconstruct_options(p: &PipelineArgs, keep_stages: bool) -> CliResult<ReconstructOptions> {
+    let tau = match &p.tau {
+        None => None,
+        Some(v) if v.len() == 2 && v.iter().all(|t| t.is_finite() && *t >= 0.0) => Some([v[0], v[1]]),
+        Some(v) => return Err(CliError::msg(Code::Usage, format!("--tau {v:?}: give two non-negative numbers, e.g. --tau 0.1,0.05"))),
+    };
+    Ok(ReconstructOptions {
+        stages: p.stages.map(|s| s as usize),
+        prune: !p.no_prune,
+        tau,
+        num_samples: p.samples,
+        min_samples_per_face: 0,
+        seed: p.seed.unwrap_or(DEFAULT_SEED),
+        keep_stages,
+    })
+}

@@ -1,0 +1,298 @@
+//! `tmnet-lite reconstruct IMAGE... -o OUT`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+use tmnet_lite::engine::Engine;
+use tmnet_lite::mesh::Mesh;
+use tmnet_lite::pipeline::{ReconstructOptions, Reconstruction};
+use tmnet_lite::ImageView;
+
+use crate::args::ReconstructArgs;
+use crate::exit::{from_core, CliError, CliResult, Code};
+use crate::imageio::{self, FramingOptions};
+use crate::output::{self, Format};
+use crate::report::{ErrorJson, ModelJson, TimingsJson};
+use crate::ui::Ui;
+
+/// One input's `--json` object.
+#[derive(Debug, Serialize)]
+pub struct Report {
+    pub input: String,
+    pub ok: bool,
+    pub output: String,
+    pub format: Format,
+    pub model: ModelJson,
+    pub isa: String,
+    pub threads: usize,
+    pub seed: u64,
+    pub stages: usize,
+    pub prune: bool,
+    /// Counts of the mesh written to `output`.
+    pub vertices: usize,
+    pub faces: usize,
+    pub boundary_loops: usize,
+    pub euler_characteristic: i64,
+    pub stats: StatsJson,
+    pub timings_ms: TimingsJson,
+    pub image: ImageJson,
+    pub intermediate: Vec<StageJson>,
+    pub closed: Option<ClosedJson>,
+    pub warnings: Vec<String>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct StatsJson {
+    pub pruned1: usize,
+    pub pruned2: usize,
+    pub refined_vertices: usize,
+}
+
+#[derive(Debug, Serialize)]
+pub struct ImageJson {
+    pub width: u32,
+    pub height: u32,
+    pub mask: &'static str,
+    /// Square crop in source pixels: x, y, side.
+    pub crop: [f32; 3],
+    pub fill: Option<f32>,
+    pub bbox: Option<[u32; 4]>,
+    pub model_input: u32,
+    pub saved_input: Option<String>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct StageJson {
+    pub stage: &'static str,
+    pub path: String,
+    pub vertices: usize,
+    pub faces: usize,
+    pub boundary_loops: usize,
+}
+
+#[derive(Debug, Serialize)]
+pub struct ClosedJson {
+    pub watertight: bool,
+    pub open_edges: usize,
+    /// The TMNet mesh the samples came from.
+    pub source_vertices: usize,
+    pub source_faces: usize,
+    pub source_boundary_loops: usize,
+    #[serde(flatten)]
+    pub report: serde_json::Map<String, serde_json::Value>,
+}
+
+struct Ctx<'a> {
+    args: &'a ReconstructArgs,
+    engine: Engine<'static>,
+    opts: ReconstructOptions,
+    model: ModelJson,
+    model_ms: f64,
+    ui: Ui,
+}
+
+/// Run the command; returns the exit code (the first failing input's, or 0).
+pub fn run(args: &ReconstructArgs) -> CliResult<Code> {
+    if !args.image.mask.is_empty() && args.image.mask.len() != args.images.len() {
+        return Err(CliError::msg(
+            Code::Usage,
+            format!("{} --mask file(s) for {} image(s): give one mask per image, in order, or none", args.image.mask.len(), args.images.len()),
+        ));
+    }
+    let plan = output::plan_outputs(&args.images, &args.output, args.format)?;
+    if let Some(s) = &args.save_input {
+        let t = s.to_string_lossy();
+        if args.images.len() > 1 && !(t.contains("{stem}") || t.contains("{index}")) {
+            return Err(CliError::msg(Code::Usage, "--save-input with several images needs {stem} or {index} in the file name"));
+        }
+    }
+    let ui = Ui::new(args.quiet, args.images.len());
+    let t0 = Instant::now();
+    let (engine, model) = crate::cmd::load_engine(&args.engine)?;
+    let model_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let opts = crate::cmd::reconstruct_options(&args.pipeline, args.keep_intermediate)?;
+    let ctx = Ctx { args, engine, opts, model, model_ms, ui };
+
+    let mut first_failure = Code::Ok;
+    for (i, (input, (out, fmt))) in args.images.iter().zip(&plan).enumerate() {
+        ctx.ui.start(input);
+        let mask = args.image.mask.get(i).map(PathBuf::as_path);
+        match one(&ctx, i, input, mask, out, *fmt) {
+            Ok(rep) => {
+                if args.json {
+                    ctx.ui.stdout(&serde_json::to_string(&rep).expect("serializable"));
+                } else {
+                    ctx.ui.info(&format!(
+                        "{} -> {}: {} vertices, {} faces, {} boundary loop(s) [{:.0} ms, {}]",
+                        input.display(),
+                        out.display(),
+                        rep.vertices,
+                        rep.faces,
+                        rep.boundary_loops,
+                        rep.timings_ms.total,
+                        rep.isa
+                    ));
+                }
+            }
+            Err(e) => {
+                if first_failure == Code::Ok {
+                    first_failure = e.code;
+                }
+                ctx.ui.error(&format!("{}: {e}", input.display()));
+                if args.json {
+                    let obj = serde_json::json!({
+                        "input": input.display().to_string(),
+                        "ok": false,
+                        "output": out.display().to_string(),
+                        "error": ErrorJson::from(&e),
+                    });
+                    ctx.ui.stdout(&obj.to_string());
+                }
+            }
+        }
+        ctx.ui.done();
+    }
+    ctx.ui.finish();
+    Ok(first_failure)
+}
+
+fn expand(template: &Path, input: &Path, index: usize) -> PathBuf {
+    let stem = input.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    PathBuf::from(template.to_string_lossy().replace("{stem}", &stem).replace("{index}", &index.to_string()))
+}
+
+fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Path, fmt: Format) -> CliResult<Report> {
+    let a = ctx.args;
+    let t_start = Instant::now();
+    let cfg = ctx.engine.config();
+    let loaded = imageio::load(input, a.image.max_pixels)?;
+    let t_decoded = Instant::now();
+    let fo = FramingOptions { fill: a.image.fill, crop: !a.image.no_crop, background: cfg.background, size: cfg.input_size as u32 };
+    let framed = imageio::frame(&loaded, mask, &fo, a.image.max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?;
+    for w in &framed.warnings {
+        ctx.ui.warn(&format!("{}: {w}", input.display()));
+    }
+    let saved_input = match &a.save_input {
+        Some(t) => {
+            let p = expand(t, input, index);
+            let mut png = Vec::new();
+            framed.rgb.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).map_err(|e| CliError::msg(Code::Failure, e))?;
+            output::write_atomic(&p, &png)?;
+            Some(p.display().to_string())
+        }
+        None => None,
+    };
+    let t_framed = Instant::now();
+    let n = framed.rgb.width() as usize;
+    let view = ImageView::rgb(framed.rgb.as_raw(), n, n);
+    let rec: Reconstruction = ctx.engine.reconstruct(&view, &ctx.opts).map_err(|e| from_core(e, input.display()))?;
+    let t_rec = Instant::now();
+
+    let mut warnings = framed.warnings.clone();
+    if rec.mesh.faces.is_empty() {
+        warnings.push("every face was pruned: the mesh is empty (try --no-prune or a larger --tau)".into());
+        ctx.ui.warn(&format!("{}: {}", input.display(), warnings.last().unwrap()));
+    }
+    let (final_mesh, closed): (Mesh, Option<ClosedJson>) = if a.closed {
+        closed_mesh(&rec.mesh, a, ctx.opts.seed).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?
+    } else {
+        (rec.mesh.clone(), None)
+    };
+    let t_closed = Instant::now();
+
+    // Intermediates first; removed again if the main output cannot be written.
+    let mut written: Vec<PathBuf> = Vec::new();
+    let mut intermediate = Vec::new();
+    let write_all = |written: &mut Vec<PathBuf>, intermediate: &mut Vec<StageJson>| -> CliResult<()> {
+        for s in &rec.stages {
+            let p = output::sibling(out, s.kind.name());
+            output::write_atomic(&p, &fmt.encode(&s.mesh)?)?;
+            written.push(p.clone());
+            intermediate.push(StageJson {
+                stage: s.kind.name(),
+                path: p.display().to_string(),
+                vertices: s.mesh.positions.len(),
+                faces: s.mesh.faces.len(),
+                boundary_loops: s.mesh.boundary_loop_count(),
+            });
+        }
+        output::write_atomic(out, &fmt.encode(&final_mesh)?)
+    };
+    if let Err(e) = write_all(&mut written, &mut intermediate) {
+        for p in &written {
+            let _ = std::fs::remove_file(p);
+        }
+        return Err(e);
+    }
+    let t_end = Instant::now();
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    let timings = TimingsJson::new(
+        &rec.timings,
+        ctx.model_ms,
+        ms(t_start, t_decoded),
+        ms(t_decoded, t_framed),
+        ms(t_rec, t_closed),
+        ms(t_closed, t_end),
+        ms(t_start, t_end),
+    );
+    Ok(Report {
+        input: input.display().to_string(),
+        ok: true,
+        output: out.display().to_string(),
+        format: fmt,
+        model: ctx.model.clone(),
+        isa: rec.isa.name().to_string(),
+        threads: ctx.engine.threads(),
+        seed: ctx.opts.seed,
+        stages: rec.stats.stages,
+        prune: ctx.opts.prune,
+        vertices: final_mesh.positions.len(),
+        faces: final_mesh.faces.len(),
+        boundary_loops: final_mesh.boundary_loop_count(),
+        euler_characteristic: final_mesh.euler_characteristic(),
+        stats: StatsJson { pruned1: rec.stats.pruned1, pruned2: rec.stats.pruned2, refined_vertices: rec.stats.refined_vertices },
+        timings_ms: timings,
+        image: ImageJson {
+            width: framed.source_size[0],
+            height: framed.source_size[1],
+            mask: framed.mask_source.name(),
+            crop: framed.crop,
+            fill: (!a.image.no_crop).then_some(a.image.fill),
+            bbox: framed.bbox,
+            model_input: n as u32,
+            saved_input,
+        },
+        intermediate,
+        closed,
+        warnings,
+    })
+}
+
+#[cfg(feature = "closed")]
+fn closed_mesh(mesh: &Mesh, a: &ReconstructArgs, seed: u64) -> CliResult<(Mesh, Option<ClosedJson>)> {
+    use crate::closed;
+    if mesh.faces.is_empty() {
+        return Err(CliError::msg(Code::Failure, "--closed: the reconstructed mesh is empty, there is nothing to sample"));
+    }
+    let opts = closed::ClosedOptions { samples: a.closed_samples as usize, depth: a.closed_depth as usize, screening: 0.5, seed };
+    let (m, report) = closed::reconstruct(mesh, &opts).map_err(|e| CliError::new(Code::Failure, e.context("surface reconstruction (--closed)")))?;
+    let open = closed::open_edges(&m);
+    let j = ClosedJson {
+        watertight: open == 0,
+        open_edges: open,
+        source_vertices: mesh.positions.len(),
+        source_faces: mesh.faces.len(),
+        source_boundary_loops: mesh.boundary_loop_count(),
+        report: match serde_json::to_value(report) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => Default::default(),
+        },
+    };
+    Ok((m, Some(j)))
+}
+
+#[cfg(not(feature = "closed"))]
+fn closed_mesh(_: &Mesh, _: &ReconstructArgs, _: u64) -> CliResult<(Mesh, Option<ClosedJson>)> {
+    Err(CliError::msg(Code::Usage, "--closed needs a build with the `closed` feature (on by default)"))
+}

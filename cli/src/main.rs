@@ -1,0 +1,73 @@
+//! `tmnet-lite`: the command-line front end of the tmnet-lite engine. No math lives here: the CLI
+//! reads images, frames them, calls [`tmnet_lite::engine::Engine`], and writes meshes. See
+//! `docs/cli.md` for every command, flag and exit code.
+
+mod args;
+#[cfg(feature = "closed")]
+mod closed;
+mod cmd;
+mod exit;
+mod glb;
+mod imageio;
+mod model;
+mod output;
+mod report;
+mod ui;
+
+use clap::Parser;
+
+use crate::args::{Cli, Command};
+use crate::exit::Code;
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Reconstruct(a) => cmd::reconstruct::run(a),
+        Command::Inspect(a) => cmd::inspect::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
+        #[cfg(feature = "train")]
+        Command::Train(a) => cmd::train::run(a),
+    };
+    let code = match result {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.code
+        }
+    };
+    std::process::ExitCode::from(code as u8)
+}
+
+/// A PNG signature and IHDR chunk (with a correct CRC) of `w x h` RGBA, and nothing else.
+#[cfg(test)]
+pub(crate) fn test_png_header(w: u32, h: u32) -> Vec<u8> {
+    fn crc32(data: &[u8]) -> u32 {
+        let mut c = 0xFFFF_FFFFu32;
+        for &b in data {
+            c ^= b as u32;
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+    let mut v = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut chunk = b"IHDR".to_vec();
+    chunk.extend_from_slice(&w.to_be_bytes());
+    chunk.extend_from_slice(&h.to_be_bytes());
+    chunk.extend_from_slice(&[8, 6, 0, 0, 0]);
+    v.extend_from_slice(&13u32.to_be_bytes());
+    v.extend_from_slice(&chunk);
+    v.extend_from_slice(&crc32(&chunk).to_be_bytes());
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn cli_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+        let _ = super::Code::Ok;
+    }
+}

@@ -1,0 +1,340 @@
+//! End-to-end tests of the `tmnet-lite` binary on renders and photos from `../shared/data/images`
+//! (or `$TMNET_SHARED/data/images`), with a small synthetic model so they do not depend on the
+//! trained one. Meshes are read back with third-party crates (tobj, gltf).
+
+mod common;
+
+use std::path::Path;
+
+use common::*;
+use serde_json::Value;
+
+fn json_lines(s: &str) -> Vec<Value> {
+    s.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad JSON line {l:?}: {e}"))).collect()
+}
+
+fn model_arg() -> String {
+    model().display().to_string()
+}
+
+fn dir_names(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn render_to_obj_with_json() {
+    let d = tempdir("obj");
+    let out = d.join("chair.obj");
+    let o = run(&["reconstruct", render("p2m_chair_0.png").to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", &model_arg(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = &json_lines(&stdout(&o))[0];
+    assert_eq!(j["ok"], true);
+    assert_eq!(j["output"], out.display().to_string());
+    assert_eq!(j["format"], "obj");
+    assert_eq!(j["stages"], 3);
+    assert_eq!(j["prune"], true);
+    assert_eq!(j["model"]["name"], "cli-test-synthetic");
+    assert_eq!(j["model"]["source"], "flag");
+    let isa = j["isa"].as_str().unwrap();
+    assert!(["generic", "avx2", "avx512", "neon", "simd128"].contains(&isa), "{isa}");
+    for k in ["encoder", "deform1", "sample1", "estimate1", "prune1", "deform2", "sample2", "estimate2", "prune2", "refine", "reconstruct", "total", "write", "decode", "frame", "model_load"] {
+        assert!(j["timings_ms"][k].as_f64().unwrap() >= 0.0, "timing {k}");
+    }
+    assert!(j["timings_ms"]["encoder"].as_f64().unwrap() > 0.0);
+    let (pos, faces) = read_obj(&out);
+    assert_eq!(j["vertices"].as_u64().unwrap() as usize, pos.len());
+    assert_eq!(j["faces"].as_u64().unwrap() as usize, faces.len());
+    // The synthetic model prunes a cap at stage 1 and another at stage 2.
+    assert!(faces.len() < 5120 && faces.len() > 2000, "{} faces", faces.len());
+    assert_eq!(j["boundary_loops"], 2, "{j}");
+    assert!(j["stats"]["pruned1"].as_u64().unwrap() > 0);
+    assert!(j["stats"]["pruned2"].as_u64().unwrap() > 0);
+    assert!(pos.iter().all(|p| p.iter().all(|v| v.is_finite() && v.abs() <= 1.0)));
+    assert_eq!(j["image"]["mask"], "alpha");
+    assert_eq!(j["image"]["model_input"], 64);
+    assert!(j["closed"].is_null());
+    assert_eq!(dir_names(&d), vec!["chair.obj"], "no temporary file left");
+}
+
+#[test]
+fn photo_to_glb_warns_about_the_border_estimate() {
+    let d = tempdir("glb");
+    let out = d.join("mug.glb");
+    let framed = d.join("mug-input.png");
+    let o = run(&[
+        "reconstruct",
+        photo("coffee_mug.jpg").to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--model",
+        &model_arg(),
+        "--json",
+        "--save-input",
+        framed.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("warning:") && stderr(&o).contains("estimating the background from the image border"), "{}", stderr(&o));
+    let j = &json_lines(&stdout(&o))[0];
+    assert_eq!(j["image"]["mask"], "border-estimate");
+    assert_eq!(j["warnings"].as_array().unwrap().len(), 1);
+    let (pos, nrm, faces) = read_glb(&out);
+    assert_eq!(j["vertices"].as_u64().unwrap() as usize, pos.len());
+    assert_eq!(j["faces"].as_u64().unwrap() as usize, faces.len());
+    assert_eq!(nrm.len(), pos.len());
+    assert!(nrm.iter().all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-3));
+    assert!(faces.iter().all(|f| f.iter().all(|&i| (i as usize) < pos.len())));
+    // The framed input is the model's size, white outside the object.
+    let img = image::open(&framed).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (64, 64));
+    assert_eq!(img.get_pixel(0, 0).0, [255, 255, 255]);
+}
+
+#[test]
+fn batch_to_directory_with_intermediates_and_ply() {
+    let d = tempdir("batch");
+    let outdir = d.join("meshes");
+    let inputs = [render("p2m_car_0.png"), render("onet_chair_0.jpg"), render("r2n2_chair_0.png")];
+    let mut args: Vec<String> = vec!["reconstruct".into()];
+    args.extend(inputs.iter().map(|p| p.display().to_string()));
+    args.extend(["-o".into(), outdir.display().to_string(), "--format".into(), "ply".into(), "--model".into(), model_arg(), "--keep-intermediate".into(), "--json".into()]);
+    let o = bin().args(&args).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = json_lines(&stdout(&o));
+    assert_eq!(lines.len(), 3);
+    for (j, input) in lines.iter().zip(&inputs) {
+        let stem = input.file_stem().unwrap().to_str().unwrap();
+        let out = outdir.join(format!("{stem}.ply"));
+        assert_eq!(j["output"], out.display().to_string());
+        let (v, f) = read_ply_counts(&out);
+        assert_eq!((v as u64, f as u64), (j["vertices"].as_u64().unwrap(), j["faces"].as_u64().unwrap()));
+        let stages: Vec<&str> = j["intermediate"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
+        assert_eq!(stages, ["stage1", "pruned1", "stage2", "pruned2", "refined"]);
+        for s in j["intermediate"].as_array().unwrap() {
+            let p = Path::new(s["path"].as_str().unwrap());
+            assert_eq!(p.file_name().unwrap().to_str().unwrap(), format!("{stem}.{}.ply", s["stage"].as_str().unwrap()));
+            let (v, f) = read_ply_counts(p);
+            assert_eq!(f as u64, s["faces"].as_u64().unwrap());
+            assert!(v > 0);
+        }
+        assert_eq!(j["intermediate"][0]["faces"], 5120, "stage 1 keeps every template face");
+    }
+    assert_eq!(dir_names(&outdir).len(), 3 * 6);
+}
+
+#[test]
+fn baseline_stages_and_determinism() {
+    let d = tempdir("baseline");
+    let img = render("p2m_table_0.png");
+    let go = |name: &str, extra: &[&str]| -> Value {
+        let out = d.join(name);
+        let mut a = vec!["reconstruct", img.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", model().to_str().unwrap(), "--json"];
+        a.extend_from_slice(extra);
+        let o = run(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        json_lines(&stdout(&o)).remove(0)
+    };
+    let base = go("base.obj", &["--no-prune"]);
+    assert_eq!(base["faces"], 5120);
+    assert_eq!(base["boundary_loops"], 0);
+    assert_eq!(base["euler_characteristic"], 2);
+    let s1 = go("s1.obj", &["--stages", "1"]);
+    assert_eq!(s1["stages"], 1);
+    assert_eq!(s1["boundary_loops"], 1);
+    assert_eq!(s1["timings_ms"]["deform2"], 0.0);
+    let a = go("a.obj", &["--seed", "7"]);
+    let b = go("b.obj", &["--seed", "7", "--threads", "1"]);
+    assert_eq!(a["faces"], b["faces"]);
+    assert_eq!(b["threads"], 1);
+    assert_eq!(std::fs::read(d.join("a.obj")).unwrap(), std::fs::read(d.join("b.obj")).unwrap());
+    // Bad stage count: a usage error from clap.
+    let o = run(&["reconstruct", img.to_str().unwrap(), "-o", d.join("x.obj").to_str().unwrap(), "--stages", "4"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn mask_file_is_used() {
+    let d = tempdir("mask");
+    // A mask that keeps only the left half of the render's object.
+    let img = render("p2m_chair_0.png");
+    let (w, h) = image::image_dimensions(&img).unwrap();
+    let mask = image::GrayImage::from_fn(w, h, |x, y| image::Luma([if x < w / 2 && y > h / 4 && y < 3 * h / 4 { 255 } else { 0 }]));
+    let mpath = d.join("mask.png");
+    mask.save(&mpath).unwrap();
+    let out = d.join("m.obj");
+    let o = run(&["reconstruct", img.to_str().unwrap(), "--mask", mpath.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", &model_arg(), "--json", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).is_empty(), "--quiet: {}", stderr(&o));
+    let j = &json_lines(&stdout(&o))[0];
+    assert_eq!(j["image"]["mask"], "file");
+    let bb = j["image"]["bbox"].as_array().unwrap();
+    assert!(bb[2].as_u64().unwrap() <= (w / 2) as u64);
+}
+
+fn expect_failure(args: &[&str], code: i32, needle: &str) -> Value {
+    let o = run(args);
+    assert_eq!(o.status.code(), Some(code), "args {args:?}\nstderr: {}", stderr(&o));
+    assert!(stderr(&o).contains(needle), "expected {needle:?} in stderr: {}", stderr(&o));
+    json_lines(&stdout(&o)).into_iter().next().unwrap_or(Value::Null)
+}
+
+#[test]
+fn input_errors_have_codes_and_leave_no_file() {
+    let d = tempdir("errors");
+    let out = d.join("out.obj");
+    let m = model_arg();
+    let png = |name: &str, bytes: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p.display().to_string()
+    };
+    // Corrupt PNG: a valid header, then garbage instead of image data.
+    let mut corrupt = png_header(64, 64);
+    corrupt.extend_from_slice(&[0, 0, 0, 20]);
+    corrupt.extend_from_slice(b"IDATgarbage-garbage-garbage");
+    let corrupt = png("corrupt.png", &corrupt);
+    let j = expect_failure(&["reconstruct", &corrupt, "-o", out.to_str().unwrap(), "--model", &m, "--json"], 3, "corrupt.png");
+    assert_eq!(j["ok"], false);
+    assert_eq!(j["error"]["code"], 3);
+    assert_eq!(j["error"]["name"], "input");
+    // Zero-size: an empty file, and a PNG whose header says 0x0.
+    let empty = png("empty.png", b"");
+    expect_failure(&["reconstruct", &empty, "-o", out.to_str().unwrap(), "--model", &m], 3, "empty");
+    let zero = png("zero.png", &png_header(0, 0));
+    expect_failure(&["reconstruct", &zero, "-o", out.to_str().unwrap(), "--model", &m], 3, "zero.png");
+    // 30000x30000 header: rejected from the header, before decoding (fast, no 3.6 GB allocation).
+    let huge = png("huge.png", &png_header(30000, 30000));
+    let t = std::time::Instant::now();
+    expect_failure(&["reconstruct", &huge, "-o", out.to_str().unwrap(), "--model", &m], 4, "30000x30000");
+    assert!(t.elapsed().as_secs() < 20);
+    expect_failure(&["reconstruct", &huge, "-o", out.to_str().unwrap(), "--model", &m, "--max-pixels", "100"], 4, "--max-pixels");
+    // Missing file.
+    let missing = d.join("nope.png");
+    expect_failure(&["reconstruct", missing.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", &m], 3, "no such file");
+    let names = dir_names(&d);
+    assert!(!names.iter().any(|n| n.contains("out.obj")), "{names:?}");
+
+    // Unwritable output: the parent "directory" is a regular file.
+    let blocker = png("blocker", b"x");
+    let bad_out = Path::new(&blocker).join("out.obj");
+    let ok_img = render("p2m_chair_0.png");
+    let before = dir_names(&d);
+    expect_failure(&["reconstruct", ok_img.to_str().unwrap(), "-o", bad_out.to_str().unwrap(), "--model", &m], 6, "out.obj");
+    assert_eq!(dir_names(&d), before, "no file left behind");
+
+    // A batch with one bad input: the others are written, the exit code is the first failure's.
+    let outdir = d.join("batch");
+    let o = run(&["reconstruct", ok_img.to_str().unwrap(), &corrupt, "-o", outdir.to_str().unwrap(), "--model", &m, "--json"]);
+    assert_eq!(o.status.code(), Some(3));
+    let lines = json_lines(&stdout(&o));
+    assert_eq!((lines[0]["ok"].as_bool(), lines[1]["ok"].as_bool()), (Some(true), Some(false)));
+    assert_eq!(dir_names(&outdir), vec!["p2m_chair_0.obj"]);
+
+    // Unknown extension: a usage error before anything runs.
+    expect_failure(&["reconstruct", ok_img.to_str().unwrap(), "-o", d.join("x.stl").to_str().unwrap(), "--model", &m], 2, ".obj, .ply or .glb");
+}
+
+#[test]
+fn model_errors() {
+    let d = tempdir("model-errors");
+    let img = render("p2m_chair_0.png");
+    let out = d.join("o.obj");
+    let missing = d.join("missing.tmw");
+    let o = bin().args(["reconstruct", img.to_str().unwrap(), "-o", out.to_str().unwrap()]).env("TMNET_MODEL", &missing).output().unwrap();
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    assert!(stderr(&o).contains("TMNET_MODEL") && stderr(&o).contains("no such file"), "{}", stderr(&o));
+    let junk = d.join("junk.tmw");
+    std::fs::write(&junk, b"TMNW not really a model").unwrap();
+    expect_failure(&["reconstruct", img.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", junk.to_str().unwrap()], 5, "junk.tmw");
+    expect_failure(&["inspect", junk.to_str().unwrap()], 5, "junk.tmw");
+    assert_eq!(dir_names(&d), vec!["junk.tmw"]);
+}
+
+#[test]
+fn inspect_shows_header_config_and_tensors() {
+    let o = run(&["inspect", &model_arg(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(j["format"], "TMNW");
+    assert_eq!(j["version"], "1.0");
+    assert_eq!(j["checksum_ok"], true);
+    assert_eq!(j["loadable"], true);
+    assert_eq!(j["config"]["input_size"], 64);
+    assert_eq!(j["config"]["latent"], 32);
+    assert_eq!(j["metadata"]["name"], "cli-test-synthetic");
+    let n = j["tensor_count"].as_u64().unwrap();
+    assert_eq!(j["tensors"].as_array().unwrap().len() as u64, n);
+    assert!(j["tensors"].as_array().unwrap().iter().any(|t| t["name"] == "encoder.conv1.weight" && t["dtype"] == "f16"));
+    assert!(j["parameters"].as_u64().unwrap() > 11_000_000);
+    let o = run(&["inspect", &model_arg(), "--tensors"]);
+    assert!(o.status.success());
+    let s = stdout(&o);
+    assert!(s.contains("checksum:") && s.contains("verified") && s.contains("deform1.l1.weight"), "{s}");
+}
+
+#[test]
+fn bench_reports_best_timings_and_gflops() {
+    let o = run(&["bench", "--model", &model_arg(), "--runs", "2", "--warmup", "0", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(j["runs"], 2);
+    assert!(j["encoder_gflops"].as_f64().unwrap() > 0.0);
+    assert!(j["encoder_macs"].as_u64().unwrap() > 100_000_000);
+    assert!(j["best_ms"]["encoder"].as_f64().unwrap() <= j["median_ms"]["encoder"].as_f64().unwrap());
+    assert!(j["best_ms"]["total"].as_f64().unwrap() > 0.0);
+    assert!(j["isa"].is_string());
+}
+
+#[test]
+fn closed_output_is_watertight_on_the_examples() {
+    let ex = examples();
+    assert!(ex.len() >= 3, "examples/images has {} images", ex.len());
+    let d = tempdir("closed");
+    // All examples in one batch (one model load), OBJ for tobj.
+    let mut args: Vec<String> = vec!["reconstruct".into()];
+    args.extend(ex.iter().map(|p| p.display().to_string()));
+    args.extend(["-o".into(), d.display().to_string(), "--closed".into(), "--model".into(), model_arg(), "--json".into()]);
+    let o = bin().args(&args).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    for j in json_lines(&stdout(&o)) {
+        assert_eq!(j["closed"]["watertight"], true, "{j}");
+        assert!(j["closed"]["samples"].as_u64().unwrap() >= 100_000);
+        assert_eq!(j["boundary_loops"], 0);
+        assert!(j["closed"]["source_boundary_loops"].as_u64().unwrap() > 0, "the source mesh had holes");
+        let (pos, faces) = read_obj(Path::new(j["output"].as_str().unwrap()));
+        assert!(faces.len() > 1000);
+        assert_eq!(open_edges(&faces), 0, "every edge is shared by exactly two faces");
+        assert!(faces.iter().all(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2]));
+        assert_eq!(j["vertices"].as_u64().unwrap() as usize, pos.len());
+    }
+}
+
+#[test]
+fn closed_glb_reads_back() {
+    let d = tempdir("closed-glb");
+    let out = d.join("c.glb");
+    let o = run(&["reconstruct", render("p2m_airplane_0.png").to_str().unwrap(), "-o", out.to_str().unwrap(), "--closed", "--closed-depth", "6", "--model", &model_arg()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, _, faces) = read_glb(&out);
+    assert_eq!(open_edges(&faces), 0);
+}
+
+/// The trained default model on a bundled example (skipped when models/tmnet-lite-default.tmw is absent).
+#[test]
+fn default_model_on_an_example() {
+    let m = repo_root().join("models/tmnet-lite-default.tmw");
+    if !m.is_file() {
+        eprintln!("skipped: {} does not exist", m.display());
+        return;
+    }
+    let ex = examples();
+    let d = tempdir("default-model");
+    let out = d.join("e.obj");
+    let o = bin().args(["reconstruct", ex[0].to_str().unwrap(), "-o", out.to_str().unwrap(), "--json"]).env("TMNET_MODEL", &m).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = &json_lines(&stdout(&o))[0];
+    let (_, faces) = read_obj(&out);
+    assert!(!faces.is_empty());
+    assert_eq!(j["faces"].as_u64().unwrap() as usize, faces.len());
+}

@@ -1,0 +1,289 @@
+//! Kernel throughput: GFLOP/s per ISA for the ResNet-18 convolutions at 224x224 and the MLP head
+//! GEMMs, on 1 and 2 threads, next to a measured FMA peak.
+//!
+//! `cargo bench -p tmnet-lite --bench kernels [-- FILTER...]` (a FILTER keeps the rows whose name
+//! contains it; `TMNET_BENCH_SECS` sets the time per row, default 0.4 s; `TMNET_BENCH_THREADS`
+//! sets the thread counts, default `1,2`; `TMNET_BENCH_PLAIN=0` skips the rows for the
+//! unprepared `conv2d` / `gemm` entry points; `TMNET_ISA` restricts to one ISA).
+//!
+//! Convolution GFLOP/s count the direct-convolution FLOPs (2 * MACs), also for Winograd.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use tmnet_lite::kernels::{self, Act, ConvShape, Ctx, Epilogue, Scratch};
+use tmnet_lite::simd::{self, Isa, Simd, SimdOp};
+
+/// On-CPU time of the calling thread in seconds (Linux `schedstat`), if the kernel exposes it.
+/// The machine this runs on is often shared, so wall-clock times include waiting for a CPU;
+/// on-CPU time does not.
+fn thread_cpu_secs() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// Timing of one benchmark row.
+struct Timing {
+    /// Fastest wall-clock run.
+    best: f64,
+    /// Median wall-clock run.
+    median: f64,
+    /// Mean on-CPU time of the calling thread per run (meaningful for 1 thread only).
+    cpu: Option<f64>,
+}
+
+/// Runs `f` until `budget` has passed (at least 3 times after one warm-up).
+fn time_it(budget: Duration, mut f: impl FnMut()) -> Timing {
+    f();
+    let start = Instant::now();
+    let cpu0 = thread_cpu_secs();
+    let mut times = Vec::new();
+    while times.len() < 3 || (start.elapsed() < budget && times.len() < 10_000) {
+        let t = Instant::now();
+        f();
+        times.push(t.elapsed().as_secs_f64());
+    }
+    let cpu = match (cpu0, thread_cpu_secs()) {
+        (Some(a), Some(b)) if b > a => Some((b - a) / times.len() as f64),
+        _ => None,
+    };
+    times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    Timing { best: times[0], median: times[times.len() / 2], cpu }
+}
+
+/// Independent FMA chains (2 per FMA port and latency cycle is plenty), no memory traffic.
+struct Peak {
+    iters: usize,
+}
+
+impl SimdOp for Peak {
+    type Output = f32;
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) -> f32 {
+        const CHAINS: usize = 16;
+        let mut acc = [s.splat(0.0); CHAINS];
+        let a = s.splat(0.999_999);
+        let b = s.splat(1e-7);
+        for _ in 0..self.iters {
+            for v in acc.iter_mut() {
+                *v = s.fma(*v, a, b);
+            }
+        }
+        let mut t = s.zero();
+        for v in acc {
+            t = s.add(t, v);
+        }
+        s.reduce_add(t)
+    }
+}
+
+fn lanes(isa: Isa) -> usize {
+    match isa {
+        Isa::Avx512 => 16,
+        Isa::Avx2 => 8,
+        _ => 4,
+    }
+}
+
+/// (from the fastest wall-clock run, from on-CPU time)
+fn peak_gflops(isa: Isa, budget: Duration) -> (f64, f64) {
+    let iters = 2_000_000;
+    let t = time_it(budget, || {
+        black_box(simd::dispatch(isa, Peak { iters: black_box(iters) }));
+    });
+    let flops = (iters * 16 * lanes(isa) * 2) as f64;
+    (flops / t.best / 1e9, t.cpu.map_or(0.0, |c| flops / c / 1e9))
+}
+
+fn rand_vec(n: usize, seed: &mut u64) -> Vec<f32> {
+    (0..n)
+        .map(|_| {
+            *seed ^= *seed << 13;
+            *seed ^= *seed >> 7;
+            *seed ^= *seed << 17;
+            ((*seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        })
+        .collect()
+}
+
+struct ConvRow {
+    name: &'static str,
+    shape: ConvShape,
+    /// How many times the encoder runs this shape.
+    count: usize,
+    residual: bool,
+}
+
+fn conv_rows() -> Vec<ConvRow> {
+    let cs = |c_in, h, c_out, k, stride, pad| ConvShape { c_in, h, w: h, c_out, kh: k, kw: k, stride, pad };
+    vec![
+        ConvRow { name: "conv1 7x7/2 3->64 @224", shape: cs(3, 224, 64, 7, 2, 3), count: 1, residual: false },
+        ConvRow { name: "l1 3x3/1 64->64 @56", shape: cs(64, 56, 64, 3, 1, 1), count: 4, residual: true },
+        ConvRow { name: "l2 3x3/2 64->128 @56", shape: cs(64, 56, 128, 3, 2, 1), count: 1, residual: false },
+        ConvRow { name: "l2 3x3/1 128->128 @28", shape: cs(128, 28, 128, 3, 1, 1), count: 3, residual: true },
+        ConvRow { name: "l2 1x1/2 64->128 @56", shape: cs(64, 56, 128, 1, 2, 0), count: 1, residual: false },
+        ConvRow { name: "l3 3x3/2 128->256 @28", shape: cs(128, 28, 256, 3, 2, 1), count: 1, residual: false },
+        ConvRow { name: "l3 3x3/1 256->256 @14", shape: cs(256, 14, 256, 3, 1, 1), count: 3, residual: true },
+        ConvRow { name: "l3 1x1/2 128->256 @28", shape: cs(128, 28, 256, 1, 2, 0), count: 1, residual: false },
+        ConvRow { name: "l4 3x3/2 256->512 @14", shape: cs(256, 14, 512, 3, 2, 1), count: 1, residual: false },
+        ConvRow { name: "l4 3x3/1 512->512 @7", shape: cs(512, 7, 512, 3, 1, 1), count: 3, residual: true },
+        ConvRow { name: "l4 1x1/2 256->512 @14", shape: cs(256, 14, 512, 1, 2, 0), count: 1, residual: false },
+    ]
+}
+
+/// (name, m, n, k, act)
+fn mlp_rows() -> Vec<(String, usize, usize, usize, Act)> {
+    // An in-cache GEMM first: shows the micro-kernel's own efficiency.
+    let mut v = vec![("in-cache 64x480x256".to_string(), 64, 480, 256, Act::None)];
+    for n in [2562, 10000] {
+        v.push((format!("mlp 1027x{n}x3 (xyz)"), 1027, n, 3, Act::Relu));
+        v.push((format!("mlp 1027x{n}x1027"), 1027, n, 1027, Act::Relu));
+        v.push((format!("mlp 513x{n}x1027"), 513, n, 1027, Act::Relu));
+        v.push((format!("mlp 256x{n}x513"), 256, n, 513, Act::Relu));
+        v.push((format!("mlp 3x{n}x256"), 3, n, 256, Act::Tanh));
+    }
+    v
+}
+
+fn print_row(isa: Isa, threads: usize, name: &str, flops: f64, t: &Timing) {
+    let gf = |secs: f64| if flops > 0.0 { format!("{:.1}", flops / secs / 1e9) } else { "-".into() };
+    let cpu = match t.cpu {
+        Some(c) if threads == 1 => gf(c),
+        _ => "-".into(),
+    };
+    println!(
+        "{:<8} {:>3} {:<28} {:>9} {:>9} {:>9.3} {:>9.3}",
+        isa.name(),
+        threads,
+        name,
+        gf(t.best),
+        cpu,
+        t.best * 1e3,
+        t.median * 1e3
+    );
+}
+
+fn main() {
+    let filters: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
+    let keep = |name: &str| filters.is_empty() || filters.iter().any(|f| name.contains(f.as_str()));
+    let secs: f64 = std::env::var("TMNET_BENCH_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(0.4);
+    let budget = Duration::from_secs_f64(secs);
+    let thread_counts: Vec<usize> = std::env::var("TMNET_BENCH_THREADS")
+        .ok()
+        .map(|s| s.split(',').filter_map(|t| t.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1, 2]);
+    let isas: Vec<Isa> = match std::env::var("TMNET_ISA").ok().and_then(|s| Isa::from_name(&s)) {
+        Some(isa) if isa.is_available() => vec![isa],
+        _ => simd::available(),
+    };
+    let mut seed = 0x1234_5678_9abc_def0u64;
+    // Rows for the unprepared entry points (conv2d / gemm on raw weights) too.
+    let plain = std::env::var("TMNET_BENCH_PLAIN").map_or(true, |v| v != "0");
+
+    println!("# tmnet-lite kernel bench ({} logical CPUs)", std::thread::available_parallelism().map_or(0, |n| n.get()));
+    for &isa in &isas {
+        let (wall, cpu) = peak_gflops(isa, budget);
+        println!("# {isa}: kernel {}, FMA peak per thread: {wall:.1} GFLOP/s (best wall), {cpu:.1} GFLOP/s (on-CPU)", kernels::kernel_name(isa));
+    }
+    println!("# GFLOP/s from the fastest wall-clock run; cpu-GF/s from on-CPU time (1 thread only)");
+    println!("{:<8} {:>3} {:<28} {:>9} {:>9} {:>9} {:>9}", "isa", "thr", "shape", "GFLOP/s", "cpu-GF/s", "best ms", "med ms");
+
+    for &isa in &isas {
+        for &threads in &thread_counts {
+            let ctx = Ctx { isa, threads };
+            let mut scratch = Scratch::new();
+            let mut encoder_ms = 0.0;
+            let mut encoder_cpu_ms = 0.0;
+            let mut encoder_flops = 0.0;
+            let mut all_convs = true;
+            for row in conv_rows() {
+                let s = row.shape;
+                let input = rand_vec(s.c_in * s.h * s.w, &mut seed);
+                let weight = rand_vec(s.c_out * s.c_in * s.kh * s.kw, &mut seed);
+                let bias = rand_vec(s.c_out, &mut seed);
+                let n_out = s.c_out * s.out_h() * s.out_w();
+                let residual = row.residual.then(|| rand_vec(n_out, &mut seed));
+                let mut out = vec![0.0; n_out];
+                let flops = 2.0 * s.macs() as f64;
+                let prepared = kernels::ConvWeights::new(isa, s, &weight);
+                let name = format!("{} [{}]", row.name, prepared.algorithm());
+                if keep(&name) {
+                    let t = time_it(budget, || {
+                        kernels::conv2d_prepared(&ctx, &mut scratch, &input, s, &prepared, &bias, residual.as_deref(), true, &mut out);
+                        black_box(&out);
+                    });
+                    encoder_ms += t.best * 1e3 * row.count as f64;
+                    encoder_cpu_ms += t.cpu.unwrap_or(f64::NAN) * 1e3 * row.count as f64;
+                    encoder_flops += flops * row.count as f64;
+                    print_row(isa, threads, &name, flops, &t);
+                } else {
+                    all_convs = false;
+                }
+                let name = format!("{} [plain]", row.name);
+                if plain && keep(&name) {
+                    let t = time_it(budget, || {
+                        kernels::conv2d(&ctx, &mut scratch, &input, s, &weight, &bias, residual.as_deref(), true, &mut out);
+                        black_box(&out);
+                    });
+                    print_row(isa, threads, &name, flops, &t);
+                }
+            }
+            if keep("maxpool") {
+                let input = rand_vec(64 * 112 * 112, &mut seed);
+                let mut out = vec![0.0; 64 * 56 * 56];
+                let t = time_it(budget, || {
+                    kernels::max_pool2d(&input, 64, 112, 112, 3, 2, 1, &mut out);
+                    black_box(&out);
+                });
+                encoder_ms += t.best * 1e3;
+                encoder_cpu_ms += t.cpu.unwrap_or(f64::NAN) * 1e3;
+                print_row(isa, threads, "maxpool 3x3/2 64@112", 0.0, &t);
+            }
+            if all_convs {
+                let cpu = if threads == 1 && encoder_cpu_ms.is_finite() {
+                    format!("{:.1}", encoder_flops / (encoder_cpu_ms * 1e-3) / 1e9)
+                } else {
+                    "-".into()
+                };
+                println!(
+                    "{:<8} {:>3} {:<28} {:>9.1} {:>9} {:>9.3} {:>9}",
+                    isa.name(),
+                    threads,
+                    "= resnet18 convs+pool",
+                    encoder_flops / (encoder_ms * 1e-3) / 1e9,
+                    cpu,
+                    encoder_ms,
+                    if threads == 1 { format!("cpu {encoder_cpu_ms:.2}") } else { "-".into() }
+                );
+            }
+            for (name, m, n, k, act) in mlp_rows() {
+                let a = rand_vec(m * k, &mut seed);
+                let b = rand_vec(k * n, &mut seed);
+                let bias = rand_vec(m, &mut seed);
+                let mut c = vec![0.0; m * n];
+                let flops = 2.0 * (m * n * k) as f64;
+                let packed = kernels::PackedMatrix::new(isa, m, k, &a, k);
+                let pname = format!("{name} [packed]");
+                if keep(&pname) {
+                    let t = time_it(budget, || {
+                        let epi = Epilogue { bias: Some(&bias), residual: None, act };
+                        kernels::gemm_packed(&ctx, &mut scratch, &packed, n, &b, n, &mut c, n, epi);
+                        black_box(&c);
+                    });
+                    print_row(isa, threads, &pname, flops, &t);
+                }
+                let name = format!("{name} [plain]");
+                if plain && keep(&name) {
+                    let t = time_it(budget, || {
+                        let epi = Epilogue { bias: Some(&bias), residual: None, act };
+                        kernels::gemm(&ctx, &mut scratch, m, n, k, &a, k, &b, n, &mut c, n, epi);
+                        black_box(&c);
+                    });
+                    print_row(isa, threads, &name, flops, &t);
+                }
+            }
+        }
+    }
+}

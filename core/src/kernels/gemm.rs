@@ -1,0 +1,766 @@
+//! Blocked GEMM with packed B panels, in-place A and a fused epilogue.
+//!
+//! Loop nest (per thread, over its share of the output):
+//!
+//! ```text
+//! for jc in N step NC            // B block columns
+//!   for pc in K step KC          // K block; C accumulates across blocks, epilogue on the last
+//!     pack B[pc.., jc..] into panels of NR = NV * LANES columns (last one LANES-rounded)
+//!     for ir in M step MR        // A micro-panel (MR rows x KC) stays in L1
+//!       for each B panel         // packed B block (KC x NC) stays in L2
+//!         micro-kernel: MR x NR accumulators, one broadcast of A and NV loads of B per k
+//! ```
+//!
+//! A is read where it lies (rows `lda` apart); rows past `m` in the last micro-panel re-read the
+//! last valid row and are not stored. Columns past `n` in the last panel are zero in the packed
+//! panel, computed and not stored (masked stores).
+
+use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
+use alloc::vec::Vec;
+
+use crate::simd::{self, math, Isa, Simd, SimdOp};
+
+/// Block sizes and micro-kernel shape of one ISA.
+pub(crate) trait Kernel: Simd {
+    /// Rows of the micro-kernel.
+    const MR: usize;
+    /// Vectors per row of the micro-kernel (NR = NV * LANES).
+    const NV: usize;
+    /// K block.
+    const KC: usize;
+    /// N block (a multiple of NR).
+    const NC: usize;
+    /// `{isa}-gemm-f32-{MR}x{NR}`.
+    const NAME: &'static str;
+
+    /// Runs one micro-tile whose packed panel is `nv` vectors wide.
+    ///
+    /// # Safety
+    /// `t` must satisfy the contract documented on [`Tile`], with `t.rows <= MR` and
+    /// `t.cols <= nv * LANES`, `1 <= nv <= NV`.
+    unsafe fn tile(self, nv: usize, t: &Tile);
+}
+
+macro_rules! kernel {
+    ($token:ty, $mr:literal, $nv:literal, $kc:literal, $nc_panels:literal, $name:literal) => {
+        impl Kernel for $token {
+            const MR: usize = $mr;
+            const NV: usize = $nv;
+            const KC: usize = $kc;
+            const NC: usize = $nc_panels * $nv * <$token as Simd>::LANES;
+            const NAME: &'static str = $name;
+
+            #[inline]
+            unsafe fn tile(self, nv: usize, t: &Tile) {
+                // Safety: forwarded contract (see `run_tile`).
+                unsafe { run_tile::<Self, $mr, $nv>(self, nv, t) }
+            }
+        }
+    };
+}
+
+kernel!(simd::Generic, 4, 2, 256, 16, "generic-gemm-f32-4x8");
+#[cfg(target_arch = "x86_64")]
+kernel!(simd::Avx2, 6, 2, 256, 48, "avx2-gemm-f32-6x16");
+#[cfg(target_arch = "x86_64")]
+kernel!(simd::Avx512, 8, 3, 256, 20, "avx512-gemm-f32-8x48");
+#[cfg(target_arch = "aarch64")]
+kernel!(simd::Neon, 8, 3, 256, 32, "neon-gemm-f32-8x12");
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+kernel!(simd::Simd128, 6, 2, 256, 32, "simd128-gemm-f32-6x8");
+
+pub(crate) fn kernel_name(isa: Isa) -> &'static str {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => <simd::Avx512 as Kernel>::NAME,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => <simd::Avx2 as Kernel>::NAME,
+        #[cfg(target_arch = "aarch64")]
+        Isa::Neon => <simd::Neon as Kernel>::NAME,
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        Isa::Simd128 => <simd::Simd128 as Kernel>::NAME,
+        _ => <simd::Generic as Kernel>::NAME,
+    }
+}
+
+/// Calls `f` with the [`Kernel`] token for `isa` (generic when `isa` is unavailable).
+macro_rules! with_kernel {
+    ($isa:expr, |$s:ident| $body:expr) => {{
+        #[allow(unreachable_patterns)]
+        match $isa {
+            #[cfg(target_arch = "x86_64")]
+            $crate::simd::Isa::Avx512 if <$crate::simd::Avx512 as $crate::simd::Simd>::try_new().is_some() => {
+                let $s = <$crate::simd::Avx512 as $crate::simd::Simd>::try_new().unwrap();
+                $body
+            }
+            #[cfg(target_arch = "x86_64")]
+            $crate::simd::Isa::Avx2 if <$crate::simd::Avx2 as $crate::simd::Simd>::try_new().is_some() => {
+                let $s = <$crate::simd::Avx2 as $crate::simd::Simd>::try_new().unwrap();
+                $body
+            }
+            #[cfg(target_arch = "aarch64")]
+            $crate::simd::Isa::Neon if <$crate::simd::Neon as $crate::simd::Simd>::try_new().is_some() => {
+                let $s = <$crate::simd::Neon as $crate::simd::Simd>::try_new().unwrap();
+                $body
+            }
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            $crate::simd::Isa::Simd128 => {
+                let $s = <$crate::simd::Simd128 as $crate::simd::Simd>::try_new().unwrap();
+                $body
+            }
+            _ => {
+                let $s = $crate::simd::Generic::new();
+                $body
+            }
+        }
+    }};
+}
+pub(crate) use with_kernel;
+
+/// The epilogue as raw pointers (already offset to the tile's first row / element).
+#[derive(Clone, Copy)]
+pub(crate) struct EpiRaw {
+    /// `bias[row]` for the tile's rows, or null.
+    pub bias: *const f32,
+    /// Residual at the tile's first element (row stride `ldr`), or null.
+    pub res: *const f32,
+    pub ldr: usize,
+    pub act: Act,
+}
+
+/// One micro-tile of work.
+///
+/// Contract (checked by the driver, relied on by the kernel):
+/// * `a + r * a_rs + p * a_ks` is readable for `r < rows`, `p < kc`; `1 <= rows`.
+/// * `b` is a packed panel of `kc` rows of `nv * LANES` floats.
+/// * `c + r * ldc + j` is readable and writable for `r < rows`, `j < cols`, and no other thread
+///   accesses those elements during the call; `1 <= cols`.
+/// * when `epi` is set, `epi.bias + r` is readable for `r < rows` (if not null) and
+///   `epi.res + r * epi.ldr + j` for `r < rows`, `j < cols` (if not null).
+pub(crate) struct Tile {
+    pub kc: usize,
+    pub a: *const f32,
+    /// Distance between rows of A (`lda` in place, 1 when packed).
+    pub a_rs: usize,
+    /// Distance between consecutive k of A (1 in place, MR when packed).
+    pub a_ks: usize,
+    pub rows: usize,
+    pub b: *const f32,
+    pub c: *mut f32,
+    pub ldc: usize,
+    pub cols: usize,
+    /// Add the existing C (K blocks after the first).
+    pub load_c: bool,
+    /// Apply bias / residual / activation (last K block).
+    pub epi: Option<EpiRaw>,
+}
+
+/// Dispatches a tile to the instantiation for its panel width.
+///
+/// # Safety
+/// As [`Kernel::tile`].
+#[inline(always)]
+unsafe fn run_tile<S: Simd, const MR: usize, const NV: usize>(s: S, nv: usize, t: &Tile) {
+    match nv {
+        1 => s.vectorize(TileOp::<MR, 1>(t)),
+        2 if NV >= 2 => s.vectorize(TileOp::<MR, 2>(t)),
+        3 if NV >= 3 => s.vectorize(TileOp::<MR, 3>(t)),
+        _ => s.vectorize(TileOp::<MR, NV>(t)),
+    }
+}
+
+/// A tile bound to a micro-kernel shape. Only built by [`run_tile`], whose caller guarantees the
+/// [`Tile`] contract.
+struct TileOp<'a, const MR: usize, const NV: usize>(&'a Tile);
+
+impl<const MR: usize, const NV: usize> SimdOp for TileOp<'_, MR, NV> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        // Safety: `TileOp` is only constructed in `run_tile`, whose caller guarantees the `Tile`
+        // contract for this shape.
+        unsafe { micro_kernel::<S, MR, NV>(s, self.0) }
+    }
+}
+
+/// # Safety
+/// The [`Tile`] contract with `t.rows <= MR`, `t.cols <= NV * S::LANES`.
+#[inline(always)]
+unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile) {
+    let l = S::LANES;
+    let mut acc = [[s.zero(); NV]; MR];
+    let mut a_off = [0usize; MR];
+    for (r, off) in a_off.iter_mut().enumerate() {
+        *off = r.min(t.rows - 1) * t.a_rs;
+    }
+    let mut a = t.a;
+    let mut b = t.b;
+    for _ in 0..t.kc {
+        // Safety: `b` walks the packed panel (kc rows of NV * LANES floats) and `a + off` the
+        // rows of A (`p < kc`), both readable by the contract.
+        unsafe {
+            let mut bv = [s.zero(); NV];
+            for (j, v) in bv.iter_mut().enumerate() {
+                *v = s.load(b.add(j * l));
+            }
+            for r in 0..MR {
+                let av = s.broadcast(a.add(a_off[r]));
+                for j in 0..NV {
+                    acc[r][j] = s.fma(av, bv[j], acc[r][j]);
+                }
+            }
+            a = a.add(t.a_ks);
+            b = b.add(NV * l);
+        }
+    }
+    // Safety: stores stay inside rows < t.rows, columns < t.cols (contract).
+    unsafe { store_tile::<S, MR, NV>(s, t, &acc) }
+}
+
+/// Writes accumulators to C, adding the previous C and/or applying the epilogue.
+///
+/// # Safety
+/// The [`Tile`] contract.
+#[inline(always)]
+unsafe fn store_tile<S: Simd, const MR: usize, const NV: usize>(
+    s: S,
+    t: &Tile,
+    acc: &[[S::F32; NV]; MR],
+) {
+    let l = S::LANES;
+    for (r, acc_row) in acc.iter().enumerate() {
+        if r >= t.rows {
+            break;
+        }
+        // Safety: r < rows, so row r of C / the residual / bias are in bounds (contract).
+        unsafe {
+            let crow = t.c.add(r * t.ldc);
+            let bias = match t.epi {
+                Some(e) if !e.bias.is_null() => Some(s.splat(*e.bias.add(r))),
+                _ => None,
+            };
+            for (j, &v0) in acc_row.iter().enumerate() {
+                let col = j * l;
+                if col >= t.cols {
+                    break;
+                }
+                let n = t.cols - col;
+                let mut v = v0;
+                let p = crow.add(col);
+                if n >= l {
+                    if t.load_c {
+                        v = s.add(s.load(p), v);
+                    }
+                    if let Some(e) = t.epi {
+                        if let Some(bv) = bias {
+                            v = s.add(v, bv);
+                        }
+                        if !e.res.is_null() {
+                            v = s.add(v, s.load(e.res.add(r * e.ldr + col)));
+                        }
+                        v = apply_act(s, e.act, v);
+                    }
+                    s.store(p, v);
+                } else {
+                    if t.load_c {
+                        v = s.add(s.load_partial(p, n), v);
+                    }
+                    if let Some(e) = t.epi {
+                        if let Some(bv) = bias {
+                            v = s.add(v, bv);
+                        }
+                        if !e.res.is_null() {
+                            v = s.add(v, s.load_partial(e.res.add(r * e.ldr + col), n));
+                        }
+                        v = apply_act(s, e.act, v);
+                    }
+                    s.store_partial(p, n, v);
+                }
+            }
+        }
+    }
+}
+
+#[inline(always)]
+pub(crate) fn apply_act<S: Simd>(s: S, act: Act, v: S::F32) -> S::F32 {
+    match act {
+        Act::None => v,
+        Act::Relu => math::relu(s, v),
+        Act::Tanh => math::tanh(s, v),
+        Act::Sigmoid => math::sigmoid(s, v),
+    }
+}
+
+/// Where A comes from.
+#[derive(Clone, Copy)]
+pub(crate) enum ASrc {
+    /// Row-major, rows `lda` apart.
+    Direct { ptr: *const f32, lda: usize },
+    /// Packed by [`pack_a`]: panels of `mr` rows, each `k x mr` (k-major), rows past `m` zero.
+    Packed { ptr: *const f32, mr: usize },
+}
+
+/// Where the rows of B come from.
+#[derive(Clone, Copy)]
+pub(crate) enum BSrc {
+    /// Row `p` at `ptr + p * ldb`.
+    Dense { ptr: *const f32, ldb: usize },
+    /// Row `p` at `base + offs[p]` (implicit im2col).
+    Rows { base: *const f32, offs: *const usize },
+}
+
+impl BSrc {
+    /// # Safety
+    /// `p < k` for the `k` the source was validated for.
+    #[inline(always)]
+    unsafe fn row(self, p: usize) -> *const f32 {
+        // Safety: forwarded: p is a valid row index, so the offset is in bounds.
+        unsafe {
+            match self {
+                BSrc::Dense { ptr, ldb } => ptr.add(p * ldb),
+                BSrc::Rows { base, offs } => base.add(*offs.add(p)),
+            }
+        }
+    }
+}
+
+/// Packs `B[p0..p0+kc, j0..j0+nc]` into panels of `nr` columns (the last one rounded up to the
+/// lane count, padding zero). Panel `q` starts at `dst + q * kc * nr`.
+struct PackB {
+    src: BSrc,
+    p0: usize,
+    kc: usize,
+    j0: usize,
+    nc: usize,
+    nr: usize,
+    dst: *mut f32,
+}
+
+impl SimdOp for PackB {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let l = S::LANES;
+        let mut q = 0;
+        while q * self.nr < self.nc {
+            let w = (self.nc - q * self.nr).min(self.nr);
+            let pw = w.div_ceil(l) * l;
+            let full = w / l;
+            let rem = w - full * l;
+            // Safety: the driver sized `dst` for the whole block and validated B for rows
+            // p0..p0+kc and columns j0..j0+nc; reads stop at column j0 + nc.
+            unsafe {
+                let mut d = self.dst.add(q * self.kc * self.nr);
+                for p in 0..self.kc {
+                    let src = self.src.row(self.p0 + p).add(self.j0 + q * self.nr);
+                    for v in 0..full {
+                        s.store(d.add(v * l), s.load(src.add(v * l)));
+                    }
+                    if rem > 0 {
+                        s.store(d.add(full * l), s.load_partial(src.add(full * l), rem));
+                    }
+                    d = d.add(pw);
+                }
+            }
+            q += 1;
+        }
+    }
+}
+
+/// A raw pointer that may cross to a worker thread.
+#[derive(Clone, Copy)]
+struct SendPtr<T>(T);
+// Safety: used only to hand disjoint parts of C (and read-only inputs) to scoped worker threads;
+// the driver guarantees no two threads touch the same element.
+unsafe impl<T> Send for SendPtr<T> {}
+// Safety: as above; shared references to the wrapper only copy the pointer.
+unsafe impl<T> Sync for SendPtr<T> {}
+
+/// Everything the blocked driver needs, validated, as raw parts.
+#[derive(Clone, Copy)]
+pub(crate) struct GemmArgs {
+    pub m: usize,
+    pub n: usize,
+    pub k: usize,
+    pub a: ASrc,
+    pub b: BSrc,
+    pub c: *mut f32,
+    pub ldc: usize,
+    pub bias: *const f32,
+    pub res: *const f32,
+    pub act: Act,
+}
+
+/// Runs the blocked loop nest on rows `m0..m1` and columns `n0..n1` (`n0` a multiple of NR).
+///
+/// # Safety
+/// `g` must describe valid memory for the full `m x n x k` problem, and no other thread may
+/// access the rows/columns given here.
+unsafe fn gemm_block<S: Kernel>(
+    s: S,
+    buf: &mut AlignedBuf,
+    g: &GemmArgs,
+    (m0, m1): (usize, usize),
+    (n0, n1): (usize, usize),
+) {
+    let l = S::LANES;
+    let nr = S::NV * l;
+    let mr = S::MR;
+    // Equal K blocks (a short last block would cost a full pass over C for little work).
+    let kc_max = g.k.div_ceil(g.k.div_ceil(S::KC).max(1)).max(1);
+    let nc_max = S::NC.min((n1 - n0).div_ceil(nr) * nr);
+    let pack = buf.get(kc_max * nc_max).as_mut_ptr();
+    let mut jc = n0;
+    while jc < n1 {
+        let nc = nc_max.min(n1 - jc);
+        let mut pc = 0;
+        loop {
+            let kc = kc_max.min(g.k - pc);
+            let first = pc == 0;
+            let last = pc + kc >= g.k;
+            s.vectorize(PackB { src: g.b, p0: pc, kc, j0: jc, nc, nr, dst: pack });
+            let mut ir = m0;
+            while ir < m1 {
+                let rows = mr.min(m1 - ir);
+                // Safety: ir < m and (ir, jc) lies inside C's layout, which the residual
+                // shares; the caller validated bias (m values) and residual (C's size).
+                let epi = last.then(|| unsafe {
+                    EpiRaw {
+                        bias: if g.bias.is_null() { g.bias } else { g.bias.add(ir) },
+                        res: if g.res.is_null() { g.res } else { g.res.add(ir * g.ldc + jc) },
+                        ldr: g.ldc,
+                        act: g.act,
+                    }
+                });
+                let mut q = 0;
+                while q * nr < nc {
+                    let j = q * nr;
+                    let cols = nr.min(nc - j);
+                    let nv = cols.div_ceil(l);
+                    // Safety: all offsets stay inside the validated problem: rows ir..ir+rows
+                    // < m1, columns jc+j..jc+j+cols <= n1, k-range pc..pc+kc <= k.
+                    unsafe {
+                        let (a, a_rs, a_ks) = match g.a {
+                            ASrc::Direct { ptr, lda } => (ptr.add(ir * lda + pc), lda, 1),
+                            ASrc::Packed { ptr, mr } => (ptr.add((ir / mr * g.k + pc) * mr), 1, mr),
+                        };
+                        let t = Tile {
+                            kc,
+                            a,
+                            a_rs,
+                            a_ks,
+                            rows,
+                            b: pack.add(q * kc * nr),
+                            c: g.c.add(ir * g.ldc + jc + j),
+                            ldc: g.ldc,
+                            cols,
+                            load_c: !first,
+                            epi: epi.map(|e| EpiRaw {
+                                res: if e.res.is_null() { e.res } else { e.res.add(j) },
+                                ..e
+                            }),
+                        };
+                        s.tile(nv, &t);
+                    }
+                    q += 1;
+                }
+                ir += mr;
+            }
+            pc += kc;
+            if pc >= g.k {
+                break;
+            }
+        }
+        jc += nc;
+    }
+}
+
+/// How a problem is split over threads.
+enum Split {
+    /// Column ranges (multiples of NR).
+    N(alloc::vec::Vec<(usize, usize)>),
+    /// Row ranges (multiples of MR).
+    M(alloc::vec::Vec<(usize, usize)>),
+}
+
+/// Chunks `0..units` into `t` contiguous ranges of nearly equal size.
+fn chunks(units: usize, t: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..t).map(move |i| (i * units / t, (i + 1) * units / t)).filter(|(a, b)| b > a)
+}
+
+fn plan_split(m: usize, n: usize, k: usize, mr: usize, nr: usize, lanes: usize, t: usize) -> Split {
+    let one = || Split::N(alloc::vec![(0, n)]);
+    // Below ~2 MFLOP the spawn costs more than it saves.
+    if t <= 1 || m * n * k < (1 << 20) {
+        return one();
+    }
+    let np = n.div_ceil(nr);
+    let mp = m.div_ceil(mr);
+    // Work per column panel (the last one may be narrower).
+    let panel_w = |q: usize| ((n - q * nr).min(nr)).div_ceil(lanes) * lanes;
+    let n_cost = |ranges: &[(usize, usize)]| {
+        ranges.iter().map(|&(a, b)| (a..b).map(panel_w).sum::<usize>()).max().unwrap_or(0) * m
+    };
+    let n_ranges: alloc::vec::Vec<_> = chunks(np, t).collect();
+    let m_ranges: alloc::vec::Vec<_> = chunks(mp, t).collect();
+    let nc = n_cost(&n_ranges);
+    let m_cost = m_ranges.iter().map(|&(a, b)| (b - a) * mr).max().unwrap_or(0)
+        * (0..np).map(panel_w).sum::<usize>();
+    if nc <= m_cost && n_ranges.len() > 1 {
+        Split::N(n_ranges.into_iter().map(|(a, b)| (a * nr, (b * nr).min(n))).collect())
+    } else if m_ranges.len() > 1 {
+        Split::M(m_ranges.into_iter().map(|(a, b)| (a * mr, (b * mr).min(m))).collect())
+    } else {
+        one()
+    }
+}
+
+/// Runs a validated problem on `threads` threads.
+///
+/// # Safety
+/// `g` must describe valid memory for the full problem.
+pub(crate) unsafe fn gemm_raw(isa: Isa, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) {
+    if g.m == 0 || g.n == 0 {
+        return;
+    }
+    with_kernel!(isa, |s| {
+        // Safety: forwarded contract.
+        unsafe { gemm_split(s, threads, pack, g) }
+    })
+}
+
+/// # Safety
+/// `g` must describe valid memory for the full problem.
+unsafe fn gemm_split<S: Kernel>(s: S, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) {
+    let split = plan_split(g.m, g.n, g.k, S::MR, S::NV * S::LANES, S::LANES, threads);
+    let (ranges, by_n) = match split {
+        Split::N(r) => (r, true),
+        Split::M(r) => (r, false),
+    };
+    if pack.len() < ranges.len() {
+        pack.resize_with(ranges.len(), AlignedBuf::default);
+    }
+    let part = |i: usize| {
+        if by_n {
+            ((0, g.m), ranges[i])
+        } else {
+            (ranges[i], (0, g.n))
+        }
+    };
+    if ranges.len() == 1 {
+        let (mrng, nrng) = part(0);
+        // Safety: the whole problem on this thread.
+        unsafe { gemm_block(s, &mut pack[0], g, mrng, nrng) };
+        return;
+    }
+    #[cfg(feature = "std")]
+    {
+        let gp = SendPtr(*g);
+        std::thread::scope(|scope| {
+            let mut bufs = pack.iter_mut();
+            let first = bufs.next().expect("one buffer per range");
+            for (i, buf) in bufs.enumerate().take(ranges.len() - 1) {
+                let (mrng, nrng) = part(i + 1);
+                scope.spawn(move || {
+                    let g = gp;
+                    // Safety: ranges are disjoint, so each thread writes its own part of C;
+                    // the inputs are only read.
+                    unsafe { gemm_block(s, buf, &g.0, mrng, nrng) }
+                });
+            }
+            let (mrng, nrng) = part(0);
+            // Safety: as above, range 0 belongs to this thread.
+            unsafe { gemm_block(s, first, g, mrng, nrng) };
+        });
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        for i in 0..ranges.len() {
+            let (mrng, nrng) = part(i);
+            // Safety: sequential; ranges cover the problem.
+            unsafe { gemm_block(s, &mut pack[i], g, mrng, nrng) };
+        }
+    }
+}
+
+/// `C[m x n] = act(A[m x k] * B[k x n] + bias + residual)`, all row-major with the given row
+/// strides. See [`Epilogue`] for the epilogue; `k == 0` gives `act(bias + residual)`.
+///
+/// Panics when a slice is too short for its shape and stride, or a stride is below its width.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    epi: Epilogue,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(lda >= k, "tmnet-lite gemm: lda ({lda}) < k ({k})");
+    assert!(ldb >= n, "tmnet-lite gemm: ldb ({ldb}) < n ({n})");
+    assert!(ldc >= n, "tmnet-lite gemm: ldc ({ldc}) < n ({n})");
+    if k > 0 {
+        check_len("a", a.len(), (m - 1) * lda + k);
+        check_len("b", b.len(), (k - 1) * ldb + n);
+    }
+    check_len("c", c.len(), (m - 1) * ldc + n);
+    if let Some(bias) = epi.bias {
+        check_len("bias", bias.len(), m);
+    }
+    if let Some(r) = epi.residual {
+        check_len("residual", r.len(), (m - 1) * ldc + n);
+    }
+    let g = GemmArgs {
+        m,
+        n,
+        k,
+        a: ASrc::Direct { ptr: a.as_ptr(), lda },
+        b: BSrc::Dense { ptr: b.as_ptr(), ldb },
+        c: c.as_mut_ptr(),
+        ldc,
+        bias: epi.bias.map_or(core::ptr::null(), |b| b.as_ptr()),
+        res: epi.residual.map_or(core::ptr::null(), |r| r.as_ptr()),
+        act: epi.act,
+    };
+    // Safety: every slice was checked above to cover its shape and stride; `c` is borrowed
+    // mutably, so nothing else accesses it.
+    unsafe { gemm_raw(ctx.isa, ctx.thread_count(), &mut s.pack, &g) }
+}
+
+/// Rows per micro-panel of the kernel that runs for `isa` (the packing unit of A).
+pub(crate) fn kernel_mr(isa: Isa) -> usize {
+    fn mr<S: Kernel>(_: S) -> usize {
+        S::MR
+    }
+    with_kernel!(isa, |s| mr(s))
+}
+
+/// Packs row-major `a` (`m x k`, rows `lda` apart) into `ceil(m / mr)` panels of `k x mr`
+/// (k-major), zero-filling rows past `m`; `dst` holds `ceil(m / mr) * mr * k` floats.
+pub(crate) fn pack_a(mr: usize, m: usize, k: usize, a: &[f32], lda: usize, dst: &mut [f32]) {
+    if k == 0 {
+        return;
+    }
+    for q in 0..m.div_ceil(mr) {
+        let panel = &mut dst[q * k * mr..(q + 1) * k * mr];
+        for r in 0..mr {
+            let row = q * mr + r;
+            if row < m {
+                let src = &a[row * lda..row * lda + k];
+                for (p, &v) in src.iter().enumerate() {
+                    panel[p * mr + r] = v;
+                }
+            } else {
+                for p in 0..k {
+                    panel[p * mr + r] = 0.0;
+                }
+            }
+        }
+    }
+}
+
+/// An `m x k` matrix (typically layer weights) packed once into the layout the micro-kernel of
+/// one ISA reads, for repeated [`gemm_packed`] calls.
+#[derive(Clone, Debug)]
+pub struct PackedMatrix {
+    isa: Isa,
+    mr: usize,
+    m: usize,
+    k: usize,
+    data: Vec<f32>,
+}
+
+impl PackedMatrix {
+    /// Packs row-major `a` (`m x k`, row stride `lda`) for the kernel of `isa` (an unavailable
+    /// ISA packs for the generic kernel). Panics when `a` is too short or `lda < k`.
+    pub fn new(isa: Isa, m: usize, k: usize, a: &[f32], lda: usize) -> Self {
+        let isa = super::effective(isa);
+        assert!(lda >= k, "tmnet-lite PackedMatrix: lda ({lda}) < k ({k})");
+        if m > 0 && k > 0 {
+            check_len("a", a.len(), (m - 1) * lda + k);
+        }
+        let mr = kernel_mr(isa);
+        let mut data = alloc::vec![0.0; m.div_ceil(mr) * mr * k];
+        pack_a(mr, m, k, a, lda, &mut data);
+        PackedMatrix { isa, mr, m, k, data }
+    }
+
+    /// Rows (`m`).
+    pub fn rows(&self) -> usize {
+        self.m
+    }
+
+    /// Columns (`k`).
+    pub fn cols(&self) -> usize {
+        self.k
+    }
+
+    /// The ISA whose kernel the layout was made for (the one [`gemm_packed`] runs).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    pub(crate) fn src(&self) -> ASrc {
+        ASrc::Packed { ptr: self.data.as_ptr(), mr: self.mr }
+    }
+}
+
+/// [`gemm`] with a pre-packed A: `C[m x n] = act(A * B + bias + residual)`, `m x k` taken from
+/// `a`. Runs on the ISA `a` was packed for (so `ctx.isa` only matters when it is the same).
+///
+/// Panics when a slice is too short for its shape and stride.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_packed(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    a: &PackedMatrix,
+    n: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    epi: Epilogue,
+) {
+    let (m, k) = (a.m, a.k);
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(ldb >= n, "tmnet-lite gemm_packed: ldb ({ldb}) < n ({n})");
+    assert!(ldc >= n, "tmnet-lite gemm_packed: ldc ({ldc}) < n ({n})");
+    if k > 0 {
+        check_len("b", b.len(), (k - 1) * ldb + n);
+    }
+    check_len("c", c.len(), (m - 1) * ldc + n);
+    if let Some(bias) = epi.bias {
+        check_len("bias", bias.len(), m);
+    }
+    if let Some(r) = epi.residual {
+        check_len("residual", r.len(), (m - 1) * ldc + n);
+    }
+    let g = GemmArgs {
+        m,
+        n,
+        k,
+        a: a.src(),
+        b: BSrc::Dense { ptr: b.as_ptr(), ldb },
+        c: c.as_mut_ptr(),
+        ldc,
+        bias: epi.bias.map_or(core::ptr::null(), |b| b.as_ptr()),
+        res: epi.residual.map_or(core::ptr::null(), |r| r.as_ptr()),
+        act: epi.act,
+    };
+    // Safety: `a` holds ceil(m / mr) panels of k x mr for its own kernel, which is the one run;
+    // the other slices were checked above; `c` is exclusively borrowed.
+    unsafe { gemm_raw(a.isa, ctx.thread_count(), &mut s.pack, &g) }
+}

@@ -1,0 +1,627 @@
+//! Every kernel against its scalar reference on every ISA this host can run, plus thread-count
+//! bit-exactness and transcendental ULP checks.
+
+use alloc::vec;
+use alloc::vec::Vec;
+
+use super::*;
+use crate::simd::{self, Isa};
+
+/// xorshift64* — deterministic, dependency-free.
+struct Rng(u64);
+
+impl Rng {
+    fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in `lo..=hi`.
+    fn range(&mut self, lo: usize, hi: usize) -> usize {
+        lo + (self.next_u64() % (hi - lo + 1) as u64) as usize
+    }
+    fn f32(&mut self) -> f32 {
+        ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+    fn vec(&mut self, n: usize) -> Vec<f32> {
+        (0..n).map(|_| self.f32()).collect()
+    }
+    fn bool(&mut self) -> bool {
+        self.next_u64() & 1 == 1
+    }
+    fn act(&mut self) -> Act {
+        [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][self.range(0, 3)]
+    }
+}
+
+fn ctx(isa: Isa, threads: usize) -> Ctx {
+    Ctx { isa, threads }
+}
+
+const RTOL: f64 = 1e-5;
+
+/// Checks `got` against `want` element-wise with a bound suited to sums:
+/// `|got - want| <= RTOL * scale + 1e-6 * |want|`, where `scale` is the sum of the absolute
+/// values of the terms that made the element.
+#[track_caller]
+fn assert_close(what: &str, got: &[f32], want: &[f32], scale: &[f64]) {
+    assert_eq!(got.len(), want.len());
+    for i in 0..got.len() {
+        let (g, w) = (got[i] as f64, want[i] as f64);
+        let tol = RTOL * scale[i] + 1e-6 * w.abs() + 1e-30;
+        assert!(
+            (g - w).abs() <= tol || (g.is_nan() && w.is_nan()),
+            "{what}: element {i}: got {g}, want {w} (|diff| {} > tol {tol})",
+            (g - w).abs()
+        );
+    }
+}
+
+/// `sum_p |a[i,p] * b[p,j]| + |bias| + |res|` for each element of C.
+#[allow(clippy::too_many_arguments)]
+fn gemm_scale(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    ldc: usize,
+    epi: &Epilogue,
+) -> Vec<f64> {
+    let mut s = vec![0.0; (m.max(1) - 1) * ldc + n];
+    for i in 0..m {
+        for j in 0..n {
+            let mut t = 0.0f64;
+            for p in 0..k {
+                t += (a[i * lda + p] as f64 * b[p * ldb + j] as f64).abs();
+            }
+            if let Some(bias) = epi.bias {
+                t += (bias[i] as f64).abs();
+            }
+            if let Some(r) = epi.residual {
+                t += (r[i * ldc + j] as f64).abs();
+            }
+            s[i * ldc + j] = t;
+        }
+    }
+    s
+}
+
+#[derive(Clone)]
+struct GemmCase {
+    m: usize,
+    n: usize,
+    k: usize,
+    lda: usize,
+    ldb: usize,
+    ldc: usize,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    bias: Option<Vec<f32>>,
+    res: Option<Vec<f32>>,
+    act: Act,
+}
+
+impl GemmCase {
+    fn random(rng: &mut Rng, m: usize, n: usize, k: usize, strided: bool) -> Self {
+        let pad = |rng: &mut Rng| if strided { rng.range(0, 9) } else { 0 };
+        let (lda, ldb, ldc) = (k + pad(rng), n + pad(rng), n + pad(rng));
+        let csize = (m - 1) * ldc + n;
+        GemmCase {
+            m,
+            n,
+            k,
+            lda,
+            ldb,
+            ldc,
+            a: rng.vec(if k == 0 { 0 } else { (m - 1) * lda + k }),
+            b: rng.vec(if k == 0 { 0 } else { (k - 1) * ldb + n }),
+            bias: rng.bool().then(|| rng.vec(m)),
+            res: rng.bool().then(|| rng.vec(csize)),
+            act: rng.act(),
+        }
+    }
+    fn epi(&self) -> Epilogue<'_> {
+        Epilogue { bias: self.bias.as_deref(), residual: self.res.as_deref(), act: self.act }
+    }
+    fn run(&self, ctx: &Ctx, scratch: &mut Scratch) -> Vec<f32> {
+        // Gaps between rows of C must be left alone: fill with a sentinel and check later.
+        let mut c = vec![f32::from_bits(0x7fc0_1234); (self.m - 1) * self.ldc + self.n];
+        gemm(ctx, scratch, self.m, self.n, self.k, &self.a, self.lda, &self.b, self.ldb, &mut c, self.ldc, self.epi());
+        c
+    }
+    fn reference(&self) -> Vec<f32> {
+        let mut c = vec![f32::from_bits(0x7fc0_1234); (self.m - 1) * self.ldc + self.n];
+        reference::gemm(self.m, self.n, self.k, &self.a, self.lda, &self.b, self.ldb, &mut c, self.ldc, self.epi());
+        c
+    }
+    fn check(&self, isa: Isa, scratch: &mut Scratch) {
+        let got = self.run(&ctx(isa, 1), scratch);
+        let want = self.reference();
+        let scale = gemm_scale(self.m, self.n, self.k, &self.a, self.lda, &self.b, self.ldb, self.ldc, &self.epi());
+        let what = alloc::format!(
+            "{isa} gemm m={} n={} k={} lda={} ldb={} ldc={} bias={} res={} act={:?}",
+            self.m,
+            self.n,
+            self.k,
+            self.lda,
+            self.ldb,
+            self.ldc,
+            self.bias.is_some(),
+            self.res.is_some(),
+            self.act
+        );
+        for i in 0..self.m {
+            let r = i * self.ldc..i * self.ldc + self.n;
+            assert_close(&what, &got[r.clone()], &want[r.clone()], &scale[r]);
+            if i + 1 < self.m {
+                let gap = i * self.ldc + self.n..(i + 1) * self.ldc;
+                assert!(got[gap].iter().all(|v| v.to_bits() == 0x7fc0_1234), "{what}: wrote between rows");
+            }
+        }
+    }
+}
+
+#[test]
+fn isa_names_and_detection() {
+    for isa in [Isa::Generic, Isa::Avx2, Isa::Avx512, Isa::Neon, Isa::Simd128] {
+        assert_eq!(Isa::from_name(isa.name()), Some(isa));
+        assert_eq!(Isa::from_name(&isa.name().to_uppercase()), Some(isa));
+    }
+    assert_eq!(Isa::from_name("sse9"), None);
+    let avail = simd::available();
+    assert_eq!(avail.last(), Some(&Isa::Generic));
+    assert!(avail.iter().all(|i| i.is_available()));
+    assert!(simd::detect().is_available());
+    assert_eq!(simd::best(), avail[0]);
+    for isa in &avail {
+        let name = kernel_name(*isa);
+        assert!(name.starts_with(isa.name()), "{name}");
+    }
+    // An ISA this host lacks reports (and runs) the generic kernel.
+    for isa in [Isa::Avx2, Isa::Avx512, Isa::Neon, Isa::Simd128] {
+        if !isa.is_available() {
+            assert_eq!(kernel_name(isa), kernel_name(Isa::Generic));
+        }
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if std::is_x86_feature_detected!("avx512f") {
+        assert!(avail.contains(&Isa::Avx512));
+    }
+}
+
+#[test]
+fn gemm_random_small_shapes() {
+    let mut rng = Rng::new(1);
+    for isa in simd::available() {
+        let mut scratch = Scratch::new();
+        for _ in 0..150 {
+            let (m, n, k) = (rng.range(1, 70), rng.range(1, 70), rng.range(0, 70));
+            let strided = rng.bool();
+            let case = GemmCase::random(&mut rng, m, n, k, strided);
+            case.check(isa, &mut scratch);
+        }
+    }
+}
+
+#[test]
+fn gemm_block_boundaries() {
+    // Shapes straddling MR / NR / KC / NC multiples of every kernel, and k = 3 (xyz inputs).
+    let mut rng = Rng::new(2);
+    let shapes = [
+        (1, 1, 1),
+        (8, 48, 256),
+        (9, 49, 257),
+        (7, 47, 255),
+        (16, 96, 512),
+        (6, 16, 513),
+        (13, 1000, 3),
+        (33, 1025, 40),
+        (3, 2562, 64),
+        (70, 320, 600),
+        (1027, 40, 30),
+    ];
+    for isa in simd::available() {
+        let mut scratch = Scratch::new();
+        for &(m, n, k) in &shapes {
+            GemmCase::random(&mut rng, m, n, k, true).check(isa, &mut scratch);
+        }
+    }
+}
+
+/// Compares a few sampled elements of a large product against an `f64` dot product.
+fn check_sampled(isa: Isa, threads: usize, m: usize, n: usize, k: usize, rng: &mut Rng) {
+    let a = rng.vec(m * k);
+    let b = rng.vec(k * n);
+    let bias = rng.vec(m);
+    let mut c = vec![0.0; m * n];
+    let epi = Epilogue { bias: Some(&bias), residual: None, act: Act::None };
+    gemm(&ctx(isa, threads), &mut Scratch::new(), m, n, k, &a, k, &b, n, &mut c, n, epi);
+    for _ in 0..200 {
+        let (i, j) = (rng.range(0, m - 1), rng.range(0, n - 1));
+        let (mut want, mut scale) = (0.0f64, 0.0f64);
+        for p in 0..k {
+            let t = a[i * k + p] as f64 * b[p * n + j] as f64;
+            want += t;
+            scale += t.abs();
+        }
+        want = (want as f32 + bias[i]) as f64;
+        scale += bias[i].abs() as f64;
+        let got = c[i * n + j] as f64;
+        assert!(
+            (got - want).abs() <= RTOL * scale,
+            "{isa} {m}x{n}x{k} ({i},{j}): got {got} want {want}"
+        );
+    }
+}
+
+#[test]
+fn gemm_large_shapes_sampled() {
+    let mut rng = Rng::new(3);
+    for isa in simd::available() {
+        // ResNet layer1 conv as a GEMM, and an MLP layer (shrunk in n to keep the test fast).
+        check_sampled(isa, 2, 64, 3136, 576, &mut rng);
+        check_sampled(isa, 2, 1027, 300, 1027, &mut rng);
+        check_sampled(isa, 1, 513, 2562, 64, &mut rng);
+    }
+}
+
+#[test]
+fn gemm_threads_bit_exact() {
+    let mut rng = Rng::new(4);
+    let shapes = [(64, 3136, 70), (512, 49, 300), (256, 196, 280), (1027, 200, 30), (3, 2562, 256), (40, 50, 600)];
+    for isa in simd::available() {
+        let mut scratch = Scratch::new();
+        for &(m, n, k) in &shapes {
+            let case = GemmCase::random(&mut rng, m, n, k, true);
+            let one = case.run(&ctx(isa, 1), &mut scratch);
+            for t in [2, 3, 4] {
+                let many = case.run(&ctx(isa, t), &mut scratch);
+                assert!(
+                    one.iter().zip(&many).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{isa} {m}x{n}x{k}: {t} threads differ from 1"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn gemm_reuses_scratch_across_sizes() {
+    let mut rng = Rng::new(5);
+    let isa = simd::detect();
+    let mut scratch = Scratch::new();
+    for &(m, n, k) in &[(100, 900, 300), (5, 7, 3), (64, 1200, 600), (9, 9, 9)] {
+        GemmCase::random(&mut rng, m, n, k, true).check(isa, &mut scratch);
+    }
+}
+
+#[test]
+#[should_panic(expected = "`b` has")]
+fn gemm_panics_on_short_b() {
+    let a = vec![0.0; 4 * 5];
+    let b = vec![0.0; 5 * 6 - 1];
+    let mut c = vec![0.0; 4 * 6];
+    gemm(&Ctx::new(), &mut Scratch::new(), 4, 6, 5, &a, 5, &b, 6, &mut c, 6, Epilogue::default());
+}
+
+#[test]
+#[should_panic(expected = "ldc")]
+fn gemm_panics_on_bad_stride() {
+    let a = vec![0.0; 20];
+    let mut c = vec![0.0; 24];
+    gemm(&Ctx::new(), &mut Scratch::new(), 4, 6, 5, &a, 5, &a, 6, &mut c, 5, Epilogue::default());
+}
+
+/// Runs one random convolution of `shape` on every ISA (the reference is computed once).
+fn conv_case(rng: &mut Rng, shape: ConvShape, threads: usize, scratch: &mut Scratch) {
+    let k = shape.c_in * shape.kh * shape.kw;
+    let (oh, ow) = (shape.out_h(), shape.out_w());
+    let input = rng.vec(shape.c_in * shape.h * shape.w);
+    let weight = rng.vec(shape.c_out * k);
+    let bias = if rng.bool() { rng.vec(shape.c_out) } else { Vec::new() };
+    let residual = rng.bool().then(|| rng.vec(shape.c_out * oh * ow));
+    let relu = rng.bool();
+    let mut want = vec![0.0; shape.c_out * oh * ow];
+    reference::conv2d(&input, shape, &weight, &bias, residual.as_deref(), relu, &mut want);
+    // Scale: reference conv on absolute values.
+    let abs = |v: &[f32]| v.iter().map(|x| x.abs()).collect::<Vec<_>>();
+    let mut scale32 = vec![0.0; want.len()];
+    let res_abs = residual.as_deref().map(abs);
+    reference::conv2d(&abs(&input), shape, &abs(&weight), &abs(&bias), res_abs.as_deref(), false, &mut scale32);
+    let scale: Vec<f64> = scale32.iter().map(|&x| x as f64 * (1.0 + 1e-6)).collect();
+    for isa in simd::available() {
+        let mut got = vec![f32::NAN; want.len()];
+        conv2d(&ctx(isa, threads), scratch, &input, shape, &weight, &bias, residual.as_deref(), relu, &mut got);
+        let what = alloc::format!(
+            "{isa} x{threads} conv {shape:?} bias={} res={} relu={relu}",
+            !bias.is_empty(),
+            residual.is_some()
+        );
+        assert_close(&what, &got, &want, &scale);
+        let other = if threads == 1 { 2 } else { 1 };
+        let mut again = vec![0.0; got.len()];
+        conv2d(&ctx(isa, other), scratch, &input, shape, &weight, &bias, residual.as_deref(), relu, &mut again);
+        assert!(
+            got.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{what}: {other} threads differ"
+        );
+        // Prepared weights (packed GEMM or Winograd).
+        let prepared = ConvWeights::new(isa, shape, &weight);
+        assert!(prepared.fits(&shape));
+        assert_eq!(prepared.isa(), isa);
+        let mut pgot = vec![f32::NAN; want.len()];
+        conv2d_prepared(&ctx(isa, threads), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut pgot);
+        let pwhat = alloc::format!("{what} prepared ({})", prepared.algorithm());
+        assert_close(&pwhat, &pgot, &want, &scale);
+        conv2d_prepared(&ctx(isa, other), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut again);
+        assert!(
+            pgot.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{pwhat}: {other} threads differ"
+        );
+    }
+}
+
+fn cs(c_in: usize, h: usize, w: usize, c_out: usize, kh: usize, kw: usize, stride: usize, pad: usize) -> ConvShape {
+    ConvShape { c_in, h, w, c_out, kh, kw, stride, pad }
+}
+
+#[test]
+fn conv2d_resnet_shapes() {
+    let mut rng = Rng::new(6);
+    let shapes = [
+        cs(3, 64, 64, 16, 7, 7, 2, 3),  // stem (shrunk)
+        cs(16, 28, 28, 16, 3, 3, 1, 1), // basic block
+        cs(16, 28, 28, 32, 3, 3, 2, 1), // downsampling block
+        cs(16, 28, 28, 32, 1, 1, 2, 0), // projection shortcut
+        cs(32, 14, 14, 24, 1, 1, 1, 0), // 1x1 stride 1
+        cs(64, 7, 7, 40, 3, 3, 1, 1),   // layer4-like spatial size
+        cs(64, 32, 32, 64, 3, 3, 1, 1), // layer1 channels: K = 576 > KC, N > NC
+    ];
+    let mut scratch = Scratch::new();
+    for &shape in &shapes {
+        conv_case(&mut rng, shape, 1, &mut scratch);
+    }
+}
+
+#[test]
+fn conv2d_winograd_shapes() {
+    // 3x3 stride-1 pad-1 at odd and even sizes, thin and wide channel counts.
+    let mut rng = Rng::new(13);
+    let mut scratch = Scratch::new();
+    for &(c_in, h, w, c_out) in &[(1, 1, 1, 1), (3, 2, 3, 5), (5, 7, 7, 9), (16, 14, 14, 24), (9, 13, 30, 17), (8, 33, 5, 8), (32, 20, 20, 32)] {
+        conv_case(&mut rng, cs(c_in, h, w, c_out, 3, 3, 1, 1), 1, &mut scratch);
+    }
+    let shape = cs(4, 6, 6, 4, 3, 3, 1, 1);
+    assert_eq!(ConvWeights::new(Isa::Generic, shape, &vec![0.0; 4 * 36]).algorithm(), "winograd-f2x2-3x3");
+    assert_eq!(ConvWeights::new(Isa::Generic, cs(4, 6, 6, 4, 3, 3, 2, 1), &vec![0.0; 4 * 36]).algorithm(), "gemm");
+}
+
+#[test]
+#[should_panic(expected = "does not match the prepared weights")]
+fn conv2d_prepared_panics_on_other_shape() {
+    let shape = cs(2, 5, 5, 3, 3, 3, 1, 1);
+    let w = ConvWeights::new(Isa::Generic, shape, &vec![0.0; 3 * 18]);
+    let mut out = vec![0.0; 75];
+    conv2d_prepared(&Ctx::new(), &mut Scratch::new(), &vec![0.0; 50], cs(2, 5, 5, 3, 3, 3, 2, 1), &w, &[], None, false, &mut out);
+}
+
+#[test]
+fn gemm_packed_matches_gemm() {
+    let mut rng = Rng::new(14);
+    for isa in simd::available() {
+        let mut scratch = Scratch::new();
+        for &(m, n, k) in &[(1, 1, 1), (9, 50, 7), (70, 33, 300), (1027, 60, 3), (3, 100, 256), (13, 200, 0)] {
+            let case = GemmCase::random(&mut rng, m, n, k, true);
+            let packed = PackedMatrix::new(isa, m, k, &case.a, case.lda);
+            assert_eq!((packed.rows(), packed.cols(), packed.isa()), (m, k, isa));
+            let mut c = vec![f32::from_bits(0x7fc0_1234); (m - 1) * case.ldc + n];
+            gemm_packed(&ctx(isa, 1), &mut scratch, &packed, n, &case.b, case.ldb, &mut c, case.ldc, case.epi());
+            // Same kernel, same summation order: bit-identical to the unpacked GEMM.
+            let direct = case.run(&ctx(isa, 1), &mut scratch);
+            assert!(c.iter().zip(&direct).all(|(x, y)| x.to_bits() == y.to_bits()), "{isa} packed {m}x{n}x{k}");
+            let mut c2 = vec![f32::from_bits(0x7fc0_1234); c.len()];
+            gemm_packed(&ctx(isa, 2), &mut scratch, &packed, n, &case.b, case.ldb, &mut c2, case.ldc, case.epi());
+            assert!(c.iter().zip(&c2).all(|(x, y)| x.to_bits() == y.to_bits()), "{isa} packed threads {m}x{n}x{k}");
+        }
+    }
+}
+
+#[test]
+fn conv2d_random_shapes() {
+    let mut rng = Rng::new(7);
+    let mut scratch = Scratch::new();
+    {
+        for _ in 0..60 {
+            let (kh, kw) = (rng.range(1, 5), rng.range(1, 5));
+            let (stride, pad) = (rng.range(1, 3), rng.range(0, 2));
+            let h = rng.range(kh.saturating_sub(2 * pad).max(1), 19);
+            let w = rng.range(kw.saturating_sub(2 * pad).max(1), 19);
+            let shape = cs(rng.range(1, 9), h, w, rng.range(1, 20), kh, kw, stride, pad);
+            let threads = rng.range(1, 3);
+            conv_case(&mut rng, shape, threads, &mut scratch);
+        }
+    }
+}
+
+#[test]
+#[should_panic(expected = "`weight` has")]
+fn conv2d_panics_on_short_weight() {
+    let shape = cs(2, 5, 5, 3, 3, 3, 1, 1);
+    let input = vec![0.0; 50];
+    let weight = vec![0.0; 3 * 18 - 1];
+    let mut out = vec![0.0; 75];
+    conv2d(&Ctx::new(), &mut Scratch::new(), &input, shape, &weight, &[], None, false, &mut out);
+}
+
+#[test]
+fn gemv_matches_reference() {
+    let mut rng = Rng::new(8);
+    for isa in simd::available() {
+        for _ in 0..60 {
+            let (m, k) = (rng.range(1, 90), rng.range(0, 90));
+            let lda = k + rng.range(0, 5);
+            let a = rng.vec(m * lda);
+            let x = rng.vec(k);
+            let acc = rng.bool();
+            let y0 = rng.vec(m);
+            let (mut got, mut want) = (y0.clone(), y0.clone());
+            gemv(&ctx(isa, 1), m, k, &a, lda, &x, &mut got, acc);
+            reference::gemv(m, k, &a, lda, &x, &mut want, acc);
+            let scale: Vec<f64> = (0..m)
+                .map(|i| {
+                    (0..k).map(|p| (a[i * lda + p] * x[p]).abs() as f64).sum::<f64>()
+                        + if acc { y0[i].abs() as f64 } else { 0.0 }
+                })
+                .collect();
+            assert_close(&alloc::format!("{isa} gemv {m}x{k}"), &got, &want, &scale);
+        }
+        // Large enough to be threaded: bit-exact with one thread.
+        let (m, k) = (1027, 1030);
+        let a = rng.vec(m * k);
+        let x = rng.vec(k);
+        let (mut y1, mut y2) = (vec![0.0; m], vec![0.0; m]);
+        gemv(&ctx(isa, 1), m, k, &a, k, &x, &mut y1, false);
+        gemv(&ctx(isa, 3), m, k, &a, k, &x, &mut y2, false);
+        assert!(y1.iter().zip(&y2).all(|(p, q)| p.to_bits() == q.to_bits()), "{isa} gemv threads");
+    }
+}
+
+#[test]
+fn pools_match_reference() {
+    let mut rng = Rng::new(9);
+    for &(c, h, w, k, s, p) in &[(4, 112, 112, 3, 2, 1), (3, 7, 9, 3, 2, 1), (2, 5, 5, 2, 2, 0), (2, 6, 7, 3, 1, 1), (1, 1, 1, 1, 1, 0), (2, 8, 8, 5, 3, 2)] {
+        let input = rng.vec(c * h * w);
+        let (oh, ow) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
+        let (mut got, mut want) = (vec![0.0; c * oh * ow], vec![1.0; c * oh * ow]);
+        max_pool2d(&input, c, h, w, k, s, p, &mut got);
+        reference::max_pool2d(&input, c, h, w, k, s, p, &mut want);
+        assert_eq!(got, want, "max_pool2d {c}x{h}x{w} k{k} s{s} p{p}");
+    }
+    for &(c, h, w) in &[(512, 7, 7), (3, 1, 1), (5, 13, 3)] {
+        let input = rng.vec(c * h * w);
+        let (mut got, mut want) = (vec![0.0; c], vec![0.0; c]);
+        global_avg_pool(&input, c, h, w, &mut got);
+        reference::global_avg_pool(&input, c, h, w, &mut want);
+        for i in 0..c {
+            assert!((got[i] - want[i]).abs() <= 1e-6, "global_avg_pool {c}x{h}x{w} [{i}]: {} vs {}", got[i], want[i]);
+        }
+    }
+}
+
+/// Distance in units in the last place between two finite floats of the same sign region.
+fn ulp_diff(a: f32, b: f32) -> u64 {
+    let key = |x: f32| {
+        let i = x.to_bits() as i32;
+        if i < 0 {
+            i64::from(i32::MIN) - i64::from(i)
+        } else {
+            i64::from(i)
+        }
+    };
+    (key(a) - key(b)).unsigned_abs()
+}
+
+/// Inputs for the activation sweeps: a dense grid plus special values.
+fn act_inputs() -> Vec<f32> {
+    let mut xs: Vec<f32> = (-400_000..=400_000).map(|i| i as f32 * 5e-5).collect(); // [-20, 20]
+    let mut rng = Rng::new(10);
+    xs.extend((0..100_000).map(|_| rng.f32() * 100.0));
+    xs.extend((0..100_000).map(|_| rng.f32() * 1e-3));
+    xs.extend([0.0, -0.0, 1e-30, -1e-30, 1e-8, 0.5492, 0.5493, 0.5494, 9.0, 9.2, 44.0, 87.0, -87.0, 88.5, -88.5, 1e30, -1e30]);
+    xs.extend([f32::INFINITY, f32::NEG_INFINITY, f32::MAX, f32::MIN, f32::MIN_POSITIVE]);
+    xs
+}
+
+#[test]
+fn tanh_within_few_ulp_of_libm() {
+    let xs = act_inputs();
+    for isa in simd::available() {
+        let mut y = xs.clone();
+        act_inplace(isa, &mut y, Act::Tanh);
+        let mut worst = (0u64, 0.0f32);
+        for (&x, &got) in xs.iter().zip(&y) {
+            let want = libm::tanhf(x);
+            let exact = libm::tanh(x as f64) as f32;
+            let d = ulp_diff(got, want).max(ulp_diff(got, exact));
+            if d > worst.0 {
+                worst = (d, x);
+            }
+        }
+        assert!(worst.0 <= 3, "{isa} tanh: {} ULP at x = {}", worst.0, worst.1);
+    }
+}
+
+#[test]
+fn sigmoid_within_few_ulp() {
+    let xs = act_inputs();
+    for isa in simd::available() {
+        let mut y = xs.clone();
+        act_inplace(isa, &mut y, Act::Sigmoid);
+        let mut worst = (0u64, 0.0f32);
+        for (&x, &got) in xs.iter().zip(&y) {
+            let want = reference::act(x, Act::Sigmoid);
+            if want < f32::MIN_POSITIVE {
+                assert!((0.0..2e-38).contains(&got), "{isa} sigmoid({x}) = {got}");
+                continue;
+            }
+            let d = ulp_diff(got, want);
+            if d > worst.0 {
+                worst = (d, x);
+            }
+        }
+        assert!(worst.0 <= 4, "{isa} sigmoid: {} ULP at x = {}", worst.0, worst.1);
+    }
+}
+
+#[test]
+fn acts_nan_relu_and_tails() {
+    for isa in simd::available() {
+        for act in [Act::Tanh, Act::Sigmoid] {
+            let mut v = [f32::NAN; 37];
+            act_inplace(isa, &mut v, act);
+            assert!(v.iter().all(|x| x.is_nan()), "{isa} {act:?}(NaN)");
+        }
+        let mut rng = Rng::new(11);
+        for len in 0..70 {
+            let x = rng.vec(len);
+            for act in [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid] {
+                let mut got = x.clone();
+                act_inplace(isa, &mut got, act);
+                let mut want = x.clone();
+                reference::act_inplace(&mut want, act);
+                for (g, w) in got.iter().zip(&want) {
+                    assert!(ulp_diff(*g, *w) <= 4, "{isa} {act:?} len {len}: {g} vs {w}");
+                }
+            }
+        }
+        let mut v = [f32::NAN, -0.0, -1.0, 2.0];
+        act_inplace(isa, &mut v, Act::Relu);
+        assert_eq!(v.map(f32::to_bits), [0.0f32, 0.0, 0.0, 2.0].map(f32::to_bits), "{isa} relu");
+    }
+}
+
+#[test]
+fn gemm_epilogue_act_equals_act_inplace() {
+    // Fused activation must be bit-identical to a separate pass with the same ISA.
+    let mut rng = Rng::new(12);
+    for isa in simd::available() {
+        let case = GemmCase { act: Act::None, ..GemmCase::random(&mut rng, 37, 101, 50, true) };
+        let plain = case.run(&ctx(isa, 1), &mut Scratch::new());
+        for act in [Act::Relu, Act::Tanh, Act::Sigmoid] {
+            let fused = GemmCase { act, ..case.clone() }.run(&ctx(isa, 1), &mut Scratch::new());
+            for i in 0..case.m {
+                let mut row = plain[i * case.ldc..i * case.ldc + case.n].to_vec();
+                act_inplace(isa, &mut row, act);
+                let f = &fused[i * case.ldc..i * case.ldc + case.n];
+                assert!(row.iter().zip(f).all(|(x, y)| x.to_bits() == y.to_bits()), "{isa} {act:?} row {i}");
+            }
+        }
+    }
+}

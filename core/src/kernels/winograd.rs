@@ -1,0 +1,306 @@
+//! Winograd F(2x2, 3x3) for 3x3 stride-1 pad-1 convolutions (Lavin & Gray, 2016).
+//!
+//! Each 2x2 block of outputs ("tile") is `A^T [ (G g G^T) .* (B^T d B) ] A` for the 4x4 input
+//! patch `d` around it, so the convolution becomes 16 independent GEMMs (one per position `xi`
+//! of the 4x4 transformed tile) of `[c_out x c_in] * [c_in x tiles]`: 16 multiplies per tile
+//! and channel pair instead of 36. The transforms use only additions and halvings, so the
+//! result differs from direct convolution by a few rounding errors of the operand magnitudes.
+//!
+//! Layout: the padded input is split by column parity (`Q[ci][row][parity][i]` =
+//! `Xpad[ci][row][2i + parity]`), so the 4x4 patches of `LANES` consecutive tiles are 16
+//! contiguous vector loads. `V[xi][ci][tile]` and `M[xi][co][tile]` are dense row-major.
+
+use alloc::vec::Vec;
+
+use super::gemm::{gemm_raw, kernel_mr, pack_a, with_kernel, ASrc, BSrc, GemmArgs};
+use super::{Act, ConvShape, Ctx, Scratch};
+use crate::simd::{math, Isa, Simd, SimdOp};
+
+/// `U[xi] = G g G^T` for every (co, ci), each of the 16 `c_out x c_in` matrices packed for the
+/// micro-kernel of `isa`.
+#[derive(Clone, Debug)]
+pub(crate) struct WinogradWeights {
+    pub isa: Isa,
+    mr: usize,
+    /// Floats per packed `xi` matrix.
+    stride: usize,
+    data: Vec<f32>,
+}
+
+impl WinogradWeights {
+    /// `weight` is `c_out x c_in x 3 x 3` (checked by the caller).
+    pub fn new(isa: Isa, c_out: usize, c_in: usize, weight: &[f32]) -> Self {
+        let mr = kernel_mr(isa);
+        let mut u = alloc::vec![0.0f32; 16 * c_out * c_in];
+        let plane = c_out * c_in;
+        for co in 0..c_out {
+            for ci in 0..c_in {
+                let g = &weight[(co * c_in + ci) * 9..][..9];
+                // G g (4x3), then (G g) G^T (4x4), in f64 and rounded once.
+                let mut gg = [[0.0f64; 3]; 4];
+                for c in 0..3 {
+                    let (g0, g1, g2) = (g[c] as f64, g[3 + c] as f64, g[6 + c] as f64);
+                    gg[0][c] = g0;
+                    gg[1][c] = 0.5 * (g0 + g1 + g2);
+                    gg[2][c] = 0.5 * (g0 - g1 + g2);
+                    gg[3][c] = g2;
+                }
+                for (i, row) in gg.iter().enumerate() {
+                    let (a0, a1, a2) = (row[0], row[1], row[2]);
+                    let t = [a0, 0.5 * (a0 + a1 + a2), 0.5 * (a0 - a1 + a2), a2];
+                    for (j, &v) in t.iter().enumerate() {
+                        u[(i * 4 + j) * plane + co * c_in + ci] = v as f32;
+                    }
+                }
+            }
+        }
+        let stride = c_out.div_ceil(mr) * mr * c_in;
+        let mut data = alloc::vec![0.0f32; 16 * stride];
+        for xi in 0..16 {
+            pack_a(mr, c_out, c_in, &u[xi * plane..(xi + 1) * plane], c_in, &mut data[xi * stride..(xi + 1) * stride]);
+        }
+        WinogradWeights { isa, mr, stride, data }
+    }
+}
+
+/// Scratch sizes and tile geometry for one input size.
+#[derive(Clone, Copy)]
+struct Geom {
+    c_in: usize,
+    c_out: usize,
+    h: usize,
+    w: usize,
+    /// Tile rows and columns.
+    th: usize,
+    tw: usize,
+    /// Length of one parity row of `Q` (`tw + 1`).
+    qw: usize,
+    /// Rows of `Q` per channel (`2 th + 2`).
+    qh: usize,
+}
+
+impl Geom {
+    fn tiles(&self) -> usize {
+        self.th * self.tw
+    }
+}
+
+/// 3x3 stride-1 pad-1 convolution via F(2x2, 3x3). The caller checked every length and that
+/// `shape` is 3x3/1/1 with the weights' channel counts.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn conv3x3(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    input: &[f32],
+    shape: ConvShape,
+    ww: &WinogradWeights,
+    bias: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
+    out: &mut [f32],
+) {
+    let (h, w) = (shape.h, shape.w);
+    let (th, tw) = (h.div_ceil(2), w.div_ceil(2));
+    let g = Geom { c_in: shape.c_in, c_out: shape.c_out, h, w, th, tw, qw: tw + 1, qh: 2 * th + 2 };
+    let t = g.tiles();
+    let isa = ww.isa;
+
+    let q = s.conv_in.get(g.c_in * g.qh * 2 * g.qw);
+    fill_q(input, &g, q);
+    let v = s.wino_v.get(16 * g.c_in * t);
+    with_kernel!(isa, |tok| tok.vectorize(InputTransform { q, v, g }));
+    let m = s.wino_m.get(16 * g.c_out * t);
+    let (v_ptr, m_ptr) = (v.as_ptr(), m.as_mut_ptr());
+    for xi in 0..16 {
+        let args = GemmArgs {
+            m: g.c_out,
+            n: t,
+            k: g.c_in,
+            // Safety (the three offsets): xi < 16 and each buffer holds 16 such blocks.
+            a: ASrc::Packed { ptr: unsafe { ww.data.as_ptr().add(xi * ww.stride) }, mr: ww.mr },
+            b: BSrc::Dense { ptr: unsafe { v_ptr.add(xi * g.c_in * t) }, ldb: t },
+            c: unsafe { m_ptr.add(xi * g.c_out * t) },
+            ldc: t,
+            bias: core::ptr::null(),
+            res: core::ptr::null(),
+            act: Act::None,
+        };
+        // Safety: A is a packed c_out x c_in matrix for `isa`'s kernel (mr matches), B is the
+        // c_in x t block of V, C the c_out x t block of M (disjoint from V and A).
+        unsafe { gemm_raw(isa, ctx.thread_count(), &mut s.pack, &args) };
+    }
+    let m = &s.wino_m.get(16 * g.c_out * t)[..];
+    let op = OutputTransform { m, g, bias, residual, relu, out };
+    with_kernel!(isa, |tok| tok.vectorize(op));
+}
+
+/// `Q[ci][row][parity][i] = Xpad[ci][row][2i + parity]`, `Xpad` the input with a zero border
+/// of one (and zeros past the bottom / right edge up to the tile grid).
+fn fill_q(input: &[f32], g: &Geom, q: &mut [f32]) {
+    let (h, w, qw, qh) = (g.h, g.w, g.qw, g.qh);
+    for ci in 0..g.c_in {
+        let plane = &input[ci * h * w..(ci + 1) * h * w];
+        for row in 0..qh {
+            let dst = &mut q[(ci * qh + row) * 2 * qw..(ci * qh + row + 1) * 2 * qw];
+            let (even, odd) = dst.split_at_mut(qw);
+            if row == 0 || row > h {
+                even.fill(0.0);
+                odd.fill(0.0);
+                continue;
+            }
+            let src = &plane[(row - 1) * w..row * w];
+            // even[i] = Xpad[2i] = x[2i - 1]; odd[i] = Xpad[2i + 1] = x[2i].
+            even[0] = 0.0;
+            for i in 1..qw {
+                even[i] = if 2 * i - 1 < w { src[2 * i - 1] } else { 0.0 };
+            }
+            for (i, o) in odd.iter_mut().enumerate() {
+                *o = if 2 * i < w { src[2 * i] } else { 0.0 };
+            }
+        }
+    }
+}
+
+struct InputTransform<'a> {
+    q: &'a [f32],
+    v: &'a mut [f32],
+    g: Geom,
+}
+
+impl SimdOp for InputTransform<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let g = self.g;
+        let l = S::LANES;
+        let t_all = g.tiles();
+        let ci_stride = t_all;
+        let xi_stride = g.c_in * t_all;
+        let (q, v) = (self.q, self.v.as_mut_ptr());
+        for ci in 0..g.c_in {
+            for ty in 0..g.th {
+                let mut tx = 0;
+                while tx < g.tw {
+                    let n = (g.tw - tx).min(l);
+                    // d[r][c] for the patch rows 2ty..2ty+4 and columns 2tx+c.
+                    let mut d = [[s.zero(); 4]; 4];
+                    for (r, drow) in d.iter_mut().enumerate() {
+                        let base = ((ci * g.qh + 2 * ty + r) * 2) * g.qw;
+                        let even = &q[base..base + g.qw];
+                        let odd = &q[base + g.qw..base + 2 * g.qw];
+                        // Safety: tx + n <= tw and tx + 1 + n <= tw + 1 = qw, so every partial
+                        // load stays inside its parity row.
+                        unsafe {
+                            drow[0] = s.load_partial(even.as_ptr().add(tx), n);
+                            drow[1] = s.load_partial(odd.as_ptr().add(tx), n);
+                            drow[2] = s.load_partial(even.as_ptr().add(tx + 1), n);
+                            drow[3] = s.load_partial(odd.as_ptr().add(tx + 1), n);
+                        }
+                    }
+                    // t = B^T d (over rows), then v = t B (over columns).
+                    let mut tt = [[s.zero(); 4]; 4];
+                    for c in 0..4 {
+                        tt[0][c] = s.sub(d[0][c], d[2][c]);
+                        tt[1][c] = s.add(d[1][c], d[2][c]);
+                        tt[2][c] = s.sub(d[2][c], d[1][c]);
+                        tt[3][c] = s.sub(d[1][c], d[3][c]);
+                    }
+                    let tile0 = ty * g.tw + tx;
+                    for (i, r) in tt.iter().enumerate() {
+                        let vals = [s.sub(r[0], r[2]), s.add(r[1], r[2]), s.sub(r[2], r[1]), s.sub(r[1], r[3])];
+                        for (j, &val) in vals.iter().enumerate() {
+                            let off = (i * 4 + j) * xi_stride + ci * ci_stride + tile0;
+                            // Safety: off + n <= 16 * c_in * tiles = len of v (tile0 + n <=
+                            // (ty + 1) * tw <= tiles).
+                            unsafe { s.store_partial(v.add(off), n, val) };
+                        }
+                    }
+                    tx += n;
+                }
+            }
+        }
+    }
+}
+
+struct OutputTransform<'a> {
+    m: &'a [f32],
+    g: Geom,
+    bias: &'a [f32],
+    residual: Option<&'a [f32]>,
+    relu: bool,
+    out: &'a mut [f32],
+}
+
+impl SimdOp for OutputTransform<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let g = self.g;
+        let l = S::LANES;
+        let t_all = g.tiles();
+        let xi_stride = g.c_out * t_all;
+        let (h, w) = (g.h, g.w);
+        let m = self.m;
+        let out = self.out.as_mut_ptr();
+        for co in 0..g.c_out {
+            let b = if self.bias.is_empty() { 0.0 } else { self.bias[co] };
+            let bv = s.splat(b);
+            for ty in 0..g.th {
+                let mut tx = 0;
+                while tx < g.tw {
+                    let n = (g.tw - tx).min(l);
+                    let tile0 = ty * g.tw + tx;
+                    let mut mm = [[s.zero(); 4]; 4];
+                    for (i, row) in mm.iter_mut().enumerate() {
+                        for (j, x) in row.iter_mut().enumerate() {
+                            let off = (i * 4 + j) * xi_stride + co * t_all + tile0;
+                            // Safety: off + n <= len of m (same bound as the input transform).
+                            *x = unsafe { s.load_partial(m.as_ptr().add(off), n) };
+                        }
+                    }
+                    // s = A^T m (rows), y = s A (columns).
+                    let mut sr = [[s.zero(); 4]; 2];
+                    for c in 0..4 {
+                        sr[0][c] = s.add(s.add(mm[0][c], mm[1][c]), mm[2][c]);
+                        sr[1][c] = s.sub(s.sub(mm[1][c], mm[2][c]), mm[3][c]);
+                    }
+                    for (i, r) in sr.iter().enumerate() {
+                        let y = 2 * ty + i;
+                        if y >= h {
+                            break;
+                        }
+                        let y0 = s.add(s.add(s.add(r[0], r[1]), r[2]), bv);
+                        let y1 = s.add(s.sub(s.sub(r[1], r[2]), r[3]), bv);
+                        let (lo, hi) = s.interleave(y0, y1);
+                        // Output columns 2tx .. 2tx + 2n, clipped to w.
+                        let x0 = 2 * tx;
+                        let cols = (2 * n).min(w - x0);
+                        let n_lo = cols.min(l);
+                        let n_hi = cols - n_lo;
+                        let o = (co * h + y) * w + x0;
+                        for (part, cnt, val) in [(0, n_lo, lo), (l, n_hi, hi)] {
+                            if cnt == 0 {
+                                continue;
+                            }
+                            let mut val = val;
+                            // Safety: o + part + cnt <= (co * h + y) * w + w <= c_out * h * w,
+                            // the checked length of out and of the residual.
+                            unsafe {
+                                if let Some(res) = self.residual {
+                                    val = s.add(val, s.load_partial(res.as_ptr().add(o + part), cnt));
+                                }
+                                if self.relu {
+                                    val = math::relu(s, val);
+                                }
+                                s.store_partial(out.add(o + part), cnt, val);
+                            }
+                        }
+                    }
+                    tx += n;
+                }
+            }
+        }
+    }
+}

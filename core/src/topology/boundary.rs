@@ -1,0 +1,116 @@
+//! Boundary edges, vertices, loops and the boundary pairs of the refinement stage
+//! (`TMNet/auxiliary/utils.py` `get_boundary`, spec section 4.4).
+//!
+//! Every function takes the full face array plus the `alive` mask; a face counts only if it has an
+//! `alive` entry that is `true`. Each live face contributes its three sides `{f0,f1}, {f1,f2}, {f2,f0}`
+//! as undirected edges, degenerate faces included (as the authors' code does). Indices are only
+//! compared, never used to address memory, so garbage indices cannot cause a panic.
+#![forbid(unsafe_code)]
+
+use alloc::vec;
+use alloc::vec::Vec;
+
+use crate::mesh::{edge_from_key, edge_keys};
+
+/// Undirected edges `[a, b]` (`a <= b`) used by exactly one live face, sorted ascending.
+pub fn boundary_edges(faces: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 2]> {
+    let mut keys = edge_keys(faces, Some(alive));
+    keys.sort_unstable();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < keys.len() {
+        let k = keys[i];
+        let mut j = i + 1;
+        while j < keys.len() && keys[j] == k {
+            j += 1;
+        }
+        if j - i == 1 {
+            out.push(edge_from_key(k));
+        }
+        i = j;
+    }
+    out
+}
+
+/// Vertices on at least one boundary edge, sorted ascending (the authors' `boundary_point`).
+pub fn boundary_vertices(faces: &[[u32; 3]], alive: &[bool]) -> Vec<u32> {
+    let mut v: Vec<u32> = boundary_edges(faces, alive).iter().flat_map(|e| [e[0], e[1]]).collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// Number of connected components of the graph formed by the boundary edges (a closed mesh has 0;
+/// two loops sharing a pinch vertex count as one).
+pub fn boundary_loops(faces: &[[u32; 3]], alive: &[bool]) -> usize {
+    let edges = boundary_edges(faces, alive);
+    let mut verts: Vec<u32> = edges.iter().flat_map(|e| [e[0], e[1]]).collect();
+    verts.sort_unstable();
+    verts.dedup();
+    // Union-find over dense ids (position in `verts`).
+    let mut parent: Vec<usize> = (0..verts.len()).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    let mut components = verts.len();
+    for e in &edges {
+        // Both endpoints are in `verts` by construction.
+        let a = verts.binary_search(&e[0]).unwrap_or(0);
+        let b = verts.binary_search(&e[1]).unwrap_or(0);
+        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        if ra != rb {
+            parent[ra] = rb;
+            components -= 1;
+        }
+    }
+    components
+}
+
+/// Boundary pairs `(v, a, b)` for the refinement stage: `v` a boundary vertex, `a` and `b` two of its
+/// neighbours along boundary edges.
+///
+/// For each boundary vertex `v` (ascending), let `n_0 < n_1 < ... < n_{d-1}` be its neighbours over its
+/// `d` boundary edges, sorted ascending by vertex index (our rule: the authors' order comes from an
+/// unstable `argsort` and is unspecified). The pairs are `(v, n_i, n_{i+1})` for `i` in `0..d-1`:
+/// a vertex on 2 boundary edges gives one pair `(v, n_0, n_1)`, one on `2k` edges (a pinch vertex the
+/// cleanup did not remove) gives `2k - 1` pairs, one on a single edge gives none. This is the authors'
+/// "every row whose next row has the same first vertex" rule; their cyclic wrap from the last row to
+/// the first (which indexes out of bounds when it fires) is not reproduced.
+///
+/// [`crate::topology::refine::apply`] writes the pairs in this order, so for a vertex with several pairs
+/// the **last** one, `(v, n_{d-2}, n_{d-1})`, wins (the authors' `scatter`).
+///
+/// A self-loop edge `[v, v]` (from a degenerate face) contributes neighbour `v` twice, as in the original.
+pub fn boundary_pairs(faces: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 3]> {
+    let edges = boundary_edges(faces, alive);
+    let mut directed: Vec<(u32, u32)> = Vec::with_capacity(edges.len() * 2);
+    for e in &edges {
+        directed.push((e[0], e[1]));
+        directed.push((e[1], e[0]));
+    }
+    directed.sort_unstable();
+    let mut pairs = Vec::new();
+    for w in directed.windows(2) {
+        if w[0].0 == w[1].0 {
+            pairs.push([w[0].0, w[0].1, w[1].1]);
+        }
+    }
+    pairs
+}
+
+/// Per-vertex boundary-edge count (`degree[v]` for `v < n_vertices`; indices `>= n_vertices` ignored).
+pub fn boundary_degrees(faces: &[[u32; 3]], alive: &[bool], n_vertices: usize) -> Vec<u32> {
+    let mut deg = vec![0u32; n_vertices];
+    for e in boundary_edges(faces, alive) {
+        for v in e {
+            if let Some(d) = deg.get_mut(v as usize) {
+                *d += 1;
+            }
+        }
+    }
+    deg
+}

@@ -1,0 +1,120 @@
+//! Timings of the metrics on synthetic data: `cargo run -p tmnet-lite-eval --example bench_metrics --release`.
+//!
+//! Points are sampled on a sphere and on a slightly deformed sphere (a realistic CD/EMD regime: nearby
+//! surfaces, not independent uniform clouds). Prints median wall time over a few repetitions.
+
+use std::time::Instant;
+
+use tmnet_lite_eval as ev;
+
+fn sphere(n: usize, seed: u64, bump: f32) -> Vec<[f32; 3]> {
+    let mut r = ev::rng::SplitMix64::new(seed);
+    (0..n)
+        .map(|_| loop {
+            let p = [r.next_f64() as f32 * 2.0 - 1.0, r.next_f64() as f32 * 2.0 - 1.0, r.next_f64() as f32 * 2.0 - 1.0];
+            let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            if l > 1e-3 && l <= 1.0 {
+                let s = (1.0 + bump * (3.0 * p[0] / l).sin()) / l * 0.5;
+                break [p[0] * s, p[1] * s, p[2] * s];
+            }
+        })
+        .collect()
+}
+
+/// CPU time of the calling thread in seconds (Linux `/proc/thread-self/schedstat`; NaN elsewhere).
+/// On a shared machine this is a steadier figure than wall time; with the `parallel` feature it
+/// misses the work done on rayon's threads.
+fn thread_cpu() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|x| x.parse::<f64>().ok()))
+        .map_or(f64::NAN, |ns| ns * 1e-9)
+}
+
+/// Median wall time and mean calling-thread CPU time over `reps` runs.
+fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, f64, T) {
+    let mut ts = Vec::new();
+    let mut last = None;
+    let c0 = thread_cpu();
+    for _ in 0..reps {
+        let t = Instant::now();
+        last = Some(f());
+        ts.push(t.elapsed().as_secs_f64());
+    }
+    let cpu = (thread_cpu() - c0) / reps as f64;
+    ts.sort_by(f64::total_cmp);
+    (ts[ts.len() / 2], cpu, last.unwrap())
+}
+
+fn main() {
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    println!("threads available: {threads} (parallel feature: {})", cfg!(feature = "parallel"));
+    for &n in &[2048usize, 10_000] {
+        let a = sphere(n, 1, 0.05);
+        let b = sphere(n, 2, 0.0);
+        let (t, cpu, c) = time(31, || ev::chamfer(&a, &b));
+        println!("chamfer {n} x {n}: wall {:.2} ms, cpu {:.2} ms  (cd x1000 = {:.4})", t * 1e3, cpu * 1e3, c.cd * 1e3);
+        let (t, cpu, _) = time(31, || ev::KdTree::new(&b));
+        println!("  kd-tree build {n}: wall {:.2} ms, cpu {:.2} ms", t * 1e3, cpu * 1e3);
+    }
+    for &n in &[2048usize, 5000, 10_000] {
+        let a = sphere(n, 3, 0.05);
+        let b = sphere(n, 4, 0.0);
+        let reps = if n > 5000 { 1 } else { 3 };
+        let (t, cpu, r) = time(reps, || ev::emd_assignment(&a, &b, &ev::EmdOptions::default()).unwrap());
+        println!(
+            "emd {n} x {n}: wall {:.3} s, cpu {:.3} s  (emd x100 = {:.4}, bound {:.3}%, measured gap {:.4}%, phases {}, bids {}, rescans {})",
+            t,
+            cpu,
+            r.mean * 100.0,
+            100.0 * r.gap_bound / r.mean,
+            100.0 * (r.mean - r.lower_bound) / r.lower_bound,
+            r.phases,
+            r.bids,
+            r.rescans
+        );
+    }
+    // ICP on 10k points with a small known motion.
+    let tgt = sphere(10_000, 7, 0.2);
+    let src: Vec<[f32; 3]> = tgt.iter().map(|p| [p[0] * 0.995 - p[1] * 0.0998 + 0.02, p[0] * 0.0998 + p[1] * 0.995, p[2] - 0.01]).collect();
+    let (t, cpu, fit) = time(3, || ev::icp(&src, &tgt, &ev::IcpOptions::default()));
+    println!("icp 10000 -> 10000: wall {:.1} ms, cpu {:.1} ms, {} iterations, rmse {:.2e}", t * 1e3, cpu * 1e3, fit.iterations, fit.rmse);
+    // Surface sampling.
+    let (pos, faces) = icosphere(4);
+    let (t, cpu, s) = time(31, || ev::sample_mesh(&pos, &faces, 10_000, 1));
+    println!("sample_mesh 10000 on {} faces: wall {:.2} ms, cpu {:.2} ms ({} points)", faces.len(), t * 1e3, cpu * 1e3, s.len());
+}
+
+fn icosphere(levels: u32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+    let t = (1.0 + 5f32.sqrt()) / 2.0;
+    let mut v: Vec<[f32; 3]> = vec![
+        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
+        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
+        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+    ];
+    let mut f: Vec<[u32; 3]> = vec![
+        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
+        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+    ];
+    for _ in 0..levels {
+        let mut cache = std::collections::HashMap::new();
+        let mut mid = |a: u32, b: u32, v: &mut Vec<[f32; 3]>| {
+            *cache.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let (p, q) = (v[a as usize], v[b as usize]);
+                v.push([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]);
+                (v.len() - 1) as u32
+            })
+        };
+        let mut nf = Vec::new();
+        for &[a, b, c] in &f {
+            let (ab, bc, ca) = (mid(a, b, &mut v), mid(b, c, &mut v), mid(c, a, &mut v));
+            nf.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        f = nf;
+    }
+    for p in &mut v {
+        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        *p = [p[0] / l, p[1] / l, p[2] / l];
+    }
+    (v, f)
+}

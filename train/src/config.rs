@@ -1,0 +1,180 @@
+//! Run configuration: architecture, staged schedule, loss weights. Stored as `config.json` in the
+//! run directory when a run starts; resuming reads it back so a resumed run follows the same
+//! schedule.
+
+use anyhow::{bail, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::model::Arch;
+
+/// What a stage trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StageKind {
+    /// Point-cloud autoencoder pretraining (PointNet -> latent -> deform1 on random sphere points).
+    Ae,
+    /// SVR pretraining: encoder (+ deform1 unless frozen) on the vertex Chamfer only.
+    Pretrain,
+    /// Subnet 1: encoder + deform1 + estimate1 (vertex Chamfer, error MSE, edge, smooth, normal).
+    Subnet1,
+    /// Subnet 2: deform2 + estimate2 on the stage-1-pruned mesh (frozen encoder, cached latents).
+    Subnet2,
+    /// Subnet 3: boundary refinement (frozen rest, cached latents).
+    Subnet3,
+    /// End-to-end fine-tune of everything with the subnet-1 and subnet-2 losses.
+    Finetune,
+}
+
+impl StageKind {
+    /// Parse a stage name.
+    pub fn parse(s: &str) -> Result<Self> {
+        Ok(match s {
+            "ae" => StageKind::Ae,
+            "pretrain" => StageKind::Pretrain,
+            "subnet1" | "s1" => StageKind::Subnet1,
+            "subnet2" | "s2" => StageKind::Subnet2,
+            "subnet3" | "s3" => StageKind::Subnet3,
+            "finetune" | "ft" => StageKind::Finetune,
+            o => bail!("unknown stage '{o}' (ae, pretrain, subnet1, subnet2, subnet3, finetune)"),
+        })
+    }
+    /// Name.
+    pub fn name(self) -> &'static str {
+        match self {
+            StageKind::Ae => "ae",
+            StageKind::Pretrain => "pretrain",
+            StageKind::Subnet1 => "subnet1",
+            StageKind::Subnet2 => "subnet2",
+            StageKind::Subnet3 => "subnet3",
+            StageKind::Finetune => "finetune",
+        }
+    }
+    /// Whether the encoder is frozen (latents can be cached).
+    pub fn frozen_encoder(self) -> bool {
+        matches!(self, StageKind::Subnet2 | StageKind::Subnet3)
+    }
+}
+
+/// One stage of the schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stage {
+    /// What it trains.
+    pub kind: StageKind,
+    /// Optimizer steps.
+    pub steps: usize,
+    /// Initial learning rate (Adam).
+    pub lr: f64,
+    /// Learning-rate drops: (fraction of the stage, multiplier).
+    pub lr_drops: Vec<(f64, f64)>,
+}
+
+impl Stage {
+    /// Learning rate at `step`.
+    pub fn lr_at(&self, step: usize) -> f64 {
+        let f = step as f64 / self.steps.max(1) as f64;
+        let mut lr = self.lr;
+        for &(at, m) in &self.lr_drops {
+            if f >= at {
+                lr = self.lr * m;
+            }
+        }
+        lr
+    }
+}
+
+/// Parse `kind:steps[@lr],...` (e.g. `subnet1:6000@1e-3,subnet2:2000,subnet3:1000`).
+pub fn parse_schedule(s: &str, default_lr: f64) -> Result<Vec<Stage>> {
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (kind, rest) = part.split_once(':').ok_or_else(|| anyhow::anyhow!("stage '{part}' must be kind:steps[@lr]"))?;
+        let (steps, lr) = match rest.split_once('@') {
+            Some((a, b)) => (a, b.parse::<f64>()?),
+            None => (rest, default_lr),
+        };
+        let kind = StageKind::parse(kind)?;
+        out.push(Stage { kind, steps: steps.parse()?, lr, lr_drops: vec![(0.7, 0.1), (0.93, 0.01)] });
+    }
+    if out.is_empty() {
+        bail!("the schedule has no stage");
+    }
+    Ok(out)
+}
+
+/// Loss weights (authors' defaults, `train_subnet{1,2,3}.py`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Weights {
+    /// Subnet 1: error-estimation MSE.
+    pub s1_err: f64,
+    /// Subnet 1: mean squared edge length.
+    pub s1_edge: f64,
+    /// Subnet 1: smoothness (sum over edges, per image).
+    pub s1_smooth: f64,
+    /// Subnet 1: normal consistency.
+    pub s1_normal: f64,
+    /// Subnet 2: error-estimation MSE.
+    pub s2_err: f64,
+    /// Subnet 2: normal.
+    pub s2_normal: f64,
+    /// Subnet 2: edge.
+    pub s2_edge: f64,
+    /// Subnet 2: smoothness.
+    pub s2_smooth: f64,
+    /// Subnet 3: boundary straightness.
+    pub s3_boundary: f64,
+    /// Subnet 3: displacement (L1).
+    pub s3_disp: f64,
+}
+
+impl Default for Weights {
+    fn default() -> Self {
+        Weights {
+            s1_err: 1.0,
+            s1_edge: 0.05,
+            s1_smooth: 5e-7,
+            s1_normal: 1e-3,
+            s2_err: 1.0,
+            s2_normal: 5e-3,
+            s2_edge: 0.05,
+            s2_smooth: 2e-7,
+            s3_boundary: 0.5,
+            s3_disp: 0.2,
+        }
+    }
+}
+
+/// Everything that defines a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Network.
+    pub arch: Arch,
+    /// Stages in order.
+    pub schedule: Vec<Stage>,
+    /// Loss weights.
+    pub weights: Weights,
+    /// Images per step.
+    pub batch: usize,
+    /// GT points per image for the Chamfer terms (authors: 2562 for subnet 1, 10000 later).
+    pub gt_points: usize,
+    /// Mesh samples per image for the error-estimation targets and sample Chamfer.
+    pub samples: usize,
+    /// Surface samples used to estimate errors for pruning (authors: 10000).
+    pub prune_samples: usize,
+    /// Pruning thresholds (authors: 0.1, 0.05; face pruned if max e^2 > tau/10).
+    pub tau: [f32; 2],
+    /// Seed of everything.
+    pub seed: u64,
+    /// Dataset root (or `synthetic:N` for the built-in procedural set).
+    pub data: String,
+    /// Categories to train on (empty: all).
+    pub categories: Vec<String>,
+    /// Use only views `0..max_views` for training (0: all).
+    pub max_views: usize,
+    /// Checkpoint every this many steps.
+    pub ckpt_every: usize,
+    /// Validation every this many steps (0: once per epoch).
+    pub val_every: usize,
+    /// Validation shapes (first N of the val split, view 0).
+    pub val_shapes: usize,
+    /// Log a line every this many steps.
+    pub log_every: usize,
+}

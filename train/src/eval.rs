@@ -1,0 +1,103 @@
+//! Per-category evaluation of a checkpoint: the deform-only baseline (stage-1 mesh on the full
+//! template) vs the full pipeline of the stages trained, both with the trainer's network in eval
+//! mode (the same function as the core engine).
+
+use std::collections::BTreeMap;
+
+use anyhow::Result;
+use serde::Serialize;
+
+use crate::data::Shapes;
+use crate::steps::Geo;
+use crate::train::{load_model, open_source, RunDir};
+use crate::EvalArgs;
+
+/// Mean Chamfer of one category.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CategoryResult {
+    /// Shapes evaluated.
+    pub n: usize,
+    /// Deform-only baseline (stage 1, no pruning).
+    pub cd_deform: f64,
+    /// Full pipeline.
+    pub cd_full: f64,
+    /// Relative reduction `1 - full / deform`.
+    pub reduction: f64,
+}
+
+/// Evaluate `split`; returns per-category results (and an `all` entry).
+pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize) -> Result<(BTreeMap<String, CategoryResult>, usize, usize)> {
+    let cfg = run.read_config()?;
+    let dev = burn::tensor::Device::flex();
+    let (model, state, _) = load_model(run, &cfg, &dev)?;
+    let model = burn::module::Module::valid(&model);
+    let src = open_source(&cfg, split)?;
+    let shapes = Shapes::new(src.clone());
+    let geo = Geo::sphere();
+    let stages = state.stages_trained.max(1);
+    let mut count: BTreeMap<String, usize> = BTreeMap::new();
+    let mut sel = Vec::new();
+    for i in 0..src.len() {
+        let c = src.category(i);
+        let k = count.entry(c).or_insert(0);
+        if per_category == 0 || *k < per_category {
+            *k += 1;
+            sel.push(i);
+        }
+    }
+    let s = cfg.arch.input_size;
+    let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
+    for chunk in sel.chunks(8) {
+        let mut imgs = Vec::new();
+        for &i in chunk {
+            imgs.extend(shapes.image(i, 0, s)?);
+        }
+        let rec = crate::infer::reconstruct(&model, &imgs, s, &geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0xe7a1, &dev);
+        for (&i, r) in chunk.iter().zip(&rec) {
+            let gt = shapes.get(i)?;
+            let seed = 0xc0ffee ^ i as u64;
+            let d = crate::infer::mesh_chamfer(&r.v1, &geo.f, &gt, points, seed) as f64;
+            let (v, f) = match stages {
+                1 => (&r.v1, &geo.f),
+                2 => (&r.v2, &r.f1),
+                _ => (&r.v3, &r.f2),
+            };
+            let full = crate::infer::mesh_chamfer(v, f, &gt, points, seed) as f64;
+            for key in [src.category(i), "all".to_string()] {
+                let e = res.entry(key).or_default();
+                e.n += 1;
+                e.cd_deform += d;
+                e.cd_full += full;
+            }
+        }
+    }
+    for e in res.values_mut() {
+        e.cd_deform /= e.n.max(1) as f64;
+        e.cd_full /= e.n.max(1) as f64;
+        e.reduction = 1.0 - e.cd_full / e.cd_deform;
+    }
+    Ok((res, stages, state.global_step))
+}
+
+/// `train eval`.
+pub fn run_eval(a: &EvalArgs) -> Result<()> {
+    let run = RunDir(a.run_dir.clone());
+    let (res, stages, steps) = evaluate(&run, &a.split, a.per_category, a.points)?;
+    println!("split {} | checkpoint step {} | stages {} | Chamfer (squared, mean+mean, {} pts) x1000", a.split, steps, stages, a.points);
+    println!("{:<12} {:>5} {:>12} {:>12} {:>10}", "category", "n", "deform-only", "full", "reduction");
+    for (k, e) in &res {
+        println!("{:<12} {:>5} {:>12.4} {:>12.4} {:>9.1}%", k, e.n, e.cd_deform * 1000.0, e.cd_full * 1000.0, e.reduction * 100.0);
+    }
+    if let Some(p) = &a.json {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            split: &'a str,
+            step: usize,
+            stages: usize,
+            points: usize,
+            categories: &'a BTreeMap<String, CategoryResult>,
+        }
+        std::fs::write(p, serde_json::to_string_pretty(&Out { split: &a.split, step: steps, stages, points: a.points, categories: &res })?)?;
+    }
+    Ok(())
+}

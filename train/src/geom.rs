@@ -1,0 +1,442 @@
+//! Geometry outside the autograd graph: the template, mesh connectivity, nearest neighbours
+//! (k-d tree), area-weighted surface sampling, face pruning and boundary pairs.
+//!
+//! Everything here works on plain `f32` arrays; the trainer only feeds indices and fixed
+//! barycentric weights back into the graph, so values and gradients are the same as the
+//! authors' dense formulations.
+
+use rand::Rng;
+
+/// A triangle mesh template (vertices + faces).
+#[derive(Debug, Clone)]
+pub struct Template {
+    /// Unit-sphere vertices.
+    pub vertices: Vec<[f32; 3]>,
+    /// Faces (CCW / outward).
+    pub faces: Vec<[u32; 3]>,
+}
+
+/// The authors' level-4 icosphere: 2562 vertices, 5120 faces (same vertex set as
+/// `sphere2562.mat`: the standard icosahedron subdivided four times, midpoints projected on the
+/// unit sphere). The per-vertex MLPs do not depend on the vertex order.
+pub fn sphere2562() -> Template {
+    icosphere(4)
+}
+
+/// Icosphere with `levels` midpoint subdivisions.
+pub fn icosphere(levels: usize) -> Template {
+    let t = (1.0f64 + 5f64.sqrt()) / 2.0;
+    let raw: [[f64; 3]; 12] = [
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let norm = |p: [f64; 3]| {
+        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        [p[0] / l, p[1] / l, p[2] / l]
+    };
+    let mut v: Vec<[f64; 3]> = raw.iter().map(|&p| norm(p)).collect();
+    let mut f: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..levels {
+        let mut mid = std::collections::HashMap::new();
+        let mut nf = Vec::with_capacity(f.len() * 4);
+        let mut midpoint = |a: u32, b: u32, v: &mut Vec<[f64; 3]>| -> u32 {
+            let key = (a.min(b), a.max(b));
+            *mid.entry(key).or_insert_with(|| {
+                let (pa, pb) = (v[a as usize], v[b as usize]);
+                v.push(norm([(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0, (pa[2] + pb[2]) / 2.0]));
+                (v.len() - 1) as u32
+            })
+        };
+        for &[a, b, c] in &f {
+            let ab = midpoint(a, b, &mut v);
+            let bc = midpoint(b, c, &mut v);
+            let ca = midpoint(c, a, &mut v);
+            nf.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        f = nf;
+    }
+    Template { vertices: v.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect(), faces: f }
+}
+
+/// Undirected edges with their (up to two) incident faces' opposite vertices.
+#[derive(Debug, Clone)]
+pub struct EdgeInfo {
+    /// Edge endpoints (a < b).
+    pub edges: Vec<[u32; 2]>,
+    /// Opposite vertices of the two incident faces (`u32::MAX` when the edge is a boundary edge).
+    pub opposite: Vec<[u32; 2]>,
+}
+
+/// Edges of the non-removed faces.
+pub fn edge_info(faces: &[[u32; 3]]) -> EdgeInfo {
+    let mut map: std::collections::HashMap<(u32, u32), usize> = std::collections::HashMap::with_capacity(faces.len() * 2);
+    let mut edges = Vec::with_capacity(faces.len() * 3 / 2);
+    let mut opposite: Vec<[u32; 2]> = Vec::with_capacity(faces.len() * 3 / 2);
+    for f in faces {
+        for k in 0..3 {
+            let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            let key = (a.min(b), a.max(b));
+            match map.get(&key) {
+                Some(&i) => {
+                    if opposite[i][1] == u32::MAX {
+                        opposite[i][1] = c;
+                    }
+                }
+                None => {
+                    map.insert(key, edges.len());
+                    edges.push([key.0, key.1]);
+                    opposite.push([c, u32::MAX]);
+                }
+            }
+        }
+    }
+    EdgeInfo { edges, opposite }
+}
+
+// ---------------------------------------------------------------------------------------------
+// k-d tree
+// ---------------------------------------------------------------------------------------------
+
+/// A static 3-d tree over points for exact nearest-neighbour queries (implicit layout: each
+/// node is a slice whose median element is the splitting point).
+#[derive(Debug, Clone)]
+pub struct KdTree {
+    pts: Vec<[f32; 3]>,
+    idx: Vec<u32>,
+    /// Split axis of the node whose median sits at this position.
+    axis: Vec<u8>,
+}
+
+const LEAF: usize = 8;
+
+impl KdTree {
+    /// Build over `points`: median splits on the axis of widest extent.
+    pub fn new(points: &[[f32; 3]]) -> KdTree {
+        let mut items: Vec<([f32; 3], u32)> = points.iter().enumerate().map(|(i, &p)| (p, i as u32)).collect();
+        let mut axis = vec![0u8; items.len()];
+        fn build(items: &mut [([f32; 3], u32)], axis: &mut [u8]) {
+            if items.len() <= LEAF {
+                return;
+            }
+            let mut lo = [f32::INFINITY; 3];
+            let mut hi = [f32::NEG_INFINITY; 3];
+            for (p, _) in items.iter() {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            let ax = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
+            let mid = items.len() / 2;
+            items.select_nth_unstable_by(mid, |a, b| a.0[ax].total_cmp(&b.0[ax]));
+            axis[mid] = ax as u8;
+            let (left, right) = items.split_at_mut(mid);
+            let (al, ar) = axis.split_at_mut(mid);
+            build(left, al);
+            build(&mut right[1..], &mut ar[1..]);
+        }
+        build(&mut items, &mut axis);
+        KdTree { pts: items.iter().map(|x| x.0).collect(), idx: items.iter().map(|x| x.1).collect(), axis }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.pts.len()
+    }
+
+    /// Whether the tree is empty.
+    pub fn is_empty(&self) -> bool {
+        self.pts.is_empty()
+    }
+
+    /// Nearest point: (original index, squared distance).
+    pub fn nearest(&self, q: [f32; 3]) -> (u32, f32) {
+        let mut best = (0u32, f32::INFINITY);
+        self.search(0, self.pts.len(), q, &mut best);
+        best
+    }
+
+    fn search(&self, lo: usize, hi: usize, q: [f32; 3], best: &mut (u32, f32)) {
+        let n = hi - lo;
+        if n <= LEAF {
+            for i in lo..hi {
+                let d = sq(self.pts[i], q);
+                if d < best.1 {
+                    *best = (self.idx[i], d);
+                }
+            }
+            return;
+        }
+        let mid = lo + n / 2;
+        let ax = self.axis[mid] as usize;
+        let p = self.pts[mid];
+        let d = sq(p, q);
+        if d < best.1 {
+            *best = (self.idx[mid], d);
+        }
+        let diff = q[ax] - p[ax];
+        let (first, second) = if diff < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
+        self.search(first.0, first.1, q, best);
+        if diff * diff < best.1 {
+            self.search(second.0, second.1, q, best);
+        }
+    }
+
+    /// Nearest neighbour of every query: (indices, squared distances).
+    pub fn nearest_all(&self, queries: &[[f32; 3]]) -> (Vec<u32>, Vec<f32>) {
+        let mut idx = Vec::with_capacity(queries.len());
+        let mut d = Vec::with_capacity(queries.len());
+        for &q in queries {
+            let (i, di) = self.nearest(q);
+            idx.push(i);
+            d.push(di);
+        }
+        (idx, d)
+    }
+}
+
+#[inline]
+pub(crate) fn sq(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+}
+
+/// Squared-distance Chamfer (authors: mean d1 + mean d2, no 1/2, no sqrt).
+pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
+    if a.is_empty() || b.is_empty() {
+        return f32::NAN;
+    }
+    let ta = KdTree::new(a);
+    let tb = KdTree::new(b);
+    let d1: f64 = a.iter().map(|&p| tb.nearest(p).1 as f64).sum::<f64>() / a.len() as f64;
+    let d2: f64 = b.iter().map(|&p| ta.nearest(p).1 as f64).sum::<f64>() / b.len() as f64;
+    (d1 + d2) as f32
+}
+
+// ---------------------------------------------------------------------------------------------
+// Surface sampling
+// ---------------------------------------------------------------------------------------------
+
+/// Area-weighted samples on a mesh with fixed barycentric weights.
+#[derive(Debug, Clone, Default)]
+pub struct Samples {
+    /// Face index of each sample (into the face list given to [`sample_surface`]).
+    pub face: Vec<u32>,
+    /// Vertex indices of each sample's face.
+    pub corners: Vec<[u32; 3]>,
+    /// Barycentric weights (w0, w1, w2) of the three corners.
+    pub weights: Vec<[f32; 3]>,
+    /// Sample positions.
+    pub points: Vec<[f32; 3]>,
+}
+
+/// `n` area-weighted samples on (`v`, `faces`) as the authors do (`utils.py:105-166`):
+/// face by area, `r1 + r2 > 1` folded, `p = a + r1 (b - a) + r2 (c - a)`. Faces with zero area
+/// are never picked. Returns empty samples when the mesh has no area.
+pub fn sample_surface<R: Rng>(v: &[[f32; 3]], faces: &[[u32; 3]], n: usize, rng: &mut R) -> Samples {
+    let mut cum = Vec::with_capacity(faces.len());
+    let mut total = 0f64;
+    for f in faces {
+        let (a, b, c) = (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+        let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let cr = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+        total += ((cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]) as f64).sqrt();
+        cum.push(total);
+    }
+    let mut s = Samples::default();
+    if !(total > 0.0) {
+        return s;
+    }
+    for _ in 0..n {
+        let pick = rng.random::<f64>() * total;
+        let fi = cum.partition_point(|&c| c < pick).min(faces.len() - 1);
+        let f = faces[fi];
+        let (mut r1, mut r2) = (rng.random::<f32>(), rng.random::<f32>());
+        if r1 + r2 > 1.0 {
+            r1 = 1.0 - r1;
+            r2 = 1.0 - r2;
+        }
+        let w = [1.0 - r1 - r2, r1, r2];
+        let (a, b, c) = (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+        let p = [
+            w[0] * a[0] + w[1] * b[0] + w[2] * c[0],
+            w[0] * a[1] + w[1] * b[1] + w[2] * c[1],
+            w[0] * a[2] + w[1] * b[2] + w[2] * c[2],
+        ];
+        s.face.push(fi as u32);
+        s.corners.push(f);
+        s.weights.push(w);
+        s.points.push(p);
+    }
+    s
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pruning and boundaries (authors' `utils.py:70-102,209-255`)
+// ---------------------------------------------------------------------------------------------
+
+/// Boundary edges (used by exactly one face) of `faces`.
+pub fn boundary_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut count: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::with_capacity(faces.len() * 2);
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let mut e: Vec<[u32; 2]> = count.into_iter().filter(|&(_, c)| c == 1).map(|((a, b), _)| [a, b]).collect();
+    e.sort_unstable();
+    e
+}
+
+/// Threshold + cleanup: drop face f if `max_{s in f} e_s^2 > tau / 10` (faces without samples
+/// are kept), then drop every face touching a vertex on more than two boundary edges, then every
+/// face that is the only face of one of its vertices. Returns the kept faces.
+pub fn prune(faces: &[[u32; 3]], sample_face: &[u32], err: &[f32], tau: f32) -> Vec<[u32; 3]> {
+    let mut face_err = vec![0f32; faces.len()];
+    for (&f, &e) in sample_face.iter().zip(err) {
+        let f = f as usize;
+        face_err[f] = face_err[f].max(e * e);
+    }
+    let thr = tau / 10.0;
+    let kept: Vec<[u32; 3]> = faces.iter().zip(&face_err).filter(|(_, &e)| e <= thr).map(|(f, _)| *f).collect();
+    cleanup(&kept)
+}
+
+/// The authors' single-pass cleanup of a pruned face list.
+pub fn cleanup(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let be = boundary_edges(faces);
+    let mut bcount: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    for e in &be {
+        *bcount.entry(e[0]).or_insert(0) += 1;
+        *bcount.entry(e[1]).or_insert(0) += 1;
+    }
+    let mut alive: Vec<bool> = faces.iter().map(|f| !f.iter().any(|v| bcount.get(v).copied().unwrap_or(0) > 2)).collect();
+    let mut uses: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    for (f, &a) in faces.iter().zip(&alive) {
+        if a {
+            for v in f {
+                *uses.entry(*v).or_insert(0) += 1;
+            }
+        }
+    }
+    for (f, a) in faces.iter().zip(alive.iter_mut()) {
+        if *a && f.iter().any(|v| uses.get(v).copied().unwrap_or(0) == 1) {
+            *a = false;
+        }
+    }
+    faces.iter().zip(&alive).filter(|(_, &a)| a).map(|(f, _)| *f).collect()
+}
+
+/// Boundary triples `(v, a, b)`: boundary vertex v with neighbours a, b along boundary edges
+/// (a vertex with 4 boundary edges yields several triples; the last one wins when written back,
+/// as in the authors' scatter). One triple per vertex is returned.
+pub fn boundary_pairs(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let be = boundary_edges(faces);
+    let mut dir: Vec<(u32, u32)> = Vec::with_capacity(be.len() * 2);
+    for e in &be {
+        dir.push((e[0], e[1]));
+        dir.push((e[1], e[0]));
+    }
+    dir.sort_unstable();
+    let mut out: Vec<[u32; 3]> = Vec::new();
+    let n = dir.len();
+    for i in 0..n {
+        let j = (i + 1) % n;
+        if j != i && dir[i].0 == dir[j].0 {
+            let t = [dir[i].0, dir[i].1, dir[j].1];
+            match out.last_mut() {
+                Some(last) if last[0] == t[0] => *last = t,
+                _ => out.push(t),
+            }
+        }
+    }
+    out
+}
+
+/// Random subset of `k` indices out of `n` (with replacement when k > n).
+pub fn subset<R: Rng>(n: usize, k: usize, rng: &mut R) -> Vec<u32> {
+    if k >= n {
+        let mut v: Vec<u32> = (0..n as u32).collect();
+        while v.len() < k {
+            v.push(rng.random_range(0..n as u32));
+        }
+        return v;
+    }
+    rand::seq::index::sample(rng, n, k).into_iter().map(|i| i as u32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn template_counts() {
+        let t = sphere2562();
+        assert_eq!(t.vertices.len(), 2562);
+        assert_eq!(t.faces.len(), 5120);
+        let e = edge_info(&t.faces);
+        assert_eq!(e.edges.len(), 7680);
+        assert!(e.opposite.iter().all(|o| o[1] != u32::MAX));
+        assert!(boundary_edges(&t.faces).is_empty());
+    }
+
+    #[test]
+    fn kdtree_matches_brute_force() {
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(1);
+        let pts: Vec<[f32; 3]> = (0..3000).map(|_| [rng.random(), rng.random(), rng.random()]).collect();
+        let t = KdTree::new(&pts);
+        for _ in 0..300 {
+            let q = [rng.random::<f32>() * 1.2 - 0.1, rng.random(), rng.random()];
+            let (i, d) = t.nearest(q);
+            let bd = pts.iter().map(|&p| sq(p, q)).fold(f32::INFINITY, f32::min);
+            assert_eq!(d, bd);
+            assert_eq!(sq(pts[i as usize], q), bd);
+        }
+    }
+
+    #[test]
+    fn prune_opens_a_hole_with_a_boundary() {
+        let t = sphere2562();
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(2);
+        let s = sample_surface(&t.vertices, &t.faces, 10000, &mut rng);
+        let err: Vec<f32> = s.points.iter().map(|p| if p[1] > 0.8 { 0.5 } else { 0.0 }).collect();
+        let f1 = prune(&t.faces, &s.face, &err, 0.1);
+        assert!(f1.len() < t.faces.len() && f1.len() > 4000);
+        let pairs = boundary_pairs(&f1);
+        assert!(!pairs.is_empty());
+    }
+}

@@ -1,0 +1,125 @@
+//! The full pipeline with the trainer's network in eval mode (validation and evaluation), and
+//! the Chamfer metric.
+
+use burn::tensor::{Device, Tensor};
+use rand::rngs::SmallRng;
+use rand::SeedableRng;
+
+use crate::data::{mix, ShapeData};
+use crate::geom;
+use crate::loss::*;
+use crate::model::{HeadId, TmNet};
+use crate::steps::Geo;
+
+/// Meshes of every stage for one image.
+#[derive(Debug, Clone)]
+pub struct Recon {
+    /// Latent.
+    pub z: Vec<f32>,
+    /// Stage-1 vertices (faces: template).
+    pub v1: Vec<[f32; 3]>,
+    /// Stage-1 pruned faces.
+    pub f1: Vec<[u32; 3]>,
+    /// Stage-2 vertices.
+    pub v2: Vec<[f32; 3]>,
+    /// Stage-2 pruned faces.
+    pub f2: Vec<[u32; 3]>,
+    /// Refined vertices.
+    pub v3: Vec<[f32; 3]>,
+}
+
+/// Run the pipeline up to `stages` (1..=3) on preprocessed images `[B, 3, S, S]` (flat).
+pub fn reconstruct(model: &TmNet, images: &[f32], size: usize, geo: &Geo, stages: usize, tau: [f32; 2], samples: usize, seed: u64, dev: &Device) -> Vec<Recon> {
+    let plane = 3 * size * size;
+    let b = images.len() / plane;
+    let n = geo.n();
+    let x: Tensor<4> = t2(images.to_vec(), b, plane, dev).reshape([b, 3, size, size]);
+    let z = model.encoder.forward(x);
+    let d1 = model.head(HeadId::Deform1);
+    let mut rep = Vec::with_capacity(b * n * 3);
+    for _ in 0..b {
+        rep.extend(geo.v.iter().flatten());
+    }
+    let v0: Tensor<3> = t2(rep, b * n, 3, dev).reshape([b, n, 3]);
+    let v1t = d1.forward(v0, d1.latent_term(z.clone())).tanh();
+    let v1 = to_pts(v1t.clone());
+    let zc = to_vec(z.clone());
+    let l = zc.len() / b;
+    let mut out: Vec<Recon> = (0..b)
+        .map(|i| Recon {
+            z: zc[i * l..(i + 1) * l].to_vec(),
+            v1: v1[i * n..(i + 1) * n].to_vec(),
+            f1: geo.f.clone(),
+            v2: v1[i * n..(i + 1) * n].to_vec(),
+            f2: geo.f.clone(),
+            v3: v1[i * n..(i + 1) * n].to_vec(),
+        })
+        .collect();
+    if stages < 2 {
+        return out;
+    }
+    let est = |head: HeadId, pts: &[Vec<[f32; 3]>]| -> Vec<Vec<f32>> { crate::steps::estimate(model, head, z.clone(), pts, dev) };
+    let mut rngs: Vec<SmallRng> = (0..b).map(|i| SmallRng::seed_from_u64(mix(seed ^ (i as u64) << 20))).collect();
+    let smp: Vec<geom::Samples> = (0..b).map(|i| geom::sample_surface(&out[i].v1, &geo.f, samples, &mut rngs[i])).collect();
+    let e1 = est(HeadId::Estimate1, &smp.iter().map(|s| s.points.clone()).collect::<Vec<_>>());
+    for i in 0..b {
+        out[i].f1 = crate::steps::prune_with(&out[i].v1, &geo.f, &smp[i], &e1[i], tau[0]);
+    }
+    let d2 = model.head(HeadId::Deform2);
+    let v1_3: Tensor<3> = v1t.clone().reshape([b, n, 3]);
+    let v2 = to_pts(v1t + d2.forward(v1_3, d2.latent_term(z.clone())).tanh());
+    for i in 0..b {
+        out[i].v2 = v2[i * n..(i + 1) * n].to_vec();
+        out[i].v3 = out[i].v2.clone();
+        out[i].f2 = out[i].f1.clone();
+    }
+    let smp: Vec<geom::Samples> = (0..b).map(|i| geom::sample_surface(&out[i].v2, &out[i].f1, samples, &mut rngs[i])).collect();
+    if smp.iter().any(|s| s.points.is_empty()) {
+        return out;
+    }
+    let e2 = est(HeadId::Estimate2, &smp.iter().map(|s| s.points.clone()).collect::<Vec<_>>());
+    for i in 0..b {
+        out[i].f2 = crate::steps::prune_with(&out[i].v2, &out[i].f1, &smp[i], &e2[i], tau[1]);
+    }
+    if stages < 3 {
+        return out;
+    }
+    let r = model.head(HeadId::Refine);
+    let lt = r.latent_term(z);
+    for i in 0..b {
+        let pairs = geom::boundary_pairs(&out[i].f2);
+        if pairs.is_empty() {
+            continue;
+        }
+        let v = &out[i].v2;
+        let k = pairs.len();
+        let pv: Vec<[f32; 3]> = pairs.iter().map(|p| v[p[0] as usize]).collect();
+        let rows = lt.clone().slice([i..i + 1, 0..lt.dims()[1]]).repeat_dim(0, k);
+        let ab = to_vec(r.forward_rows(t_pts(&pv, dev), rows).tanh());
+        let mut v3 = v.clone();
+        for (j, p) in pairs.iter().enumerate() {
+            let unit = |to: [f32; 3], from: [f32; 3]| {
+                let d = [to[0] - from[0], to[1] - from[1], to[2] - from[2]];
+                let l = ((d[0] + 1e-6).powi(2) + (d[1] + 1e-6).powi(2) + (d[2] + 1e-6).powi(2)).sqrt();
+                [d[0] / l, d[1] / l, d[2] / l]
+            };
+            let pvv = v[p[0] as usize];
+            let u1 = unit(v[p[1] as usize], pvv);
+            let u2 = unit(v[p[2] as usize], pvv);
+            let (a, bb) = (ab[2 * j], ab[2 * j + 1]);
+            v3[p[0] as usize] = [pvv[0] + a * u1[0] + bb * u2[0], pvv[1] + a * u1[1] + bb * u2[1], pvv[2] + a * u1[2] + bb * u2[2]];
+        }
+        out[i].v3 = v3;
+    }
+    out
+}
+
+/// Chamfer (squared, mean + mean) between `n` area-uniform samples of (`v`, `f`) and `n` random
+/// GT points.
+pub fn mesh_chamfer(v: &[[f32; 3]], f: &[[u32; 3]], gt: &ShapeData, n: usize, seed: u64) -> f32 {
+    let mut rng = SmallRng::seed_from_u64(mix(seed));
+    let s = geom::sample_surface(v, f, n, &mut rng);
+    let sub = geom::subset(gt.points.len(), n, &mut rng);
+    let g: Vec<[f32; 3]> = sub.iter().map(|&i| gt.points[i as usize]).collect();
+    geom::chamfer(&s.points, &g)
+}

@@ -1,0 +1,314 @@
+//! # tmnet-lite-train
+//!
+//! Trainer for tmnet-lite on burn 0.22 (Flex CPU backend): the authors' staged schedule
+//! (optional SVR pretraining, subnet 1, subnet 2, subnet 3, optional fine-tune), their losses and
+//! weights, checkpoints every N steps and on SIGINT, resume after `kill -9`, a background data
+//! loader, progress bar, CSV logs and a loss-curve PNG, validation Chamfer, and export to the
+//! core's compact weights format.
+//!
+//! The CLI crate wires `tmnet-lite train ...` to [`run`] with [`TrainArgs`].
+
+#![deny(missing_debug_implementations)]
+
+pub mod config;
+pub mod data;
+pub mod dataset;
+pub mod eval;
+pub mod export;
+pub mod geom;
+pub mod infer;
+pub mod loss;
+pub mod model;
+pub mod plot;
+pub mod steps;
+pub mod train;
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand, ValueEnum};
+
+pub use config::{RunConfig, Stage, StageKind};
+pub use model::{Arch, TmNet};
+
+/// `tmnet-lite train ...`
+#[derive(Debug, Clone, Args)]
+pub struct TrainArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: TrainCommand,
+}
+
+/// Trainer subcommands.
+#[derive(Debug, Clone, Subcommand)]
+pub enum TrainCommand {
+    /// Create a run directory and train it (resumes instead when it already has a checkpoint
+    /// with the same configuration).
+    Start(StartArgs),
+    /// Continue a run from its latest checkpoint with its stored schedule.
+    Resume(ResumeArgs),
+    /// Export a run's checkpoint to the compact weights format.
+    Export(ExportArgs),
+    /// Evaluate a run's checkpoint per category: deform-only baseline vs full TMNet.
+    Eval(EvalArgs),
+    /// Draw the loss curves of a run as a PNG.
+    Plot(PlotArgs),
+}
+
+/// Options shared by every invocation that trains.
+#[derive(Debug, Clone, Args)]
+pub struct SessionArgs {
+    /// Worker threads for burn and the geometry (keep low on a shared machine).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Stop (with a checkpoint) after this many steps in this invocation.
+    #[arg(long)]
+    pub max_steps: Option<usize>,
+    /// Stop (with a checkpoint) after this many seconds in this invocation.
+    #[arg(long)]
+    pub max_seconds: Option<f64>,
+}
+
+/// `train start`.
+#[derive(Debug, Clone, Args)]
+pub struct StartArgs {
+    /// Run directory (config, checkpoints, logs).
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// Dataset root (tmnet-lite-data format) or `synthetic:N`.
+    #[arg(long)]
+    pub data: String,
+    /// Stages `kind:steps[@lr],...` with kind in ae, pretrain, subnet1, subnet2, subnet3, finetune.
+    #[arg(long, default_value = "subnet1:6000,subnet2:1500,subnet3:600")]
+    pub schedule: String,
+    /// Default Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Images per step.
+    #[arg(long, default_value_t = 8)]
+    pub batch: usize,
+    /// Input image side.
+    #[arg(long, default_value_t = 128)]
+    pub input_size: usize,
+    /// Latent size.
+    #[arg(long, default_value_t = 512)]
+    pub latent: usize,
+    /// Hidden widths of the heads.
+    #[arg(long, value_delimiter = ',', default_value = "512,256,128")]
+    pub head_widths: Vec<usize>,
+    /// GT points per image in the Chamfer terms.
+    #[arg(long, default_value_t = 2562)]
+    pub gt_points: usize,
+    /// Mesh samples per image (error targets, sample Chamfer).
+    #[arg(long, default_value_t = 2500)]
+    pub samples: usize,
+    /// Samples used to estimate errors when pruning.
+    #[arg(long, default_value_t = 10000)]
+    pub prune_samples: usize,
+    /// Pruning thresholds of stage 1 and 2.
+    #[arg(long, value_delimiter = ',', default_value = "0.1,0.05")]
+    pub tau: Vec<f32>,
+    /// Seed.
+    #[arg(long, default_value_t = 6185)]
+    pub seed: u64,
+    /// Categories (comma separated; empty: all).
+    #[arg(long, value_delimiter = ',')]
+    pub categories: Vec<String>,
+    /// Use only views 0..N for training (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub max_views: usize,
+    /// Checkpoint every N steps.
+    #[arg(long, default_value_t = 100)]
+    pub ckpt_every: usize,
+    /// Validate every N steps (0: every epoch).
+    #[arg(long, default_value_t = 0)]
+    pub val_every: usize,
+    /// Validation shapes.
+    #[arg(long, default_value_t = 64)]
+    pub val_shapes: usize,
+    /// Log a line every N steps (when no progress bar is shown).
+    #[arg(long, default_value_t = 10)]
+    pub log_every: usize,
+    /// Overwrite an existing run directory's configuration (dangerous).
+    #[arg(long)]
+    pub force: bool,
+    /// Session options.
+    #[command(flatten)]
+    pub session: SessionArgs,
+}
+
+/// `train resume`.
+#[derive(Debug, Clone, Args)]
+pub struct ResumeArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// Session options.
+    #[command(flatten)]
+    pub session: SessionArgs,
+}
+
+/// Storage type of exported weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExportDType {
+    /// 32-bit floats.
+    F32,
+    /// IEEE half.
+    F16,
+    /// bfloat16.
+    Bf16,
+}
+
+/// `train export`.
+#[derive(Debug, Clone, Args)]
+pub struct ExportArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// Output file (`.tmw`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Storage type.
+    #[arg(long, value_enum, default_value_t = ExportDType::F16)]
+    pub dtype: ExportDType,
+    /// Stages to declare (default: what the checkpoint has trained).
+    #[arg(long)]
+    pub stages: Option<usize>,
+}
+
+/// `train eval`.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// Split.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// At most this many shapes per category (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub per_category: usize,
+    /// Chamfer points (mesh samples and GT points).
+    #[arg(long, default_value_t = 2500)]
+    pub points: usize,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+}
+
+/// `train plot`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// Output PNG (default: `<run-dir>/loss.png`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+fn init_threads(n: usize) {
+    let n = n.max(1);
+    // Ignore the error when a pool already exists (tests, repeated calls).
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+}
+
+fn session(s: &SessionArgs) -> train::Session {
+    train::Session { max_steps: s.max_steps, max_seconds: s.max_seconds, quiet_bar: false }
+}
+
+/// Build the run configuration of `start`.
+pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
+    if a.tau.len() != 2 {
+        bail!("--tau needs two values");
+    }
+    let cfg = RunConfig {
+        arch: Arch { input_size: a.input_size, latent: a.latent, head_widths: a.head_widths.clone(), enc_widths: [64, 128, 256, 512] },
+        schedule: config::parse_schedule(&a.schedule, a.lr)?,
+        weights: config::Weights::default(),
+        batch: a.batch,
+        gt_points: a.gt_points,
+        samples: a.samples,
+        prune_samples: a.prune_samples,
+        tau: [a.tau[0], a.tau[1]],
+        seed: a.seed,
+        data: a.data.clone(),
+        categories: a.categories.clone(),
+        max_views: a.max_views,
+        ckpt_every: a.ckpt_every,
+        val_every: a.val_every,
+        val_shapes: a.val_shapes,
+        log_every: a.log_every,
+    };
+    export::model_config(&cfg.arch, 3, cfg.tau).validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    if cfg.batch < 2 {
+        bail!("--batch must be at least 2 (batch norm)");
+    }
+    Ok(cfg)
+}
+
+/// Run a trainer subcommand.
+pub fn run(args: TrainArgs) -> Result<()> {
+    match args.command {
+        TrainCommand::Start(a) => {
+            init_threads(a.session.threads);
+            let cfg = run_config(&a)?;
+            let rd = train::RunDir(a.run_dir.clone());
+            std::fs::create_dir_all(&a.run_dir).with_context(|| format!("creating {}", a.run_dir.display()))?;
+            if rd.config().exists() && !a.force {
+                let old = rd.read_config()?;
+                if old != cfg {
+                    bail!("{} already holds a different run configuration (use `train resume`, or --force)", a.run_dir.display());
+                }
+            } else {
+                std::fs::write(rd.config(), serde_json::to_string_pretty(&cfg)?)?;
+            }
+            let st = train::train(&a.run_dir, &session(&a.session))?;
+            println!("state: stage {} step {} global {} elapsed {:.0}s done {}", st.stage, st.step, st.global_step, st.elapsed_s, st.done);
+            let _ = plot::plot_run(&rd, None);
+            Ok(())
+        }
+        TrainCommand::Resume(a) => {
+            init_threads(a.session.threads);
+            let st = train::train(&a.run_dir, &session(&a.session))?;
+            println!("state: stage {} step {} global {} elapsed {:.0}s done {}", st.stage, st.step, st.global_step, st.elapsed_s, st.done);
+            let _ = plot::plot_run(&train::RunDir(a.run_dir), None);
+            Ok(())
+        }
+        TrainCommand::Export(a) => {
+            let rd = train::RunDir(a.run_dir.clone());
+            let cfg = rd.read_config()?;
+            let dev = burn::tensor::Device::flex();
+            let (model, state, ck) = train::load_model(&rd, &cfg, &dev)?;
+            if ck.is_none() {
+                bail!("{} has no checkpoint", a.run_dir.display());
+            }
+            let stages = a.stages.unwrap_or(state.stages_trained.max(1));
+            let dtype = match a.dtype {
+                ExportDType::F32 => tmnet_lite::DType::F32,
+                ExportDType::F16 => tmnet_lite::DType::F16,
+                ExportDType::Bf16 => tmnet_lite::DType::BF16,
+            };
+            let desc = format!("tmnet-lite-train: {} steps ({:.1} h), stages trained {}", state.global_step, state.elapsed_s / 3600.0, state.stages_trained);
+            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, cfg.tau, dtype, &desc)?;
+            if let Some(p) = a.out.parent() {
+                std::fs::create_dir_all(p)?;
+            }
+            std::fs::write(&a.out, &bytes)?;
+            println!("wrote {} ({} bytes, {} stages, step {})", a.out.display(), bytes.len(), stages, state.global_step);
+            Ok(())
+        }
+        TrainCommand::Eval(a) => {
+            init_threads(a.threads);
+            eval::run_eval(&a)
+        }
+        TrainCommand::Plot(a) => {
+            let out = plot::plot_run(&train::RunDir(a.run_dir.clone()), a.out.as_deref())?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+    }
+}

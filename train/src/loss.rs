@@ -1,0 +1,146 @@
+//! Losses as in the authors' code (section 5 of the reference): nearest neighbours are found
+//! outside the autograd graph (k-d trees on detached positions) and the matched points are
+//! gathered inside it, which gives the same value and gradient as the dense Chamfer.
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+
+use crate::geom::EdgeInfo;
+
+/// `[rows, cols]` float tensor from a flat vector.
+pub fn t2(v: Vec<f32>, rows: usize, cols: usize, dev: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v, [rows, cols]), dev)
+}
+
+/// `[rows, 3]` float tensor from points.
+pub fn t_pts(p: &[[f32; 3]], dev: &Device) -> Tensor<2> {
+    t2(p.iter().flatten().copied().collect(), p.len(), 3, dev)
+}
+
+/// Index tensor.
+pub fn t_idx(v: &[u32], dev: &Device) -> Tensor<1, Int> {
+    Tensor::from_data(TensorData::new(v.iter().map(|&x| x as i64).collect::<Vec<i64>>(), [v.len()]), dev)
+}
+
+/// Flat f32 contents.
+pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 tensor data")
+}
+
+/// Rows of `[M, 3]` as points.
+pub fn to_pts(t: Tensor<2>) -> Vec<[f32; 3]> {
+    to_vec(t).chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+/// Scalar value.
+pub fn scalar(t: &Tensor<1>) -> f32 {
+    to_vec(t.clone())[0]
+}
+
+/// One direction of the Chamfer distance: mean over rows of `|a_i - b[idx_i]|^2`.
+/// `idx` indexes rows of `b` (found outside the graph).
+pub fn nn_term(a: Tensor<2>, b: Tensor<2>, idx: &[u32], dev: &Device) -> Tensor<1> {
+    let g = b.select(0, t_idx(idx, dev));
+    (a - g).powi_scalar(2).sum_dim(1).mean()
+}
+
+/// Estimator regression: MSE between predictions `[M, 1]` and targets.
+pub fn mse(pred: Tensor<2>, target: &[f32], dev: &Device) -> Tensor<1> {
+    let t = t2(target.to_vec(), target.len(), 1, dev);
+    (pred - t).powi_scalar(2).mean()
+}
+
+/// Edge vectors `v[a] - v[b]` for edge endpoint index lists (rows of `v`).
+pub fn edge_vectors(v: Tensor<2>, ea: &[u32], eb: &[u32], dev: &Device) -> Tensor<2> {
+    v.clone().select(0, t_idx(ea, dev)) - v.select(0, t_idx(eb, dev))
+}
+
+/// Mean squared edge length.
+pub fn edge_loss(e: Tensor<2>) -> Tensor<1> {
+    e.powi_scalar(2).sum_dim(1).mean()
+}
+
+/// Mean |cos(edge, GT normal)| with the GT normals of both endpoints (`na`, `nb`: `[E, 3]`,
+/// constant).
+pub fn normal_loss(e: Tensor<2>, na: Tensor<2>, nb: Tensor<2>) -> Tensor<1> {
+    let len = e.clone().powi_scalar(2).sum_dim(1).add_scalar(1e-12).sqrt();
+    let ca = (e.clone() * na).sum_dim(1).abs() / len.clone();
+    let cb = (e * nb).sum_dim(1).abs() / len;
+    (ca.mean() + cb.mean()).mul_scalar(0.5)
+}
+
+/// Neural-renderer-style smoothness: `sum_edges (cos theta + 1)^2` where theta is the angle
+/// between the two incident faces measured with edge-perpendicular components. Rows of `v`;
+/// `e` edges with both opposite vertices present.
+pub fn smooth_loss(v: Tensor<2>, e0: &[u32], e1: &[u32], o0: &[u32], o1: &[u32], dev: &Device) -> Tensor<1> {
+    let eps = 1e-6;
+    let p0 = v.clone().select(0, t_idx(e0, dev));
+    let p1 = v.clone().select(0, t_idx(e1, dev));
+    let p2 = v.clone().select(0, t_idx(o0, dev));
+    let p3 = v.select(0, t_idx(o1, dev));
+    let a1 = p1 - p0.clone();
+    let b1 = p2 - p0.clone();
+    let b2 = p3 - p0;
+    let a1l2 = a1.clone().powi_scalar(2).sum_dim(1);
+    let perp = |b: Tensor<2>| {
+        let ab = (a1.clone() * b.clone()).sum_dim(1);
+        let c = a1.clone() * (ab / a1l2.clone().add_scalar(eps));
+        let cb = b - c;
+        let l = cb.clone().powi_scalar(2).sum_dim(1).add_scalar(eps).sqrt();
+        (cb, l)
+    };
+    let (cb1, l1) = perp(b1);
+    let (cb2, l2) = perp(b2);
+    let cos = (cb1 * cb2).sum_dim(1) / (l1 * l2).add_scalar(eps);
+    cos.add_scalar(1.0).powi_scalar(2).sum()
+}
+
+/// Batched edge index lists: edges of item `b` offset by `b * n`.
+#[derive(Debug, Default, Clone)]
+pub struct EdgeBatch {
+    /// First endpoints.
+    pub a: Vec<u32>,
+    /// Second endpoints.
+    pub b: Vec<u32>,
+    /// Edges with two incident faces (for smoothness).
+    pub s0: Vec<u32>,
+    /// Second endpoints of those.
+    pub s1: Vec<u32>,
+    /// First opposite vertices.
+    pub o0: Vec<u32>,
+    /// Second opposite vertices.
+    pub o1: Vec<u32>,
+}
+
+impl EdgeBatch {
+    /// Append the edges of one item with vertex offset `off`.
+    pub fn push(&mut self, e: &EdgeInfo, off: u32) {
+        for (ed, op) in e.edges.iter().zip(&e.opposite) {
+            self.a.push(ed[0] + off);
+            self.b.push(ed[1] + off);
+            if op[1] != u32::MAX {
+                self.s0.push(ed[0] + off);
+                self.s1.push(ed[1] + off);
+                self.o0.push(op[0] + off);
+                self.o1.push(op[1] + off);
+            }
+        }
+    }
+}
+
+/// Unit vector with the authors' epsilon inside the norm: `x / |x + 1e-6|`.
+pub fn unit_eps(x: Tensor<2>) -> Tensor<2> {
+    let n = x.clone().add_scalar(1e-6).powi_scalar(2).sum_dim(1).sqrt();
+    x / n
+}
+
+/// `sigmoid` as a method.
+pub trait Sigmoid {
+    /// Logistic function.
+    fn pipe_sigmoid(self) -> Self;
+}
+
+impl<const D: usize> Sigmoid for Tensor<D> {
+    fn pipe_sigmoid(self) -> Self {
+        burn::tensor::activation::sigmoid(self)
+    }
+}

@@ -1,0 +1,298 @@
+//! The trainer's network: ResNet-18 encoder -> latent, five per-point MLP heads.
+//!
+//! Same function as the core engine (checked by the equivalence test): the first layer of every
+//! head acts on `[xyz; latent]` (xyz first); it is stored split into an xyz part and a latent part
+//! so the latent part is computed once per image (`W1 [xyz; z] + b = Wx xyz + (Wz z + b)`).
+
+use burn::module::{Module, Param};
+use burn::nn::{BatchNorm, BatchNormConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::module::{adaptive_avg_pool2d, conv2d, max_pool2d};
+use burn::tensor::ops::{ConvOptions, MaxPoolOptions};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// Architecture hyper-parameters (stored in the run's config, exported as metadata).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Arch {
+    /// Square input side in pixels.
+    pub input_size: usize,
+    /// Latent size.
+    pub latent: usize,
+    /// Hidden widths of every head.
+    pub head_widths: Vec<usize>,
+    /// ResNet stage widths (authors: 64, 128, 256, 512).
+    pub enc_widths: [usize; 4],
+}
+
+impl Default for Arch {
+    fn default() -> Self {
+        Arch { input_size: 128, latent: 512, head_widths: vec![512, 256, 128], enc_widths: [64, 128, 256, 512] }
+    }
+}
+
+/// Index of each head in [`TmNet::heads`] (the core's `names::HEADS` order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HeadId {
+    /// Stage-1 deformation (absolute, tanh).
+    Deform1 = 0,
+    /// Stage-1 error estimator (sigmoid).
+    Estimate1 = 1,
+    /// Stage-2 offset deformation (tanh).
+    Deform2 = 2,
+    /// Stage-2 error estimator (sigmoid).
+    Estimate2 = 3,
+    /// Boundary refinement (tanh).
+    Refine = 4,
+}
+
+/// Output width of each head.
+pub const HEAD_OUT: [usize; 5] = [3, 1, 3, 1, 2];
+
+/// Deterministic parameter initialisation.
+pub(crate) struct Init {
+    rng: SmallRng,
+}
+
+impl Init {
+    pub(crate) fn new(seed: u64) -> Self {
+        Init { rng: SmallRng::seed_from_u64(seed) }
+    }
+    fn uniform<const D: usize>(&mut self, shape: [usize; D], bound: f32, dev: &Device) -> Param<Tensor<D>> {
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| (self.rng.random::<f32>() * 2.0 - 1.0) * bound).collect();
+        Param::from_tensor(Tensor::from_data(TensorData::new(v, shape), dev))
+    }
+}
+
+fn bn(n: usize, dev: &Device) -> BatchNorm {
+    BatchNormConfig::new(n).with_epsilon(1e-5).with_momentum(0.1).init(dev)
+}
+
+/// A bias-free 2-d convolution (followed by batch norm in every use).
+#[derive(Module, Debug)]
+pub struct Conv {
+    /// `[out, in, k, k]`.
+    pub weight: Param<Tensor<4>>,
+    /// Stride.
+    pub stride: usize,
+    /// Padding (both sides).
+    pub pad: usize,
+}
+
+impl Conv {
+    fn new(cin: usize, cout: usize, k: usize, stride: usize, pad: usize, init: &mut Init, dev: &Device) -> Self {
+        // Kaiming-uniform (fan_in, gain sqrt 2).
+        let bound = (6.0 / (cin * k * k) as f32).sqrt();
+        Conv { weight: init.uniform([cout, cin, k, k], bound, dev), stride, pad }
+    }
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let opt = ConvOptions::new([self.stride; 2], [self.pad; 2], [1, 1], 1);
+        conv2d(x, self.weight.val(), None, opt)
+    }
+}
+
+/// ResNet basic block.
+#[derive(Module, Debug)]
+pub struct Block {
+    /// 3x3 (stride s).
+    pub conv1: Conv,
+    /// BN after conv1.
+    pub bn1: BatchNorm,
+    /// 3x3.
+    pub conv2: Conv,
+    /// BN after conv2.
+    pub bn2: BatchNorm,
+    /// 1x1 stride-s projection (first block of layers 2-4).
+    pub down: Option<Conv>,
+    /// BN of the projection.
+    pub down_bn: Option<BatchNorm>,
+}
+
+impl Block {
+    fn new(cin: usize, cout: usize, stride: usize, init: &mut Init, dev: &Device) -> Self {
+        let proj = stride != 1 || cin != cout;
+        Block {
+            conv1: Conv::new(cin, cout, 3, stride, 1, init, dev),
+            bn1: bn(cout, dev),
+            conv2: Conv::new(cout, cout, 3, 1, 1, init, dev),
+            bn2: bn(cout, dev),
+            down: proj.then(|| Conv::new(cin, cout, 1, stride, 0, init, dev)),
+            down_bn: proj.then(|| bn(cout, dev)),
+        }
+    }
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let y = relu(self.bn1.forward(self.conv1.forward(x.clone())));
+        let y = self.bn2.forward(self.conv2.forward(y));
+        let id = match (&self.down, &self.down_bn) {
+            (Some(c), Some(b)) => b.forward(c.forward(x)),
+            _ => x,
+        };
+        relu(y + id)
+    }
+}
+
+/// ResNet-18 (global average pool, so any input size works) -> fc -> latent.
+#[derive(Module, Debug)]
+pub struct Encoder {
+    /// 7x7/2 stem.
+    pub conv1: Conv,
+    /// Stem BN.
+    pub bn1: BatchNorm,
+    /// layer1..layer4, two blocks each.
+    pub layers: Vec<Vec<Block>>,
+    /// fc weight `[in, latent]`.
+    pub fc_w: Param<Tensor<2>>,
+    /// fc bias `[latent]`.
+    pub fc_b: Param<Tensor<1>>,
+}
+
+impl Encoder {
+    fn new(arch: &Arch, init: &mut Init, dev: &Device) -> Self {
+        let w = arch.enc_widths;
+        let mut layers = Vec::new();
+        let mut cin = w[0];
+        for (l, &c) in w.iter().enumerate() {
+            let s = if l == 0 { 1 } else { 2 };
+            layers.push(vec![Block::new(cin, c, s, init, dev), Block::new(c, c, 1, init, dev)]);
+            cin = c;
+        }
+        let fb = 1.0 / (w[3] as f32).sqrt();
+        Encoder {
+            conv1: Conv::new(3, w[0], 7, 2, 3, init, dev),
+            bn1: bn(w[0], dev),
+            layers,
+            fc_w: init.uniform([w[3], arch.latent], fb, dev),
+            fc_b: init.uniform([arch.latent], fb, dev),
+        }
+    }
+
+    /// `[B, 3, S, S]` -> `[B, latent]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        let x = relu(self.bn1.forward(self.conv1.forward(x)));
+        let mut x = max_pool2d(
+            x,
+            MaxPoolOptions { kernel_size: [3, 3], stride: [2, 2], padding: [(1, 1), (1, 1)], dilation: [1, 1], ceil_mode: false },
+        );
+        for layer in &self.layers {
+            for b in layer {
+                x = b.forward(x);
+            }
+        }
+        let [bsz, c, _, _] = x.dims();
+        let x: Tensor<2> = adaptive_avg_pool2d(x, [1, 1]).reshape([bsz, c]);
+        x.matmul(self.fc_w.val()) + self.fc_b.val().unsqueeze::<2>()
+    }
+}
+
+/// A hidden head layer: dense + BN + ReLU.
+#[derive(Module, Debug)]
+pub struct Hidden {
+    /// `[in, out]`.
+    pub w: Param<Tensor<2>>,
+    /// `[out]`.
+    pub b: Param<Tensor<1>>,
+    /// BN over points.
+    pub bn: BatchNorm,
+}
+
+/// A per-point MLP head: `[xyz; z] -> widths... -> K`.
+#[derive(Module, Debug)]
+pub struct Head {
+    /// First layer, xyz part `[3, h1]`.
+    pub w1x: Param<Tensor<2>>,
+    /// First layer, latent part `[latent, h1]`.
+    pub w1z: Param<Tensor<2>>,
+    /// First layer bias.
+    pub b1: Param<Tensor<1>>,
+    /// BN after the first layer.
+    pub bn1: BatchNorm,
+    /// Further hidden layers.
+    pub hidden: Vec<Hidden>,
+    /// Output layer `[h_last, K]`.
+    pub wo: Param<Tensor<2>>,
+    /// Output bias.
+    pub bo: Param<Tensor<1>>,
+}
+
+impl Head {
+    fn new(latent: usize, widths: &[usize], k: usize, init: &mut Init, dev: &Device) -> Self {
+        let h1 = widths[0];
+        let b0 = (6.0 / (3 + latent) as f32).sqrt();
+        let mut hidden = Vec::new();
+        for i in 1..widths.len() {
+            let b = (6.0 / widths[i - 1] as f32).sqrt();
+            hidden.push(Hidden {
+                w: init.uniform([widths[i - 1], widths[i]], b, dev),
+                b: init.uniform([widths[i]], 1.0 / (widths[i - 1] as f32).sqrt(), dev),
+                bn: bn(widths[i], dev),
+            });
+        }
+        let last = *widths.last().unwrap_or(&h1);
+        let bo = 1.0 / (last as f32).sqrt();
+        Head {
+            w1x: init.uniform([3, h1], b0, dev),
+            w1z: init.uniform([latent, h1], b0, dev),
+            b1: init.uniform([h1], 1.0 / ((3 + latent) as f32).sqrt(), dev),
+            bn1: bn(h1, dev),
+            hidden,
+            wo: init.uniform([last, k], bo, dev),
+            bo: init.uniform([k], bo, dev),
+        }
+    }
+
+    /// Per-image part of the first layer: `[B, latent] -> [B, h1]`.
+    pub fn latent_term(&self, z: Tensor<2>) -> Tensor<2> {
+        z.matmul(self.w1z.val()) + self.b1.val().unsqueeze::<2>()
+    }
+
+    /// Pre-activation outputs for points `[B, N, 3]` given `latent_term` `[B, h1]`:
+    /// `[B * N, K]` (row `b * N + i`).
+    pub fn forward(&self, pts: Tensor<3>, lt: Tensor<2>) -> Tensor<2> {
+        let [b, n, _] = pts.dims();
+        let h1 = lt.dims()[1];
+        let x: Tensor<3> = pts.reshape([b * n, 3]).matmul(self.w1x.val()).reshape([b, n, h1]);
+        let x: Tensor<2> = (x + lt.unsqueeze_dim::<3>(1)).reshape([b * n, h1]);
+        let mut x = relu(self.bn1.forward(x));
+        for h in &self.hidden {
+            x = relu(h.bn.forward(x.matmul(h.w.val()) + h.b.val().unsqueeze::<2>()));
+        }
+        x.matmul(self.wo.val()) + self.bo.val().unsqueeze::<2>()
+    }
+
+    /// Pre-activation outputs for variable point counts: `pts [M, 3]`, `lt_rows [M, h1]` (the
+    /// latent term already expanded per point).
+    pub fn forward_rows(&self, pts: Tensor<2>, lt_rows: Tensor<2>) -> Tensor<2> {
+        let mut x = relu(self.bn1.forward(pts.matmul(self.w1x.val()) + lt_rows));
+        for h in &self.hidden {
+            x = relu(h.bn.forward(x.matmul(h.w.val()) + h.b.val().unsqueeze::<2>()));
+        }
+        x.matmul(self.wo.val()) + self.bo.val().unsqueeze::<2>()
+    }
+}
+
+/// The whole network.
+#[derive(Module, Debug)]
+pub struct TmNet {
+    /// Image encoder.
+    pub encoder: Encoder,
+    /// deform1, estimate1, deform2, estimate2, refine.
+    pub heads: Vec<Head>,
+}
+
+impl TmNet {
+    /// Fresh network with deterministic initialisation from `seed`.
+    pub fn new(arch: &Arch, seed: u64, dev: &Device) -> Self {
+        let mut init = Init::new(seed);
+        let encoder = Encoder::new(arch, &mut init, dev);
+        let heads = HEAD_OUT.iter().map(|&k| Head::new(arch.latent, &arch.head_widths, k, &mut init, dev)).collect();
+        TmNet { encoder, heads }
+    }
+
+    /// A head.
+    pub fn head(&self, h: HeadId) -> &Head {
+        &self.heads[h as usize]
+    }
+}

@@ -1,0 +1,418 @@
+//! The training loop: staged schedule, checkpoints (every N steps, at stage ends and on SIGINT;
+//! atomic so a `kill -9` leaves the last complete one), resume, CSV logs, validation.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use burn::module::{Module, Param};
+use burn::nn::BatchNorm;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::store::ModuleRecord;
+use burn::tensor::Device;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{RunConfig, StageKind};
+use crate::data::{self, Plan, Shapes, Source};
+use crate::model::{Head, Hidden, TmNet};
+use crate::steps::{self, FrozenCache, Geo};
+
+/// Progress of a run (saved with every checkpoint).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct State {
+    /// Current stage index.
+    pub stage: usize,
+    /// Next step within the stage.
+    pub step: usize,
+    /// Steps done over all stages.
+    pub global_step: usize,
+    /// Training wall time so far (seconds, over all sessions).
+    pub elapsed_s: f64,
+    /// Highest stage (1..=3) the network has trained weights for.
+    pub stages_trained: usize,
+    /// Whole schedule finished.
+    pub done: bool,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Install the SIGINT/SIGTERM handler (once).
+pub fn install_interrupt_handler() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = ctrlc::set_handler(|| {
+            if INTERRUPTED.swap(true, Ordering::SeqCst) {
+                eprintln!("second interrupt: exiting without checkpoint");
+                std::process::exit(130);
+            }
+            eprintln!("interrupt: saving a checkpoint after this step");
+        });
+    });
+}
+
+/// Request a stop at the next step boundary (tests).
+pub fn request_stop() {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+/// Paths inside a run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir(pub PathBuf);
+
+impl RunDir {
+    /// `config.json`.
+    pub fn config(&self) -> PathBuf {
+        self.0.join("config.json")
+    }
+    /// The current checkpoint directory.
+    pub fn ckpt(&self) -> PathBuf {
+        self.0.join("ckpt")
+    }
+    /// `log.csv`.
+    pub fn log(&self) -> PathBuf {
+        self.0.join("log.csv")
+    }
+    /// `val.csv`.
+    pub fn val(&self) -> PathBuf {
+        self.0.join("val.csv")
+    }
+    /// Read the configuration.
+    pub fn read_config(&self) -> Result<RunConfig> {
+        let s = fs::read_to_string(self.config()).with_context(|| format!("reading {}", self.config().display()))?;
+        Ok(serde_json::from_str(&s)?)
+    }
+    /// Latest complete checkpoint directory, if any (falls back to the previous one when a
+    /// crash happened between the two renames).
+    pub fn latest_ckpt(&self) -> Option<PathBuf> {
+        for d in [self.ckpt(), self.0.join("ckpt.old")] {
+            if d.join("state.json").exists() && d.join("model.bpk").exists() {
+                return Some(d);
+            }
+        }
+        None
+    }
+}
+
+/// Load the network of the latest checkpoint (or a fresh one) and its state.
+pub fn load_model(run: &RunDir, cfg: &RunConfig, dev: &Device) -> Result<(TmNet, State, Option<PathBuf>)> {
+    let model = TmNet::new(&cfg.arch, cfg.seed, dev);
+    match run.latest_ckpt() {
+        Some(d) => {
+            let state: State = serde_json::from_str(&fs::read_to_string(d.join("state.json"))?)?;
+            let rec = ModuleRecord::load(d.join("model.bpk")).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let model = model.try_load_record(rec).map_err(|e| anyhow::anyhow!("loading checkpoint: {e}"))?;
+            Ok((model, state, Some(d)))
+        }
+        None => Ok((model, State::default(), None)),
+    }
+}
+
+fn save_ckpt(run: &RunDir, model: &TmNet, optim: &ModuleOptimizer, state: &State) -> Result<()> {
+    let tmp = run.0.join("ckpt.tmp");
+    let _ = fs::remove_dir_all(&tmp);
+    fs::create_dir_all(&tmp)?;
+    model.clone().save_file(tmp.join("model.bpk")).map_err(|e| anyhow::anyhow!("{e}"))?;
+    optim.save(tmp.join("optim.bpk")).map_err(|e| anyhow::anyhow!("{e}"))?;
+    fs::write(tmp.join("state.json"), serde_json::to_string_pretty(state)?)?;
+    // fsync the files so a crash after the rename never sees a partial checkpoint.
+    for f in ["model.bpk", "optim.bpk", "state.json"] {
+        fs::File::open(tmp.join(f))?.sync_all()?;
+    }
+    let cur = run.ckpt();
+    let old = run.0.join("ckpt.old");
+    let _ = fs::remove_dir_all(&old);
+    if cur.exists() {
+        fs::rename(&cur, &old)?;
+    }
+    fs::rename(&tmp, &cur)?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Open the configured data for a split.
+pub fn open_source(cfg: &RunConfig, split: &str) -> Result<Arc<dyn Source>> {
+    if let Some(rest) = cfg.data.strip_prefix("synthetic:") {
+        let n: usize = rest.parse().context("synthetic:N")?;
+        let (n, seed) = match split {
+            "train" => (n, 1),
+            "val" => ((n / 4).max(2), 2),
+            _ => ((n / 4).max(2), 3),
+        };
+        return Ok(Arc::new(data::SyntheticSource { n, n_views: 4, seed, points: 2000 }));
+    }
+    Ok(Arc::new(crate::dataset::DatasetSource::open(Path::new(&cfg.data), split, &cfg.categories)?))
+}
+
+/// A fresh-parameter copy of a head (new parameter ids, same values and statistics).
+fn copy_head(h: &Head, dev: &Device) -> Head {
+    fn p1(p: &Param<burn::tensor::Tensor<1>>, dev: &Device) -> Param<burn::tensor::Tensor<1>> {
+        Param::from_tensor(p.val().detach().to_device(dev))
+    }
+    fn p2(p: &Param<burn::tensor::Tensor<2>>, dev: &Device) -> Param<burn::tensor::Tensor<2>> {
+        Param::from_tensor(p.val().detach().to_device(dev))
+    }
+    fn bn(b: &BatchNorm, dev: &Device) -> BatchNorm {
+        let mut n = burn::nn::BatchNormConfig::new(b.gamma.val().dims()[0]).with_epsilon(b.epsilon).with_momentum(b.momentum).init(dev);
+        n.gamma = p1(&b.gamma, dev);
+        n.beta = p1(&b.beta, dev);
+        n.running_mean = burn::module::RunningState::new(b.running_mean.value().to_device(dev));
+        n.running_var = burn::module::RunningState::new(b.running_var.value().to_device(dev));
+        n
+    }
+    Head {
+        w1x: p2(&h.w1x, dev),
+        w1z: p2(&h.w1z, dev),
+        b1: p1(&h.b1, dev),
+        bn1: bn(&h.bn1, dev),
+        hidden: h.hidden.iter().map(|l| Hidden { w: p2(&l.w, dev), b: p1(&l.b, dev), bn: bn(&l.bn, dev) }).collect(),
+        wo: p2(&h.wo, dev),
+        bo: p1(&h.bo, dev),
+    }
+}
+
+const COLS: [&str; 12] = ["loss", "cd", "err", "edge", "normal", "smooth", "faces", "pairs", "boundary", "disp", "lr", "step_s"];
+
+/// Keep only log rows up to `global_step` (rows written after the last checkpoint of a killed
+/// run are dropped, so the resumed run's rows follow without duplicates).
+fn truncate_csv(path: &Path, global_step: usize) -> Result<()> {
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = fs::read_to_string(path)?;
+    let mut out = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let keep = i == 0 || line.split(',').next().and_then(|g| g.parse::<usize>().ok()).is_some_and(|g| g <= global_step);
+        if keep {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    fs::write(path, out)?;
+    Ok(())
+}
+
+fn append(path: &Path, header: &str, row: &str) -> Result<()> {
+    let new = !path.exists();
+    let mut f = fs::OpenOptions::new().create(true).append(true).open(path)?;
+    if new {
+        writeln!(f, "{header}")?;
+    }
+    writeln!(f, "{row}")?;
+    Ok(())
+}
+
+/// Options of one training invocation (not part of the run's identity).
+#[derive(Debug, Clone, Default)]
+pub struct Session {
+    /// Stop after this many steps in this invocation (checkpointing first).
+    pub max_steps: Option<usize>,
+    /// Stop after this many seconds in this invocation (checkpointing first).
+    pub max_seconds: Option<f64>,
+    /// Print a line per log interval even when a progress bar is shown.
+    pub quiet_bar: bool,
+}
+
+/// Which stage count a stage kind completes.
+fn stage_level(kind: StageKind) -> usize {
+    match kind {
+        StageKind::Ae | StageKind::Pretrain | StageKind::Subnet1 => 1,
+        StageKind::Subnet2 => 2,
+        StageKind::Subnet3 | StageKind::Finetune => 3,
+    }
+}
+
+/// Validation: mean Chamfer of the stage-1 mesh and of the final mesh of the stages trained.
+pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages: usize, dev: &Device) -> Result<(f32, f32, usize)> {
+    let n = val.source.len().min(cfg.val_shapes);
+    let s = cfg.arch.input_size;
+    let mut cd1 = 0f64;
+    let mut cdf = 0f64;
+    let eval = model.valid();
+    for chunk in (0..n).collect::<Vec<_>>().chunks(8) {
+        let mut imgs = Vec::new();
+        for &i in chunk {
+            imgs.extend(val.image(i, 0, s)?);
+        }
+        let rec = crate::infer::reconstruct(&eval, &imgs, s, geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0x7a1, dev);
+        for (&i, r) in chunk.iter().zip(&rec) {
+            let gt = val.get(i)?;
+            cd1 += crate::infer::mesh_chamfer(&r.v1, &geo.f, &gt, 2500, cfg.seed ^ i as u64) as f64;
+            let (v, f) = match stages {
+                1 => (&r.v1, &geo.f),
+                2 => (&r.v2, &r.f1),
+                _ => (&r.v3, &r.f2),
+            };
+            cdf += crate::infer::mesh_chamfer(v, f, &gt, 2500, cfg.seed ^ i as u64) as f64;
+        }
+    }
+    Ok(((cd1 / n.max(1) as f64) as f32, (cdf / n.max(1) as f64) as f32, n))
+}
+
+/// Train (or resume) the run in `dir`.
+pub fn train(dir: &Path, session: &Session) -> Result<State> {
+    let run = RunDir(dir.to_path_buf());
+    let cfg = run.read_config()?;
+    install_interrupt_handler();
+    let dev = Device::flex().autodiff();
+    let plain = Device::flex();
+    let (mut model, mut state, ck) = load_model(&run, &cfg, &dev)?;
+    if state.done {
+        eprintln!("run {} already finished ({} steps)", dir.display(), state.global_step);
+        return Ok(state);
+    }
+    truncate_csv(&run.log(), state.global_step)?;
+    truncate_csv(&run.val(), state.global_step)?;
+    let train_src = open_source(&cfg, "train")?;
+    if train_src.is_empty() {
+        bail!("the train split is empty");
+    }
+    let shapes = Shapes::new(train_src.clone());
+    let val = Shapes::new(open_source(&cfg, "val")?);
+    let geo = Geo::sphere();
+    let views: Arc<Vec<usize>> = Arc::new((0..train_src.len()).map(|i| train_src.views(i)).collect());
+    let epoch_steps = train_src.len().div_ceil(cfg.batch).max(1);
+    let val_every = if cfg.val_every > 0 { cfg.val_every } else { epoch_steps };
+    let t_session = Instant::now();
+    let mut session_steps = 0usize;
+    let header = format!("global_step,stage,step,elapsed_s,{}", COLS.join(","));
+    while state.stage < cfg.schedule.len() {
+        let si = state.stage;
+        let st = cfg.schedule[si].clone();
+        model = steps::configure(model, st.kind);
+        if st.kind == StageKind::Subnet2 && state.step == 0 {
+            // The authors alias estimate2 to estimate: start stage 2's estimator from stage 1's.
+            model.heads[3] = copy_head(&model.heads[1], &dev);
+            model = steps::configure(model, st.kind);
+        }
+        let mut optim: ModuleOptimizer = AdamConfig::new().init();
+        if state.step > 0 {
+            if let Some(d) = &ck {
+                if d.join("optim.bpk").exists() {
+                    optim = optim.load(d.join("optim.bpk")).map_err(|e| anyhow::anyhow!("{e}"))?;
+                }
+            }
+        }
+        let frozen = model.valid();
+        let mut cache = FrozenCache::new();
+        let plan = Plan { seed: data::mix(cfg.seed ^ (si as u64 + 1) * 0x1000_0001), n: train_src.len(), views: views.clone(), max_views: cfg.max_views };
+        let rx = data::spawn_loader(shapes.clone(), plan, cfg.batch, cfg.arch.input_size, state.step, st.steps, true);
+        let pb = ProgressBar::with_draw_target(Some(st.steps as u64), ProgressDrawTarget::stderr_with_hz(2));
+        pb.set_style(
+            ProgressStyle::with_template("{prefix} {wide_bar} {pos}/{len} [{elapsed_precise} < {eta_precise}] {per_sec} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb.set_prefix(format!("[{}/{}] {}", si + 1, cfg.schedule.len(), st.kind.name()));
+        pb.set_position(state.step as u64);
+        pb.reset_eta();
+        let tty = !pb.is_hidden();
+        let mut t_step = Instant::now();
+        let mut stopped = false;
+        while state.step < st.steps {
+            let batch = rx.recv().context("loader thread stopped")??;
+            debug_assert_eq!(batch.step, state.step);
+            let lr = st.lr_at(state.step);
+            let (loss, metrics) = match st.kind {
+                StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &cfg, &geo, &dev, true),
+                StageKind::Pretrain | StageKind::Ae => steps::subnet1(&model, &batch, &cfg, &geo, &dev, false),
+                StageKind::Subnet2 | StageKind::Subnet3 => {
+                    let need_v2 = st.kind == StageKind::Subnet3;
+                    steps::fill_frozen(&mut cache, &frozen, &batch, &geo, cfg.arch.input_size, need_v2, &plain);
+                    let fr: Vec<_> = batch.items.iter().map(|k| cache[k].clone()).collect();
+                    if need_v2 {
+                        steps::subnet3(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain)
+                    } else {
+                        steps::subnet2(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain)
+                    }
+                }
+            };
+            let lv = metrics[0].1;
+            if !lv.is_finite() {
+                bail!("loss is {lv} at stage {} step {}", st.kind.name(), state.step);
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(lr, model, grads);
+            let dt = t_step.elapsed().as_secs_f64();
+            t_step = Instant::now();
+            state.step += 1;
+            state.global_step += 1;
+            state.elapsed_s += dt;
+            session_steps += 1;
+            state.stages_trained = state.stages_trained.max(stage_level(st.kind));
+            let mut row = format!("{},{},{},{:.1}", state.global_step, st.kind.name(), state.step, state.elapsed_s);
+            for c in COLS {
+                let v = match c {
+                    "lr" => Some(lr as f32),
+                    "step_s" => Some(dt as f32),
+                    _ => metrics.iter().find(|m| m.0 == c).map(|m| m.1),
+                };
+                row.push(',');
+                if let Some(v) = v {
+                    row.push_str(&format!("{v:.6e}"));
+                }
+            }
+            append(&run.log(), &header, &row)?;
+            let msg = metrics.iter().take(4).map(|(k, v)| format!("{k}={v:.4e}")).collect::<Vec<_>>().join(" ");
+            pb.set_message(format!("{msg} {dt:.2}s/step"));
+            pb.set_position(state.step as u64);
+            if !tty && (state.step % cfg.log_every.max(1) == 0 || state.step == 1) {
+                println!(
+                    "[{}] {} step {}/{} global {} {} {:.2}s/step elapsed {:.0}s",
+                    si + 1,
+                    st.kind.name(),
+                    state.step,
+                    st.steps,
+                    state.global_step,
+                    msg,
+                    dt,
+                    state.elapsed_s
+                );
+            }
+            let at_end = state.step == st.steps;
+            if state.step % val_every == 0 || at_end {
+                let (c1, cf, nv) = validate(&model, &val, &cfg, &geo, stage_level(st.kind).min(state.stages_trained), &plain)?;
+                let line = format!("{},{},{},{:.6e},{:.6e},{}", state.global_step, st.kind.name(), state.step, c1, cf, nv);
+                append(&run.val(), "global_step,stage,step,val_cd_stage1,val_cd_final,n", &line)?;
+                let text = format!("validation ({nv} shapes): stage-1 CD {c1:.5e}, final CD {cf:.5e}");
+                if tty {
+                    pb.println(text);
+                } else {
+                    println!("{text}");
+                }
+            }
+            let interrupted = INTERRUPTED.load(Ordering::SeqCst);
+            let limit = session.max_steps.is_some_and(|m| session_steps >= m) || session.max_seconds.is_some_and(|s| t_session.elapsed().as_secs_f64() >= s);
+            if at_end {
+                break;
+            }
+            if interrupted || limit || state.step % cfg.ckpt_every.max(1) == 0 {
+                save_ckpt(&run, &model, &optim, &state)?;
+                if interrupted || limit {
+                    stopped = true;
+                    break;
+                }
+            }
+        }
+        pb.finish_and_clear();
+        if stopped {
+            let why = if INTERRUPTED.load(Ordering::SeqCst) { "interrupted" } else { "session limit" };
+            println!("{why}: checkpoint at stage {} step {} (global {}) in {}", st.kind.name(), state.step, state.global_step, run.ckpt().display());
+            return Ok(state);
+        }
+        state.stage += 1;
+        state.step = 0;
+        if state.stage == cfg.schedule.len() {
+            state.done = true;
+        }
+        save_ckpt(&run, &model, &optim, &state)?;
+        println!("stage {} done (global step {}, {:.0}s)", st.kind.name(), state.global_step, state.elapsed_s);
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            return Ok(state);
+        }
+    }
+    Ok(state)
+}
