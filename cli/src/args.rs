@@ -23,6 +23,12 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Time every stage (best of N runs), the ISA used and the encoder's GFLOP/s.
     Bench(BenchArgs),
+    /// Reconstruct every test shape of a dataset and score it (Chamfer, EMD, F-score per category).
+    #[cfg(feature = "eval")]
+    Eval(crate::cmd::eval::EvalArgs),
+    /// Build datasets with the data crate's builder.
+    #[cfg(feature = "data")]
+    Data(crate::cmd::data::DataArgs),
     /// Train a model (built with `--features train` only).
     #[cfg(feature = "train")]
     Train(tmnet_lite_train::TrainArgs),

@@ -25,6 +25,10 @@ fn main() -> std::process::ExitCode {
         Command::Reconstruct(a) => cmd::reconstruct::run(a),
         Command::Inspect(a) => cmd::inspect::run(a),
         Command::Bench(a) => cmd::bench::run(a),
+        #[cfg(feature = "eval")]
+        Command::Eval(a) => cmd::eval::run(a),
+        #[cfg(feature = "data")]
+        Command::Data(a) => cmd::data::run(a),
         #[cfg(feature = "train")]
         Command::Train(a) => cmd::train::run(a),
     };

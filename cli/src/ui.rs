@@ -59,6 +59,13 @@ impl Ui {
         }
     }
 
+    /// A note for people on stderr (when stdout carries a report).
+    pub fn note(&self, line: &str) {
+        if !self.quiet {
+            self.print_err(line);
+        }
+    }
+
     pub fn warn(&self, line: &str) {
         if !self.quiet {
             self.print_err(&format!("warning: {line}"));

@@ -8,7 +8,7 @@
 //! * [`mesh`]: [`TriMesh`], OBJ I/O, the one [`Normalization`] convention (+Y up, front -Z,
 //!   bbox centre at the origin, bbox diagonal 1).
 //! * [`sample`]: [`sample_surface`] (area-uniform) and [`PointCloud`].
-//! * [`camera`] / [`render`]: [`Camera`] (R2N2 model), [`render()`] and [`RenderMesh`].
+//! * [`camera`] / [`mod@render`]: [`Camera`] (R2N2 model), [`render()`] and [`RenderMesh`].
 //! * [`parts`] / [`procedural`]: unions of convex parts with exact outer-surface GT.
 //! * [`real`]: discovery, category mapping and preparation of real meshes.
 //! * [`topology`]: voxel genus estimates and normal orientation.

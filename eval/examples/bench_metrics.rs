@@ -76,25 +76,84 @@ fn main() {
     }
     // ICP on 10k points with a small known motion.
     let tgt = sphere(10_000, 7, 0.2);
-    let src: Vec<[f32; 3]> = tgt.iter().map(|p| [p[0] * 0.995 - p[1] * 0.0998 + 0.02, p[0] * 0.0998 + p[1] * 0.995, p[2] - 0.01]).collect();
+    let src: Vec<[f32; 3]> =
+        tgt.iter().map(|p| [p[0] * 0.995 - p[1] * 0.0998 + 0.02, p[0] * 0.0998 + p[1] * 0.995, p[2] - 0.01]).collect();
     let (t, cpu, fit) = time(3, || ev::icp(&src, &tgt, &ev::IcpOptions::default()));
-    println!("icp 10000 -> 10000: wall {:.1} ms, cpu {:.1} ms, {} iterations, rmse {:.2e}", t * 1e3, cpu * 1e3, fit.iterations, fit.rmse);
+    println!(
+        "icp 10000 -> 10000: wall {:.1} ms, cpu {:.1} ms, {} iterations, rmse {:.2e}",
+        t * 1e3,
+        cpu * 1e3,
+        fit.iterations,
+        fit.rmse
+    );
     // Surface sampling.
     let (pos, faces) = icosphere(4);
     let (t, cpu, s) = time(31, || ev::sample_mesh(&pos, &faces, 10_000, 1));
-    println!("sample_mesh 10000 on {} faces: wall {:.2} ms, cpu {:.2} ms ({} points)", faces.len(), t * 1e3, cpu * 1e3, s.len());
+    println!(
+        "sample_mesh 10000 on {} faces: wall {:.2} ms, cpu {:.2} ms ({} points)",
+        faces.len(),
+        t * 1e3,
+        cpu * 1e3,
+        s.len()
+    );
+    // One shape through the driver, both presets: a slightly squashed and shifted sphere mesh vs GT
+    // points on the unit sphere.
+    let gt = ev::sample_mesh(&pos, &faces, 10_000, 99);
+    let pred: Vec<[f32; 3]> = pos.iter().map(|p| [p[0] * 1.02 + 0.01, p[1] * 0.97, p[2]]).collect();
+    let item =
+        ev::EvalItem { category: "sphere".into(), id: "s0".into(), column: "demo".into(), positions: pred, faces };
+    for cfg in [ev::EvalConfig::readme(), ev::EvalConfig::paper()] {
+        let name = cfg.protocol.clone();
+        let e = ev::Evaluator::new(cfg);
+        let (t, cpu, r) = time(1, || e.evaluate_item(&item, &gt));
+        println!(
+            "driver, {name} protocol, one shape: wall {:.3} s, cpu {:.3} s (cd x1000 {:.3}, emd x100 {:.3}, f@0.002 {:.1}%)",
+            t,
+            cpu,
+            r.chamfer.unwrap().cd * 1e3,
+            r.emd.unwrap() * 100.0,
+            r.fscore[0].f * 100.0
+        );
+    }
 }
 
 fn icosphere(levels: u32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
     let t = (1.0 + 5f32.sqrt()) / 2.0;
     let mut v: Vec<[f32; 3]> = vec![
-        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
-        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
-        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
     ];
     let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..levels {
         let mut cache = std::collections::HashMap::new();

@@ -50,7 +50,9 @@ fn flag(args: &[String], name: &str) -> bool {
 
 fn value<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
     match args.iter().position(|a| a == name) {
-        Some(i) => args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or_else(|| die(&format!("bad value for {name}"))),
+        Some(i) => {
+            args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or_else(|| die(&format!("bad value for {name}")))
+        }
         None => default,
     }
 }

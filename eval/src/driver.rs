@@ -98,13 +98,7 @@ impl EvalConfig {
     /// The authors' README protocol: 2048 ground-truth points and 2048 points sampled on the mesh, no
     /// ICP, CD x1000, EMD x100, F-score at 0.002 on squared distance.
     pub fn readme() -> Self {
-        Self {
-            protocol: "readme".into(),
-            num_points: 2048,
-            gt_points: Some(2048),
-            icp: None,
-            ..Self::paper()
-        }
+        Self { protocol: "readme".into(), num_points: 2048, gt_points: Some(2048), icp: None, ..Self::paper() }
     }
 }
 
@@ -260,7 +254,12 @@ impl Evaluator {
 
     /// Evaluates all items (in parallel when configured) and aggregates them. `progress` is called once
     /// per finished shape, possibly from worker threads.
-    pub fn evaluate(&self, items: &[EvalItem], gt: &GroundTruth, progress: &(dyn Fn(&Progress<'_>) + Sync)) -> EvalReport {
+    pub fn evaluate(
+        &self,
+        items: &[EvalItem],
+        gt: &GroundTruth,
+        progress: &(dyn Fn(&Progress<'_>) + Sync),
+    ) -> EvalReport {
         let t0 = Instant::now();
         let total = items.len();
         let done = std::sync::atomic::AtomicUsize::new(0);
@@ -397,7 +396,8 @@ impl ReportBuilder {
                     .iter()
                     .filter_map(|cat| {
                         let rs: Vec<&ShapeResult> = in_col.iter().copied().filter(|r| &r.category == cat).collect();
-                        (!rs.is_empty()).then(|| CategorySummary { category: cat.clone(), summary: summarize(&rs, &thresholds) })
+                        (!rs.is_empty())
+                            .then(|| CategorySummary { category: cat.clone(), summary: summarize(&rs, &thresholds) })
                     })
                     .collect();
                 let class_mean = class_mean(&categories, &thresholds);
@@ -422,7 +422,8 @@ fn mean_of(it: impl Iterator<Item = f64>) -> Option<f64> {
 fn summarize(rs: &[&ShapeResult], thresholds: &[f64]) -> MetricSummary {
     let ok: Vec<&&ShapeResult> = rs.iter().filter(|r| r.error.is_none()).collect();
     let nt = thresholds.len();
-    let fs = |k: usize, g: fn(&FScore) -> f64| mean_of(ok.iter().filter_map(|r| r.fscore.get(k).map(g))).unwrap_or(f64::NAN);
+    let fs =
+        |k: usize, g: fn(&FScore) -> f64| mean_of(ok.iter().filter_map(|r| r.fscore.get(k).map(g))).unwrap_or(f64::NAN);
     MetricSummary {
         count: ok.len(),
         failed: rs.len() - ok.len(),
@@ -441,7 +442,10 @@ fn class_mean(cats: &[CategorySummary], thresholds: &[f64]) -> MetricSummary {
     let with = |g: fn(&MetricSummary) -> Option<f64>| mean_of(cats.iter().filter_map(|c| g(&c.summary)));
     let vec_mean = |g: fn(&MetricSummary) -> &Vec<f64>| {
         (0..thresholds.len())
-            .map(|k| mean_of(cats.iter().filter(|c| c.summary.count > 0).filter_map(|c| g(&c.summary).get(k).copied())).unwrap_or(f64::NAN))
+            .map(|k| {
+                mean_of(cats.iter().filter(|c| c.summary.count > 0).filter_map(|c| g(&c.summary).get(k).copied()))
+                    .unwrap_or(f64::NAN)
+            })
             .collect()
     };
     MetricSummary {
@@ -504,7 +508,9 @@ impl EvalReport {
                 }
             }
         }
-        let fmt = |v: Option<f64>, scale: f64| v.filter(|x| x.is_finite()).map_or("–".to_string(), |x| format!("{:.3}", x * scale));
+        let fmt = |v: Option<f64>, scale: f64| {
+            v.filter(|x| x.is_finite()).map_or("–".to_string(), |x| format!("{:.3}", x * scale))
+        };
         for (title, get, scale) in &tables {
             let _ = writeln!(out, "### {title}\n");
             let _ = write!(out, "| category |");
@@ -564,8 +570,18 @@ mod tests {
             p.push([(i & 1) as f32 * scale + dx, ((i >> 1) & 1) as f32 * scale, ((i >> 2) & 1) as f32 * scale]);
         }
         let f = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
         ];
         (p, f)
     }
@@ -580,10 +596,21 @@ mod tests {
         for (col, s) in [("baseline", 0.8f32), ("+ topology modification", 1.0)] {
             for (cat, id) in [("plane", "a1"), ("chair", "c1")] {
                 let (p, f) = cube(s, 0.0);
-                items.push(EvalItem { category: cat.into(), id: id.into(), column: col.into(), positions: p, faces: f });
+                items.push(EvalItem {
+                    category: cat.into(),
+                    id: id.into(),
+                    column: col.into(),
+                    positions: p,
+                    faces: f,
+                });
             }
         }
-        items.push(EvalItem { category: "chair".into(), id: "c2".into(), column: "baseline".into(), ..Default::default() });
+        items.push(EvalItem {
+            category: "chair".into(),
+            id: "c2".into(),
+            column: "baseline".into(),
+            ..Default::default()
+        });
         let cfg = EvalConfig {
             num_points: 1000,
             icp: None,

@@ -52,14 +52,7 @@ pub struct EmdOptions {
 
 impl Default for EmdOptions {
     fn default() -> Self {
-        Self {
-            rel_gap: 1e-3,
-            abs_eps: 0.0,
-            scale_factor: 5.0,
-            eps_initial: None,
-            candidates: 10,
-            max_bids: 0,
-        }
+        Self { rel_gap: 1e-3, abs_eps: 0.0, scale_factor: 5.0, eps_initial: None, candidates: 10, max_bids: 0 }
     }
 }
 
@@ -177,8 +170,8 @@ impl PriceTree {
     fn bound(&self, p: &[f32; 3], n: usize) -> f32 {
         let nd = &self.nodes[n];
         let mut d2 = 0.0f32;
-        for k in 0..3 {
-            let e = (nd.lo[k] - p[k]).max(p[k] - nd.hi[k]).max(0.0);
+        for ((&q, &lo), &hi) in p.iter().zip(&nd.lo).zip(&nd.hi) {
+            let e = (lo - q).max(q - hi).max(0.0);
             d2 += e * e;
         }
         -d2.sqrt() - nd.minp
@@ -283,7 +276,16 @@ fn build_ptree(
             hi[k] = hi[k].max(p[k]);
         }
     }
-    nodes.push(PNode { lo, hi, minp: 0.0, left: NONE, right: NONE, start: base as u32, end: (base + n) as u32, parent });
+    nodes.push(PNode {
+        lo,
+        hi,
+        minp: 0.0,
+        left: NONE,
+        right: NONE,
+        start: base as u32,
+        end: (base + n) as u32,
+        parent,
+    });
     if n <= LEAF {
         for l in &mut leaf_of[base..base + n] {
             *l = me as u32;
@@ -323,7 +325,15 @@ pub fn emd_assignment(a: &[[f32; 3]], b: &[[f32; 3]], opts: &EmdOptions) -> Resu
     assert!(n < NONE as usize);
     if n == 1 {
         let mean = d64(&a[0], &b[0]);
-        return Ok(EmdResult { mean, gap_bound: 0.0, lower_bound: mean, assignment: vec![0], phases: 0, bids: 0, rescans: 0 });
+        return Ok(EmdResult {
+            mean,
+            gap_bound: 0.0,
+            lower_bound: mean,
+            assignment: vec![0],
+            phases: 0,
+            bids: 0,
+            rescans: 0,
+        });
     }
     let k = opts.candidates.clamp(2, MAX_K).min(n);
     let mut tree = PriceTree::new(b);
@@ -386,7 +396,8 @@ pub fn emd_assignment(a: &[[f32; 3]], b: &[[f32; 3]], opts: &EmdOptions) -> Resu
             owner[j1] = i as u32;
             assigned[i] = j1 as u32;
         }
-        let mean = a.iter().zip(&assigned).map(|(p, &j)| d64(p, &b[tree.perm[j as usize] as usize])).sum::<f64>() / n as f64;
+        let mean =
+            a.iter().zip(&assigned).map(|(p, &j)| d64(p, &b[tree.perm[j as usize] as usize])).sum::<f64>() / n as f64;
         let done = eps <= opts.rel_gap * mean || eps <= opts.abs_eps || eps <= eps_floor * 1.000_001;
         if done {
             let lower_bound = dual_bound(a, &tree);
@@ -420,9 +431,11 @@ fn refresh_all(a: &[[f32; 3]], tree: &PriceTree, k: usize, cache: &mut [u32], th
     {
         use rayon::prelude::*;
         if a.len() >= 1024 {
-            cache.par_chunks_mut(k).zip(thr.par_iter_mut()).zip(a.par_iter()).with_min_len(128).for_each(|((c, t), p)| {
-                *t = tree.scan(p, k, c);
-            });
+            cache.par_chunks_mut(k).zip(thr.par_iter_mut()).zip(a.par_iter()).with_min_len(128).for_each(
+                |((c, t), p)| {
+                    *t = tree.scan(p, k, c);
+                },
+            );
             return;
         }
     }

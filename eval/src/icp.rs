@@ -7,6 +7,9 @@
 //! cross-covariance, found with cyclic Jacobi rotations): it is equivalent to the SVD solution with the
 //! reflection fix, always returns a proper rotation, and needs no SVD code.
 
+// Small fixed-size matrix code reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use serde::{Deserialize, Serialize};
 
 use crate::kdtree::KdTree;
@@ -197,7 +200,10 @@ fn top_eigenvector4(mut a: [[f64; 4]; 4]) -> [f64; 4] {
         row[i] = 1.0;
     }
     for _sweep in 0..50 {
-        let off: f64 = (0..4).flat_map(|i| (0..4).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
+        let off: f64 = (0..4)
+            .flat_map(|i| (0..4).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j] * a[i][j])
+            .sum();
         let diag: f64 = (0..4).map(|i| a[i][i] * a[i][i]).sum();
         if off <= 1e-30 * diag.max(f64::MIN_POSITIVE) {
             break;
@@ -265,7 +271,9 @@ mod tests {
     fn kabsch_exact() {
         let mut rng = SplitMix64::new(3);
         let src: Vec<[f64; 3]> = (0..50).map(|_| [rng.next_f64(), rng.next_f64(), rng.next_f64()]).collect();
-        for (axis, ang) in [([1.0, 2.0, 3.0], 0.3), ([0.0, 0.0, 1.0], 3.0), ([1.0, -1.0, 0.5], 1e-4), ([0.3, 0.2, -1.0], 0.0)] {
+        for (axis, ang) in
+            [([1.0, 2.0, 3.0], 0.3), ([0.0, 0.0, 1.0], 3.0), ([1.0, -1.0, 0.5], 1e-4), ([0.3, 0.2, -1.0], 0.0)]
+        {
             let r = rot(axis, ang);
             let t = [0.1, -0.2, 0.3];
             let dst: Vec<[f64; 3]> = src

@@ -47,7 +47,13 @@ pub fn aggregate_tau_sweep(measurements: &[(f64, Chamfer)]) -> Vec<TauPoint> {
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out.into_iter()
-        .map(|(tau, s, n)| TauPoint { tau, cd: s[0] / n as f64, a_to_b: s[1] / n as f64, b_to_a: s[2] / n as f64, count: n })
+        .map(|(tau, s, n)| TauPoint {
+            tau,
+            cd: s[0] / n as f64,
+            a_to_b: s[1] / n as f64,
+            b_to_a: s[2] / n as f64,
+            count: n,
+        })
         .collect()
 }
 
@@ -65,7 +71,7 @@ pub fn tau_points_from_shapes(shapes: &[ShapeResult], tau_of_column: impl Fn(&st
 /// Parses columns named like `"tau=0.1"` or `"tau 0.1"` (case-insensitive).
 pub fn parse_tau_column(column: &str) -> Option<f64> {
     let c = column.trim().to_ascii_lowercase();
-    let rest = c.strip_prefix("tau")?.trim_start_matches(|ch: char| ch == '=' || ch == ' ' || ch == ':');
+    let rest = c.strip_prefix("tau")?.trim_start_matches(['=', ' ', ':']);
     rest.trim().parse().ok()
 }
 
@@ -104,12 +110,12 @@ impl Default for PlotOptions {
 pub fn render_tau_sweep(points: &[TauPoint], opts: &PlotOptions) -> RgbImage {
     let (w, h) = (opts.width.max(200), opts.height.max(150));
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
-    let (l, r, t, b) = (90i32, w as i32 - 30, 50i32, h as i32 - 70);
+    let (l, r, t, b) = (90i32, w as i32 - 30, 62i32, h as i32 - 70);
     let black = Rgb([0, 0, 0]);
     let grey = Rgb([225, 225, 225]);
     let colors = [Rgb([31, 90, 180]), Rgb([214, 39, 40]), Rgb([44, 160, 44])];
 
-    text(&mut img, &opts.title, w as i32 / 2, 14, 2, black, Align::Center);
+    text(&mut img, &opts.title, w as i32 / 2, 10, 2, black, Align::Center);
 
     let pts: Vec<&TauPoint> = points.iter().filter(|p| p.tau.is_finite()).collect();
     let series = |p: &TauPoint| [p.cd * opts.scale, p.a_to_b * opts.scale, p.b_to_a * opts.scale];
@@ -169,7 +175,7 @@ pub fn render_tau_sweep(points: &[TauPoint], opts: &PlotOptions) -> RgbImage {
     vline(&mut img, r, t, b, black);
     let xl = if log_x { format!("{} (LOG SCALE)", opts.x_label) } else { opts.x_label.clone() };
     text(&mut img, &xl, (l + r) / 2, b + 36, 2, black, Align::Center);
-    text(&mut img, &opts.y_label, l, t - 22, 2, black, Align::Left);
+    text(&mut img, &opts.y_label, l, t - 20, 2, black, Align::Left);
 
     // Curves.
     for (k, col) in colors.iter().enumerate() {
@@ -205,7 +211,8 @@ fn nice_ticks(lo: f64, hi: f64, target: usize) -> (Vec<f64>, f64) {
     let span = (hi - lo).abs().max(1e-12);
     let raw = span / target.max(1) as f64;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| span / s <= target as f64).unwrap_or(10.0 * mag);
+    let step =
+        [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| span / s <= target as f64).unwrap_or(10.0 * mag);
     let start = (lo / step).floor() * step;
     let mut v = Vec::new();
     let mut k = 0;
@@ -310,7 +317,7 @@ fn marker(img: &mut RgbImage, x: i32, y: i32, kind: usize, c: Rgb<u8>) {
             let inside = match kind {
                 0 => ox * ox + oy * oy <= 25,
                 1 => ox.abs() <= 4 && oy.abs() <= 4,
-                _ => oy >= -5 && oy <= 4 && 2 * ox.abs() <= oy + 5,
+                _ => (-5..=4).contains(&oy) && 2 * ox.abs() <= oy + 5,
             };
             if inside {
                 put(img, x + ox, y + oy, c);

@@ -104,7 +104,15 @@ mod tests {
     #[test]
     fn deterministic_and_on_surface() {
         // Unit square (z = 0) split in two, plus a triangle of area 1 at z = 1 (square area 1 too).
-        let pos = [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [2.0, 0.0, 1.0], [0.0, 1.0, 1.0]];
+        let pos = [
+            [0.0f32, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [2.0, 0.0, 1.0],
+            [0.0, 1.0, 1.0],
+        ];
         let faces = [[0u32, 1, 2], [0, 2, 3], [4, 5, 6]];
         let s = sample_mesh(&pos, &faces, 20000, 42);
         assert_eq!(s, sample_mesh(&pos, &faces, 20000, 42));

@@ -1,6 +1,7 @@
 # Build the C example against the tmnet-lite C API (static library).
 #
 #   make                 # cargo build --release -p tmnet-lite-capi, then cc reconstruct.c
+#   make SKIP_CARGO=1    # the library is already built
 #   make run             # reconstruct MODEL (default models/tmnet-lite-default.tmw) on IMAGE
 #   make clean
 #
@@ -33,13 +34,19 @@ MODEL ?= $(ROOT)/models/tmnet-lite-default.tmw
 IMAGE ?= input.pam
 OUT   ?= $(BUILD)/out.obj
 
-.PHONY: all run clean lib
+.PHONY: all run clean FORCE
 all: $(BUILD)/reconstruct
 
-lib:
-	cd $(ROOT) && cargo build --release -p tmnet-lite-capi
-
-$(LIB_DEP): lib
+# SKIP_CARGO=1: the library is already built (scripts/test-c.sh); otherwise cargo (a no-op when
+# the library is up to date) runs first.
+ifeq ($(SKIP_CARGO),1)
+$(LIB_DEP):
+	@test -f $@ || { echo "missing $@: cargo build --release -p tmnet-lite-capi" >&2; exit 1; }
+else
+$(LIB_DEP): FORCE
+	cd $(ROOT) && cargo build $(if $(filter release,$(PROFILE)),--release,) -p tmnet-lite-capi --lib
+FORCE:
+endif
 
 $(BUILD)/reconstruct: reconstruct.c $(ROOT)/capi/include/tmnet_lite.h $(LIB_DEP)
 	@mkdir -p $(BUILD)

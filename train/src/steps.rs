@@ -160,11 +160,20 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
     let bsz = batch.items.len();
     let n = geo.n();
     let s = cfg.arch.input_size;
+    let prof = std::env::var_os("TMNET_PROFILE").is_some();
+    let t0 = std::time::Instant::now();
     let x: Tensor<4> = t2(batch.images.clone(), bsz, 3 * s * s, dev).reshape([bsz, 3, s, s]);
     let z = model.encoder.forward(x);
+    if prof {
+        let _ = to_vec(z.clone().detach());
+        eprintln!("  encoder fwd {:.3}s", t0.elapsed().as_secs_f64());
+    }
     let d1 = model.head(HeadId::Deform1);
     let v1 = d1.forward(repeat_pts(&geo.v, bsz, dev), d1.latent_term(z.clone())).tanh();
     let v1c = to_pts(v1.clone().detach());
+    if prof {
+        eprintln!("  deform1 fwd {:.3}s", t0.elapsed().as_secs_f64());
+    }
     let m = cfg.gt_points;
     let ns = cfg.samples;
     struct Item {
@@ -192,6 +201,9 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
             Item { gp, vn, idx, samples, target }
         })
         .collect();
+    if prof {
+        eprintln!("  geometry {:.3}s", t0.elapsed().as_secs_f64());
+    }
     let gp: Vec<[f32; 3]> = items.iter().flat_map(|i| i.gp.iter().copied()).collect();
     let gt_t = t_pts(&gp, dev);
     let p2g: Vec<u32> = items.iter().flat_map(|i| i.idx.pred_to_gt.iter().copied()).collect();
@@ -220,6 +232,9 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
         total = total + l_err.mul_scalar(w.s1_err);
     }
     metrics.insert(0, ("loss", scalar(&total)));
+    if prof {
+        eprintln!("  losses {:.3}s", t0.elapsed().as_secs_f64());
+    }
     (total, metrics)
 }
 

@@ -334,8 +334,13 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
             if !lv.is_finite() {
                 bail!("loss is {lv} at stage {} step {}", st.kind.name(), state.step);
             }
+            let tb = Instant::now();
             let grads = GradientsParams::from_grads(loss.backward(), &model);
+            let tb1 = tb.elapsed().as_secs_f64();
             model = optim.step(lr, model, grads);
+            if std::env::var_os("TMNET_PROFILE").is_some() {
+                eprintln!("  backward {tb1:.3}s, optimizer {:.3}s", tb.elapsed().as_secs_f64() - tb1);
+            }
             let dt = t_step.elapsed().as_secs_f64();
             t_step = Instant::now();
             state.step += 1;

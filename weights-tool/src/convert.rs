@@ -685,6 +685,9 @@ fn infer_compact_metadata(sd: &StateDict) -> Result<Metadata> {
     if let Some(&l) = sd.get(fc).and_then(|t| t.shape.first()) {
         c.latent = l;
     }
+    if let Some(&w) = sd.get("encoder.conv1.weight").and_then(|t| t.shape.first()) {
+        c.encoder_width = w;
+    }
     let widths: Vec<usize> = (1..=8).map_while(|i| sd.get(&format!("deform1.l{i}.weight")).and_then(|t| t.shape.first().copied())).collect();
     if widths.len() >= 2 {
         c.head_widths = widths[..widths.len() - 1].to_vec();
@@ -701,7 +704,11 @@ pub(crate) fn compact_blocks(sd: &StateDict, config: &ModelConfig) -> Vec<Block>
     let shape0 = |k: &str, a: usize| sd.get(k).and_then(|t| t.shape.get(a).copied());
     let d = Dims {
         in_ch: shape0("encoder.conv1.weight", 1).unwrap_or(3),
-        width: shape0("encoder.conv1.weight", 0).unwrap_or(64),
+        // The metadata's width (files written before `encoder_width` existed: the stem's channels).
+        width: match compact_meta(sd).and_then(|m| m.u32("encoder_width")) {
+            Some(_) => config.encoder_width,
+            None => shape0("encoder.conv1.weight", 0).unwrap_or(config.encoder_width),
+        },
         latent: config.latent,
         head: config.head_widths.clone(),
         point: [
@@ -720,6 +727,14 @@ pub(crate) fn compact_blocks(sd: &StateDict, config: &ModelConfig) -> Vec<Block>
         }
     }
     blocks
+}
+
+fn compact_meta(sd: &StateDict) -> Option<Metadata> {
+    match (&sd.compact_metadata, sd.meta(meta_keys::METADATA)) {
+        (Some(m), _) => Some(m.clone()),
+        (None, Some(s)) => metadata_from_json(s).ok(),
+        (None, None) => None,
+    }
 }
 
 /// Verify canonical-named tensors against their metadata's configuration.

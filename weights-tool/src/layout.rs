@@ -415,8 +415,16 @@ pub(crate) fn report_unused(sd: &StateDict, used: &HashSet<String>, problems: &m
     let mut enc = 0;
     let mut pn = 0;
     let mut unexpected = Vec::new();
+    let mut heads = [0usize; 5];
+    let head_used: Vec<bool> = HEADS.iter().map(|h| used.iter().any(|u| u.starts_with(&format!("{}.", h.1)))).collect();
     for (k, _) in &sd.tensors {
         if used.contains(k) || k.starts_with("template.") {
+            continue;
+        }
+        let head = HEADS.iter().position(|h| k.starts_with(&format!("{}.", h.1)));
+        // A whole head left out (a model with fewer stages) is reported once.
+        if let Some(i) = head.filter(|&i| !head_used[i]) {
+            heads[i] += 1;
             continue;
         }
         if k.starts_with("pc_encoder.0.stn.") {
@@ -441,8 +449,17 @@ pub(crate) fn report_unused(sd: &StateDict, used: &HashSet<String>, problems: &m
     if pn > 0 {
         problems.push(Problem::note(Some("pc_encoder.*"), format!("{pn} PointNet keys not used by an image (tmnet-svr) model")));
     }
-    for k in unexpected {
-        problems.push(Problem::warning(Some(&k), "unexpected key (ignored)"));
+    for (i, &n) in heads.iter().enumerate() {
+        if n > 0 {
+            problems.push(Problem::note(Some(&format!("{}.*", HEADS[i].1)), format!("{n} keys not used: head not part of the model built")));
+        }
+    }
+    let shown = 32;
+    for k in unexpected.iter().take(shown) {
+        problems.push(Problem::warning(Some(k), "unexpected key (ignored)"));
+    }
+    if unexpected.len() > shown {
+        problems.push(Problem::warning(None, format!("... and {} more unexpected keys (ignored)", unexpected.len() - shown)));
     }
 }
 

@@ -303,3 +303,35 @@ fn fold_matches_the_definition() {
     let (wf, bf) = fold_bn(&w, 2, None, None, 1e-5);
     assert_eq!((wf, bf), (w.to_vec(), vec![0.0, 0.0]));
 }
+
+#[test]
+fn converted_files_load_in_the_core_engine_and_match_pytorch() {
+    use tmnet_lite::{Engine, EngineOptions, Head};
+    let g = &expected()["svr_golden"];
+    let img: Vec<f32> = json_f64s(&g["image32"]).into_iter().map(|x| x as f32).collect();
+    let rows: Vec<Vec<f64>> = g["head_input"].as_array().unwrap().iter().map(json_f64s).collect();
+    let points: Vec<[f32; 3]> = rows.iter().map(|r| [r[0] as f32, r[1] as f32, r[2] as f32]).collect();
+    let latent: Vec<f32> = rows[0][3..].iter().map(|&x| x as f32).collect();
+    for (dt, tol) in [(None, 1e-4), (Some(DType::F16), 2e-2)] {
+        for name in ["svr_tiny_legacy.pth", "svr_tiny_zip.pth"] {
+            let o = ConvertOptions { input_size: Some(32), dtype: dt, ..Default::default() };
+            let (bytes, _) = convert(&sd_of(name), &o).unwrap();
+            let engine = Engine::new(Weights::from_vec(bytes).unwrap(), EngineOptions { threads: 1, ..Default::default() }).unwrap();
+            assert_eq!(engine.config().encoder_width, 2);
+            let z = engine.encode_tensor(&img).unwrap();
+            let want = json_f64s(&g["latent32"]);
+            let scale = want.iter().fold(0f64, |m, x| m.max(x.abs()));
+            for (a, b) in z.iter().zip(&want) {
+                assert!((*a as f64 - b).abs() <= tol * scale, "{name} {dt:?} encoder: {a} vs {b}");
+            }
+            for (h, src) in [(Head::Deform1, "decoder.0"), (Head::Estimate1, "estimate"), (Head::Deform2, "decoder2.0"), (Head::Estimate2, "estimate2"), (Head::Refine, "refine")] {
+                let got = engine.head(h, &latent, &points).unwrap();
+                let want: Vec<f64> = g["heads"][src].as_array().unwrap().iter().flat_map(json_f64s).collect();
+                close(&got, &want, if dt.is_none() { 1e-5 } else { 2e-2 }, src);
+            }
+        }
+    }
+    // int8 loads too.
+    let (bytes, _) = convert(&sd_of("svr_tiny_legacy.pth"), &ConvertOptions { input_size: Some(32), dtype: Some(DType::I8), ..Default::default() }).unwrap();
+    assert!(Engine::new(Weights::from_vec(bytes).unwrap(), EngineOptions::default()).is_ok());
+}

@@ -123,6 +123,15 @@ class Pretrain(nn.Module):
         self.decoder = nn.ModuleList([Head(3 + LATENT, 3, torch.tanh)])
 
 
+def encoder_forward(e, x):
+    x = e.maxpool(e.relu(e.bn1(e.conv1(x))))
+    for layer in (e.layer1, e.layer2, e.layer3, e.layer4):
+        for b in layer:
+            r = x if b.downsample is None else b.downsample(x)
+            x = F.relu(b.bn2(b.conv2(F.relu(b.bn1(b.conv1(x))))) + r)
+    return e.fc(F.adaptive_avg_pool2d(x, 1).flatten(1))
+
+
 def randomize(model, g, nbt=7):
     with torch.no_grad():
         for name, p in model.named_parameters():
@@ -177,7 +186,10 @@ def main():
         expected[name] = listing(back)
 
     # PyTorch reference outputs: each head on a few points, and conv1+bn1 of the encoder on one patch.
-    y = torch.randn(1, 3 + LATENT, 4, generator=g)
+    # Per-point inputs [xyz ; z] with one latent z for all points (as the pipeline feeds the heads).
+    xyz = torch.randn(1, 3, 4, generator=g)
+    zlat = torch.randn(1, LATENT, 1, generator=g)
+    y = torch.cat([xyz, zlat.expand(1, LATENT, 4)], 1)
     heads = {"decoder.0": svr.decoder[0], "decoder2.0": svr.decoder2[0], "estimate": svr.estimate,
              "estimate2": svr.estimate2, "refine": svr.refine}
     with torch.no_grad():
@@ -191,6 +203,10 @@ def main():
         ds = e.layer2[0].downsample
         golden["layer2_ds_input"] = px.flatten().tolist()
         golden["layer2_ds"] = ds[1](ds[0](px))[0, :, 0, 0].tolist()
+        # The whole encoder on a 32x32 image (global average pool = AvgPool2d(7) at 224x224).
+        img = torch.rand(1, 3, 32, 32, generator=g)
+        golden["image32"] = img[0].flatten().tolist()
+        golden["latent32"] = encoder_forward(e, img)[0].tolist()
     expected["svr_golden"] = golden
 
     # Subnet-1 style: decoder2, estimate2 and refine never trained (BN at init, nbt 0).

@@ -1,6 +1,10 @@
 //! The subcommands.
 
 pub mod bench;
+#[cfg(feature = "data")]
+pub mod data;
+#[cfg(feature = "eval")]
+pub mod eval;
 pub mod inspect;
 pub mod reconstruct;
 #[cfg(feature = "train")]

@@ -9,9 +9,11 @@
 //!   computed and dropped when the result is compacted into `out` (with the residual and ReLU);
 //!   when `wq == ow` (e.g. 1x1 stride 2) the GEMM writes `out` directly.
 
-use super::gemm::{gemm_raw, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix};
+use super::gemm::{gemm_raw, kernel_mr, pack_b, packed_b_len, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix};
 use super::winograd::{self, WinogradWeights};
 use super::{check_len, Act, ConvShape, Ctx, Scratch};
+use alloc::vec::Vec;
+
 use crate::simd::{math, Isa, Simd, SimdOp};
 
 /// Convolution of `input` (`c_in x h x w`) with `weight` (`c_out x (c_in*kh*kw)`, PyTorch OIHW
@@ -41,6 +43,19 @@ pub fn conv2d(
     unsafe { conv_gemm(ctx, ctx.isa, s, input, shape, a, bias, residual, relu, out) }
 }
 
+/// Algorithm of a [`ConvWeights`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ConvAlgo {
+    /// Pick by shape (see [`ConvWeights::new`]).
+    Auto,
+    /// Packed weights times the implicit im2col matrix (vectors along the output pixels).
+    Gemm,
+    /// im2col^T times packed W^T (vectors along the output channels; for small outputs).
+    GemmT,
+    /// Winograd F(2x2, 3x3) (3x3 stride-1 pad-1 only).
+    Winograd,
+}
+
 /// Convolution weights prepared once (packed for the micro-kernel, or Winograd-transformed for
 /// 3x3 stride-1 pad-1 kernels) for repeated [`conv2d_prepared`] calls.
 #[derive(Clone, Debug)]
@@ -58,29 +73,59 @@ pub struct ConvWeights {
 enum WeightsKind {
     Winograd(WinogradWeights),
     Gemm(PackedMatrix),
+    /// W^T packed as B for the transposed GEMM ([`conv_gemm_t`]).
+    GemmT { isa: Isa, wt: Vec<f32> },
 }
 
+/// Outputs at or below this many pixels use the transposed GEMM (spatial on the kernel rows).
+const SMALL_OUTPUT: usize = 256;
+/// Winograd needs at least this many 2x2 tiles to keep the (16/9 larger) weights busy.
+const WINOGRAD_MIN_TILES: usize = 32;
+
 impl ConvWeights {
-    /// Prepares `weight` (`c_out x c_in x kh x kw`, OIHW) for the kernels of `isa`; `shape.h`
-    /// and `shape.w` are not used (any input size may follow). Panics when `weight` is too short.
+    /// Prepares `weight` (`c_out x c_in x kh x kw`, OIHW) for the kernels of `isa`. The
+    /// algorithm is chosen for the input size `shape.h x shape.w` (Winograd F(2x2,3x3) for
+    /// 3x3 stride-1 pad-1 with enough 2x2 tiles, a transposed GEMM for small outputs, the
+    /// packed GEMM otherwise); any input size may follow. Panics when `weight` is too short.
     pub fn new(isa: Isa, shape: ConvShape, weight: &[f32]) -> Self {
+        Self::with_algorithm(isa, shape, weight, ConvAlgo::Auto)
+    }
+
+    /// As [`ConvWeights::new`] with the algorithm forced (`Winograd` on a shape other than
+    /// 3x3 stride-1 pad-1 falls back to `Gemm`).
+    pub fn with_algorithm(isa: Isa, shape: ConvShape, weight: &[f32], algo: ConvAlgo) -> Self {
         let ConvShape { c_in, c_out, kh, kw, stride, pad, .. } = shape;
         let k = c_in * kh * kw;
         check_len("weight", weight.len(), c_out * k);
         let isa = super::effective(isa);
-        let kind = if kh == 3 && kw == 3 && stride == 1 && pad == 1 {
-            WeightsKind::Winograd(WinogradWeights::new(isa, c_out, c_in, weight))
-        } else {
-            WeightsKind::Gemm(PackedMatrix::new(isa, c_out, k, weight, k))
+        let (oh, ow) = (shape.out_h(), shape.out_w());
+        let tiles = oh.div_ceil(2) * ow.div_ceil(2);
+        let wino_ok = kh == 3 && kw == 3 && stride == 1 && pad == 1;
+        let algo = match algo {
+            ConvAlgo::Auto if wino_ok && tiles >= WINOGRAD_MIN_TILES => ConvAlgo::Winograd,
+            ConvAlgo::Auto if oh * ow <= SMALL_OUTPUT && c_out >= 32 => ConvAlgo::GemmT,
+            ConvAlgo::Auto => ConvAlgo::Gemm,
+            ConvAlgo::Winograd if !wino_ok => ConvAlgo::Gemm,
+            a => a,
+        };
+        let kind = match algo {
+            ConvAlgo::Winograd => WeightsKind::Winograd(WinogradWeights::new(isa, c_out, c_in, weight)),
+            ConvAlgo::GemmT => {
+                let mut wt = alloc::vec![0.0; packed_b_len(isa, k, c_out)];
+                pack_b(isa, k, c_out, |p, co| weight[co * k + p], &mut wt);
+                WeightsKind::GemmT { isa, wt }
+            }
+            _ => WeightsKind::Gemm(PackedMatrix::new(isa, c_out, k, weight, k)),
         };
         ConvWeights { c_in, c_out, kh, kw, stride, pad, kind }
     }
 
-    /// `"winograd-f2x2-3x3"` or `"gemm"`.
+    /// `"winograd-f2x2-3x3"`, `"gemm"` or `"gemm-t"` (transposed, for small outputs).
     pub fn algorithm(&self) -> &'static str {
         match self.kind {
             WeightsKind::Winograd(_) => "winograd-f2x2-3x3",
             WeightsKind::Gemm(_) => "gemm",
+            WeightsKind::GemmT { .. } => "gemm-t",
         }
     }
 
@@ -89,6 +134,7 @@ impl ConvWeights {
         match &self.kind {
             WeightsKind::Winograd(w) => w.isa,
             WeightsKind::Gemm(p) => p.isa(),
+            WeightsKind::GemmT { isa, .. } => *isa,
         }
     }
 
@@ -124,6 +170,15 @@ pub fn conv2d_prepared(
         WeightsKind::Winograd(ww) => winograd::conv3x3(ctx, s, input, shape, ww, bias, residual, relu, out),
         // Safety: the packed matrix holds c_out x (c_in kh kw) for its own ISA's kernel.
         WeightsKind::Gemm(p) => unsafe { conv_gemm(ctx, p.isa(), s, input, shape, p.src(), bias, residual, relu, out) },
+        WeightsKind::GemmT { isa, wt } => {
+            let kmr = kernel_mr(*isa);
+            let ow = shape.out_w();
+            // Panels of one output row when the row nearly fills the kernel's height.
+            let mr = if ow < kmr && 2 * ow > kmr { ow } else { kmr };
+            // Safety: `wt` is W^T packed for `isa` (built in `new` from the checked weight);
+            // mr <= the kernel MR.
+            unsafe { conv_gemm_t(ctx, *isa, mr, s, input, shape, wt, bias, residual, relu, out) }
+        }
     }
 }
 
@@ -194,33 +249,9 @@ unsafe fn conv_gemm(
         return;
     }
 
-    // Phase grid.
-    let st = stride;
-    let (hp, wp) = (h + 2 * pad, w + 2 * pad);
-    let (hq, wq) = (hp.div_ceil(st), wp.div_ceil(st));
-    let (py_n, px_n) = (st.min(kh), st.min(kw));
-    let plane = hq * wq;
+    let PhaseGrid { wq, buf_len } = build_phases(s, input, shape);
     let n_grid = oh * wq;
-
-    let offsets = &mut s.offsets;
-    offsets.clear();
-    offsets.reserve(k);
-    let mut max_off = 0;
-    for ci in 0..c_in {
-        for ky in 0..kh {
-            for kx in 0..kw {
-                let pl = (ci * py_n + ky % st) * px_n + kx % st;
-                let off = pl * plane + (ky / st) * wq + kx / st;
-                max_off = max_off.max(off);
-                offsets.push(off);
-            }
-        }
-    }
-    // Columns past `ow` of the last output row read a little past their plane; keep those reads
-    // inside the buffer (they feed only dropped columns).
-    let buf_len = (c_in * py_n * px_n * plane).max(max_off + n_grid);
     let phases = s.conv_in.get(buf_len);
-    fill_phases(input, shape, (py_n, px_n), (hq, wq), phases);
     let direct = wq == ow;
     let tmp_ptr = if direct { out.as_mut_ptr() } else { s.conv_out.get(c_out * n_grid).as_mut_ptr() };
     let g = GemmArgs {
@@ -243,6 +274,173 @@ unsafe fn conv_gemm(
         let src = &s.conv_out.get(c_out * n_grid)[..];
         let op = Compact { src, wq, ow, rows: c_out * oh, residual, relu, out };
         with_kernel!(isa, |tok| tok.vectorize(op));
+    }
+}
+
+/// Geometry of the phase copy made by [`build_phases`].
+struct PhaseGrid {
+    /// Columns per output row on the phase grid.
+    wq: usize,
+    /// Floats of `s.conv_in` in use (every B row offset + `oh * wq` fits).
+    buf_len: usize,
+}
+
+/// Fills `s.conv_in` with the stride phases of the padded input and `s.offsets` with the
+/// phase-grid offset of each im2col row `(ci, ky, kx)`.
+fn build_phases(s: &mut Scratch, input: &[f32], shape: ConvShape) -> PhaseGrid {
+    let ConvShape { c_in, h, w, kh, kw, stride: st, pad, .. } = shape;
+    let (hp, wp) = (h + 2 * pad, w + 2 * pad);
+    let (hq, wq) = (hp.div_ceil(st), wp.div_ceil(st));
+    let (py_n, px_n) = (st.min(kh), st.min(kw));
+    let plane = hq * wq;
+    let n_grid = shape.out_h() * wq;
+    let offsets = &mut s.offsets;
+    offsets.clear();
+    offsets.reserve(c_in * kh * kw);
+    let mut max_off = 0;
+    for ci in 0..c_in {
+        for ky in 0..kh {
+            for kx in 0..kw {
+                let pl = (ci * py_n + ky % st) * px_n + kx % st;
+                let off = pl * plane + (ky / st) * wq + kx / st;
+                max_off = max_off.max(off);
+                offsets.push(off);
+            }
+        }
+    }
+    // Columns past `ow` of the last output row read a little past their plane; keep those reads
+    // inside the buffer (they feed only dropped columns).
+    let buf_len = (c_in * py_n * px_n * plane).max(max_off + n_grid);
+    fill_phases(input, shape, (py_n, px_n), (hq, wq), s.conv_in.get(buf_len));
+    PhaseGrid { wq, buf_len }
+}
+
+/// Convolution as the transposed GEMM `C'[oh*ow x c_out] = im2col^T * W^T`, for small outputs
+/// (the spatial size is then the short side, so it goes on the rows of the micro-kernel and
+/// `c_out` on its vector lanes). `wt` is W^T packed by [`pack_b`] for `isa`; im2col^T is packed
+/// per call into panels of `mr` spatial rows; `C'` is transposed into `out` with the epilogue.
+///
+/// # Safety
+/// `wt` must be W^T (`(c_in kh kw) x c_out`) packed for `isa`; the other arguments must have
+/// passed [`check_conv`]; `mr` must not exceed `isa`'s kernel MR.
+#[allow(clippy::too_many_arguments)]
+unsafe fn conv_gemm_t(
+    ctx: &Ctx,
+    isa: Isa,
+    mr: usize,
+    s: &mut Scratch,
+    input: &[f32],
+    shape: ConvShape,
+    wt: &[f32],
+    bias: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
+    out: &mut [f32],
+) {
+    let ConvShape { c_in, c_out, kh, kw, .. } = shape;
+    let (oh, ow) = (shape.out_h(), shape.out_w());
+    let k = c_in * kh * kw;
+    let n_sp = oh * ow;
+    let PhaseGrid { wq, buf_len } = build_phases(s, input, shape);
+    let panels = n_sp.div_ceil(mr);
+    let packed = s.conv_out.get(panels * mr * k + c_out * n_sp);
+    let (apack, cbuf) = packed.split_at_mut(panels * mr * k);
+    let phases = &s.conv_in.get(buf_len)[..];
+    with_kernel!(isa, |tok| tok.vectorize(PackIm2colT { phases, offs: &s.offsets, k, mr, n_sp, ow, wq, dst: apack }));
+    let g = GemmArgs {
+        m: n_sp,
+        n: c_out,
+        k,
+        a: ASrc::Packed { ptr: apack.as_ptr(), mr },
+        b: BSrc::Prepacked { ptr: wt.as_ptr() },
+        c: cbuf.as_mut_ptr(),
+        ldc: c_out,
+        bias: core::ptr::null(),
+        res: core::ptr::null(),
+        act: Act::None,
+    };
+    // Safety: A is `panels` packed panels of k x mr (just written), B the caller's packed W^T
+    // for `isa`, C the n_sp x c_out staging buffer (disjoint from A).
+    unsafe { gemm_raw(isa, ctx.thread_count(), &mut s.pack, &g) };
+    // Transpose with the epilogue: out[co][j] = act(C'[j][co] + bias[co] + residual[co][j]).
+    for co in 0..c_out {
+        let b = if bias.is_empty() { 0.0 } else { bias[co] };
+        let orow = &mut out[co * n_sp..(co + 1) * n_sp];
+        for (j, o) in orow.iter_mut().enumerate() {
+            let mut v = cbuf[j * c_out + co] + b;
+            if let Some(r) = residual {
+                v += r[co * n_sp + j];
+            }
+            *o = if relu && !(v > 0.0) { 0.0 } else { v };
+        }
+    }
+}
+
+/// Packs im2col^T (`n_sp x k`) into panels of `mr` spatial rows, `k x mr` each (k-major),
+/// zero rows past `n_sp`. Spatial row `j = oy * ow + ox` of tap `p` is
+/// `phases[offs[p] + oy * wq + ox]`.
+struct PackIm2colT<'a> {
+    phases: &'a [f32],
+    offs: &'a [usize],
+    k: usize,
+    mr: usize,
+    n_sp: usize,
+    ow: usize,
+    wq: usize,
+    dst: &'a mut [f32],
+}
+
+impl SimdOp for PackIm2colT<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let (k, mr) = (self.k, self.mr);
+        for q in 0..self.n_sp.div_ceil(mr) {
+            let panel = &mut self.dst[q * k * mr..(q + 1) * k * mr];
+            // Runs of consecutive rows that stay in one output row: (first row, grid offset, len).
+            let mut runs = [(0usize, 0usize, 0usize); 16];
+            let mut nruns = 0;
+            let (j0, j1) = (q * mr, ((q + 1) * mr).min(self.n_sp));
+            let mut j = j0;
+            while j < j1 && nruns < runs.len() {
+                let (oy, ox) = (j / self.ow, j % self.ow);
+                let len = (self.ow - ox).min(j1 - j);
+                runs[nruns] = (j - j0, oy * self.wq + ox, len);
+                nruns += 1;
+                j += len;
+            }
+            let tail = mr - (j1 - j0);
+            for p in 0..k {
+                let src = &self.phases[self.offs[p]..];
+                let drow = &mut panel[p * mr..(p + 1) * mr];
+                for &(r0, off, len) in &runs[..nruns] {
+                    if len <= S::LANES {
+                        // Safety: off + len is inside the phase plane (valid output positions
+                        // only), r0 + len <= mr.
+                        unsafe {
+                            let v = s.load_partial(src[off..off + len].as_ptr(), len);
+                            s.store_partial(drow[r0..r0 + len].as_mut_ptr(), len, v);
+                        }
+                    } else {
+                        drow[r0..r0 + len].copy_from_slice(&src[off..off + len]);
+                    }
+                }
+                if tail > 0 {
+                    drow[mr - tail..].fill(0.0);
+                }
+            }
+            if j < j1 {
+                // More runs than fit in the table (mr > 16 rows of width 1): element-wise.
+                for p in 0..k {
+                    let src = &self.phases[self.offs[p]..];
+                    for jj in j..j1 {
+                        let (oy, ox) = (jj / self.ow, jj % self.ow);
+                        panel[p * mr + jj - j0] = src[oy * self.wq + ox];
+                    }
+                }
+            }
+        }
     }
 }
 

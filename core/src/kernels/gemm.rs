@@ -22,9 +22,9 @@ use crate::simd::{self, math, Isa, Simd, SimdOp};
 
 /// Block sizes and micro-kernel shape of one ISA.
 pub(crate) trait Kernel: Simd {
-    /// Rows of the micro-kernel.
+    /// Rows of the micro-kernel (at most 8).
     const MR: usize;
-    /// Vectors per row of the micro-kernel (NR = NV * LANES).
+    /// Vectors per row of the micro-kernel (NR = NV * LANES; at most 3).
     const NV: usize;
     /// K block.
     const KC: usize;
@@ -33,11 +33,11 @@ pub(crate) trait Kernel: Simd {
     /// `{isa}-gemm-f32-{MR}x{NR}`.
     const NAME: &'static str;
 
-    /// Runs one micro-tile whose packed panel is `nv` vectors wide.
+    /// Runs one micro-tile of `t.rows` rows whose B panel is `nv` vectors wide.
     ///
     /// # Safety
-    /// `t` must satisfy the contract documented on [`Tile`], with `t.rows <= MR` and
-    /// `t.cols <= nv * LANES`, `1 <= nv <= NV`.
+    /// `t` must satisfy the contract documented on [`Tile`], with `1 <= t.rows <= MR` and
+    /// `1 <= nv <= NV`, `t.cols <= nv * LANES`.
     unsafe fn tile(self, nv: usize, t: &Tile);
 }
 
@@ -142,7 +142,7 @@ pub(crate) struct Tile {
     pub a: *const f32,
     /// Distance between rows of A (`lda` in place, 1 when packed).
     pub a_rs: usize,
-    /// Distance between consecutive k of A (1 in place, MR when packed).
+    /// Distance between consecutive k of A (1 in place, the panel height when packed).
     pub a_ks: usize,
     pub rows: usize,
     pub b: *const f32,
@@ -155,22 +155,36 @@ pub(crate) struct Tile {
     pub epi: Option<EpiRaw>,
 }
 
-/// Dispatches a tile to the instantiation for its panel width.
+/// Dispatches a tile to the instantiation for its row count and panel width (every
+/// `rows <= MR`, `nv <= NV` has its own, so edge tiles do no wasted work).
 ///
 /// # Safety
 /// As [`Kernel::tile`].
 #[inline(always)]
 unsafe fn run_tile<S: Simd, const MR: usize, const NV: usize>(s: S, nv: usize, t: &Tile) {
+    macro_rules! by_rows {
+        ($nv:expr) => {
+            match t.rows {
+                1 => s.vectorize(TileOp::<1, { $nv }>(t)),
+                2 if MR > 2 => s.vectorize(TileOp::<2, { $nv }>(t)),
+                3 if MR > 3 => s.vectorize(TileOp::<3, { $nv }>(t)),
+                4 if MR > 4 => s.vectorize(TileOp::<4, { $nv }>(t)),
+                5 if MR > 5 => s.vectorize(TileOp::<5, { $nv }>(t)),
+                6 if MR > 6 => s.vectorize(TileOp::<6, { $nv }>(t)),
+                7 if MR > 7 => s.vectorize(TileOp::<7, { $nv }>(t)),
+                _ => s.vectorize(TileOp::<MR, { $nv }>(t)),
+            }
+        };
+    }
     match nv {
-        1 => s.vectorize(TileOp::<MR, 1>(t)),
-        2 if NV >= 2 => s.vectorize(TileOp::<MR, 2>(t)),
-        3 if NV >= 3 => s.vectorize(TileOp::<MR, 3>(t)),
-        _ => s.vectorize(TileOp::<MR, NV>(t)),
+        1 => by_rows!(1),
+        2 if NV > 2 => by_rows!(2),
+        _ => by_rows!(NV),
     }
 }
 
 /// A tile bound to a micro-kernel shape. Only built by [`run_tile`], whose caller guarantees the
-/// [`Tile`] contract.
+/// [`Tile`] contract with `t.rows == MR`.
 struct TileOp<'a, const MR: usize, const NV: usize>(&'a Tile);
 
 impl<const MR: usize, const NV: usize> SimdOp for TileOp<'_, MR, NV> {
@@ -179,20 +193,24 @@ impl<const MR: usize, const NV: usize> SimdOp for TileOp<'_, MR, NV> {
     #[inline(always)]
     fn eval<S: Simd>(self, s: S) {
         // Safety: `TileOp` is only constructed in `run_tile`, whose caller guarantees the `Tile`
-        // contract for this shape.
+        // contract; `run_tile` picks MR == rows (MR <= rows for the last arm only when
+        // rows == MR of the kernel).
         unsafe { micro_kernel::<S, MR, NV>(s, self.0) }
     }
 }
 
+/// Largest accumulator tile in floats (MR <= 8, NV <= 3, LANES <= 16).
+const ACC_MAX: usize = 8 * 3 * 16;
+
 /// # Safety
-/// The [`Tile`] contract with `t.rows <= MR`, `t.cols <= NV * S::LANES`.
+/// The [`Tile`] contract with `t.rows == MR`, `t.cols <= NV * S::LANES`.
 #[inline(always)]
 unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile) {
     let l = S::LANES;
     let mut acc = [[s.zero(); NV]; MR];
     let mut a_off = [0usize; MR];
     for (r, off) in a_off.iter_mut().enumerate() {
-        *off = r.min(t.rows - 1) * t.a_rs;
+        *off = r * t.a_rs;
     }
     let mut a = t.a;
     let mut b = t.b;
@@ -214,69 +232,64 @@ unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile
             b = b.add(NV * l);
         }
     }
-    // Safety: stores stay inside rows < t.rows, columns < t.cols (contract).
-    unsafe { store_tile::<S, MR, NV>(s, t, &acc) }
+    // Spill the accumulators (constant indices keep them in registers above) and store them
+    // with one loop that is not unrolled per instantiation.
+    let mut buf = core::mem::MaybeUninit::<[f32; ACC_MAX]>::uninit();
+    let bp = buf.as_mut_ptr() as *mut f32;
+    debug_assert!(MR * NV * l <= ACC_MAX);
+    for (r, row) in acc.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            // Safety: (r * NV + j) * l + l <= MR * NV * l <= ACC_MAX.
+            unsafe { s.store(bp.add((r * NV + j) * l), *v) };
+        }
+    }
+    // Safety: the MR x (NV * l) values were written just above; stores stay inside rows <
+    // t.rows, columns < t.cols (contract).
+    unsafe { store_tile(s, t, bp, NV * l) }
 }
 
-/// Writes accumulators to C, adding the previous C and/or applying the epilogue.
+/// Writes the accumulators in `acc` (row stride `ld`) to C, adding the previous C and/or
+/// applying the epilogue.
 ///
 /// # Safety
-/// The [`Tile`] contract.
+/// The [`Tile`] contract; `acc` holds `t.rows` rows of at least `t.cols` floats.
 #[inline(always)]
-unsafe fn store_tile<S: Simd, const MR: usize, const NV: usize>(
-    s: S,
-    t: &Tile,
-    acc: &[[S::F32; NV]; MR],
-) {
+unsafe fn store_tile<S: Simd>(s: S, t: &Tile, acc: *const f32, ld: usize) {
     let l = S::LANES;
-    for (r, acc_row) in acc.iter().enumerate() {
-        if r >= t.rows {
-            break;
-        }
+    for r in 0..t.rows {
         // Safety: r < rows, so row r of C / the residual / bias are in bounds (contract).
         unsafe {
             let crow = t.c.add(r * t.ldc);
+            let arow = acc.add(r * ld);
             let bias = match t.epi {
                 Some(e) if !e.bias.is_null() => Some(s.splat(*e.bias.add(r))),
                 _ => None,
             };
-            for (j, &v0) in acc_row.iter().enumerate() {
-                let col = j * l;
-                if col >= t.cols {
-                    break;
-                }
-                let n = t.cols - col;
-                let mut v = v0;
+            let mut col = 0;
+            while col < t.cols {
+                let n = (t.cols - col).min(l);
+                let full = n == l;
+                let load = |p: *const f32| if full { s.load(p) } else { s.load_partial(p, n) };
                 let p = crow.add(col);
-                if n >= l {
-                    if t.load_c {
-                        v = s.add(s.load(p), v);
+                let mut v = s.load(arow.add(col));
+                if t.load_c {
+                    v = s.add(load(p), v);
+                }
+                if let Some(e) = t.epi {
+                    if let Some(bv) = bias {
+                        v = s.add(v, bv);
                     }
-                    if let Some(e) = t.epi {
-                        if let Some(bv) = bias {
-                            v = s.add(v, bv);
-                        }
-                        if !e.res.is_null() {
-                            v = s.add(v, s.load(e.res.add(r * e.ldr + col)));
-                        }
-                        v = apply_act(s, e.act, v);
+                    if !e.res.is_null() {
+                        v = s.add(v, load(e.res.add(r * e.ldr + col)));
                     }
+                    v = apply_act(s, e.act, v);
+                }
+                if full {
                     s.store(p, v);
                 } else {
-                    if t.load_c {
-                        v = s.add(s.load_partial(p, n), v);
-                    }
-                    if let Some(e) = t.epi {
-                        if let Some(bv) = bias {
-                            v = s.add(v, bv);
-                        }
-                        if !e.res.is_null() {
-                            v = s.add(v, s.load_partial(e.res.add(r * e.ldr + col), n));
-                        }
-                        v = apply_act(s, e.act, v);
-                    }
                     s.store_partial(p, n, v);
                 }
+                col += n;
             }
         }
     }
@@ -297,7 +310,8 @@ pub(crate) fn apply_act<S: Simd>(s: S, act: Act, v: S::F32) -> S::F32 {
 pub(crate) enum ASrc {
     /// Row-major, rows `lda` apart.
     Direct { ptr: *const f32, lda: usize },
-    /// Packed by [`pack_a`]: panels of `mr` rows, each `k x mr` (k-major), rows past `m` zero.
+    /// Packed by [`pack_a`]: panels of `mr` rows (`mr <=` the kernel's MR), each `k x mr`
+    /// (k-major), rows past `m` zero.
     Packed { ptr: *const f32, mr: usize },
 }
 
@@ -308,11 +322,13 @@ pub(crate) enum BSrc {
     Dense { ptr: *const f32, ldb: usize },
     /// Row `p` at `base + offs[p]` (implicit im2col).
     Rows { base: *const f32, offs: *const usize },
+    /// Already packed by [`pack_b`] for the kernel that runs (no packing per call).
+    Prepacked { ptr: *const f32 },
 }
 
 impl BSrc {
     /// # Safety
-    /// `p < k` for the `k` the source was validated for.
+    /// `p < k` for the `k` the source was validated for; not for `Prepacked`.
     #[inline(always)]
     unsafe fn row(self, p: usize) -> *const f32 {
         // Safety: forwarded: p is a valid row index, so the offset is in bounds.
@@ -320,6 +336,7 @@ impl BSrc {
             match self {
                 BSrc::Dense { ptr, ldb } => ptr.add(p * ldb),
                 BSrc::Rows { base, offs } => base.add(*offs.add(p)),
+                BSrc::Prepacked { .. } => unreachable!("prepacked B has no rows"),
             }
         }
     }
@@ -369,6 +386,38 @@ impl SimdOp for PackB {
     }
 }
 
+/// Floats [`pack_b`] writes for a `k x n` B with the kernel of `isa`.
+pub(crate) fn packed_b_len(isa: Isa, k: usize, n: usize) -> usize {
+    fn len<S: Kernel>(_: S, k: usize, n: usize) -> usize {
+        let (l, nr) = (S::LANES, S::NV * S::LANES);
+        k * ((n / nr) * nr + (n % nr).div_ceil(l) * l)
+    }
+    with_kernel!(isa, |s| len(s, k, n))
+}
+
+/// Packs all of B (`k x n`, element `(p, j)` = `get(p, j)`) for the kernel of `isa`: panels of
+/// NR columns (the last rounded up to the lane count, zero-padded), each `k x width` k-major,
+/// panel `q` at `q * k * NR`. `dst` holds [`packed_b_len`] floats.
+pub(crate) fn pack_b(isa: Isa, k: usize, n: usize, get: impl Fn(usize, usize) -> f32, dst: &mut [f32]) {
+    let (l, nr) = with_kernel!(isa, |s| lanes_nr(s));
+    let mut q = 0;
+    while q * nr < n {
+        let w = (n - q * nr).min(nr);
+        let pw = w.div_ceil(l) * l;
+        let panel = &mut dst[q * k * nr..q * k * nr + k * pw];
+        for p in 0..k {
+            for c in 0..pw {
+                panel[p * pw + c] = if c < w { get(p, q * nr + c) } else { 0.0 };
+            }
+        }
+        q += 1;
+    }
+}
+
+fn lanes_nr<S: Kernel>(_: S) -> (usize, usize) {
+    (S::LANES, S::NV * S::LANES)
+}
+
 /// A raw pointer that may cross to a worker thread.
 #[derive(Clone, Copy)]
 struct SendPtr<T>(T);
@@ -393,7 +442,18 @@ pub(crate) struct GemmArgs {
     pub act: Act,
 }
 
-/// Runs the blocked loop nest on rows `m0..m1` and columns `n0..n1` (`n0` a multiple of NR).
+impl GemmArgs {
+    /// Rows per A panel.
+    fn mr<S: Kernel>(&self) -> usize {
+        match self.a {
+            ASrc::Direct { .. } => S::MR,
+            ASrc::Packed { mr, .. } => mr,
+        }
+    }
+}
+
+/// Runs the blocked loop nest on rows `m0..m1` (`m0` a multiple of the panel height) and
+/// columns `n0..n1` (`n0` a multiple of NR).
 ///
 /// # Safety
 /// `g` must describe valid memory for the full `m x n x k` problem, and no other thread may
@@ -407,11 +467,12 @@ unsafe fn gemm_block<S: Kernel>(
 ) {
     let l = S::LANES;
     let nr = S::NV * l;
-    let mr = S::MR;
+    let mr = g.mr::<S>();
     // Equal K blocks (a short last block would cost a full pass over C for little work).
     let kc_max = g.k.div_ceil(g.k.div_ceil(S::KC).max(1)).max(1);
     let nc_max = S::NC.min((n1 - n0).div_ceil(nr) * nr);
-    let pack = buf.get(kc_max * nc_max).as_mut_ptr();
+    let prepacked = matches!(g.b, BSrc::Prepacked { .. });
+    let pack = if prepacked { core::ptr::null_mut() } else { buf.get(kc_max * nc_max).as_mut_ptr() };
     let mut jc = n0;
     while jc < n1 {
         let nc = nc_max.min(n1 - jc);
@@ -420,7 +481,9 @@ unsafe fn gemm_block<S: Kernel>(
             let kc = kc_max.min(g.k - pc);
             let first = pc == 0;
             let last = pc + kc >= g.k;
-            s.vectorize(PackB { src: g.b, p0: pc, kc, j0: jc, nc, nr, dst: pack });
+            if !prepacked {
+                s.vectorize(PackB { src: g.b, p0: pc, kc, j0: jc, nc, nr, dst: pack });
+            }
             let mut ir = m0;
             while ir < m1 {
                 let rows = mr.min(m1 - ir);
@@ -440,11 +503,16 @@ unsafe fn gemm_block<S: Kernel>(
                     let cols = nr.min(nc - j);
                     let nv = cols.div_ceil(l);
                     // Safety: all offsets stay inside the validated problem: rows ir..ir+rows
-                    // < m1, columns jc+j..jc+j+cols <= n1, k-range pc..pc+kc <= k.
+                    // < m1, columns jc+j..jc+j+cols <= n1, k-range pc..pc+kc <= k; a
+                    // prepacked B holds every panel for all of K (panel (jc + j) / nr).
                     unsafe {
                         let (a, a_rs, a_ks) = match g.a {
                             ASrc::Direct { ptr, lda } => (ptr.add(ir * lda + pc), lda, 1),
                             ASrc::Packed { ptr, mr } => (ptr.add((ir / mr * g.k + pc) * mr), 1, mr),
+                        };
+                        let b = match g.b {
+                            BSrc::Prepacked { ptr } => ptr.add((jc + j) / nr * g.k * nr + pc * nv * l),
+                            _ => pack.add(q * kc * nr),
                         };
                         let t = Tile {
                             kc,
@@ -452,7 +520,7 @@ unsafe fn gemm_block<S: Kernel>(
                             a_rs,
                             a_ks,
                             rows,
-                            b: pack.add(q * kc * nr),
+                            b,
                             c: g.c.add(ir * g.ldc + jc + j),
                             ldc: g.ldc,
                             cols,
@@ -534,7 +602,7 @@ pub(crate) unsafe fn gemm_raw(isa: Isa, threads: usize, pack: &mut Vec<AlignedBu
 /// # Safety
 /// `g` must describe valid memory for the full problem.
 unsafe fn gemm_split<S: Kernel>(s: S, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) {
-    let split = plan_split(g.m, g.n, g.k, S::MR, S::NV * S::LANES, S::LANES, threads);
+    let split = plan_split(g.m, g.n, g.k, g.mr::<S>(), S::NV * S::LANES, S::LANES, threads);
     let (ranges, by_n) = match split {
         Split::N(r) => (r, true),
         Split::M(r) => (r, false),

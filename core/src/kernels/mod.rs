@@ -33,7 +33,7 @@ use alloc::vec::Vec;
 
 use crate::simd::{self, Isa};
 
-pub use conv::{conv2d, conv2d_prepared, ConvWeights};
+pub use conv::{conv2d, conv2d_prepared, ConvAlgo, ConvWeights};
 pub use gemm::{gemm, gemm_packed, PackedMatrix};
 pub use gemv::gemv;
 pub use pool::{global_avg_pool, max_pool2d};

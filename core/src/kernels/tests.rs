@@ -352,19 +352,25 @@ fn conv_case(rng: &mut Rng, shape: ConvShape, threads: usize, scratch: &mut Scra
             got.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
             "{what}: {other} threads differ"
         );
-        // Prepared weights (packed GEMM or Winograd).
-        let prepared = ConvWeights::new(isa, shape, &weight);
-        assert!(prepared.fits(&shape));
-        assert_eq!(prepared.isa(), isa);
-        let mut pgot = vec![f32::NAN; want.len()];
-        conv2d_prepared(&ctx(isa, threads), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut pgot);
-        let pwhat = alloc::format!("{what} prepared ({})", prepared.algorithm());
-        assert_close(&pwhat, &pgot, &want, &scale);
-        conv2d_prepared(&ctx(isa, other), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut again);
-        assert!(
-            pgot.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
-            "{pwhat}: {other} threads differ"
-        );
+        // Prepared weights, every algorithm that applies.
+        let wino = shape.kh == 3 && shape.kw == 3 && shape.stride == 1 && shape.pad == 1;
+        for algo in [ConvAlgo::Auto, ConvAlgo::Gemm, ConvAlgo::GemmT, ConvAlgo::Winograd] {
+            if algo == ConvAlgo::Winograd && !wino {
+                continue;
+            }
+            let prepared = ConvWeights::with_algorithm(isa, shape, &weight, algo);
+            assert!(prepared.fits(&shape));
+            assert_eq!(prepared.isa(), isa);
+            let mut pgot = vec![f32::NAN; want.len()];
+            conv2d_prepared(&ctx(isa, threads), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut pgot);
+            let pwhat = alloc::format!("{what} prepared {algo:?} ({})", prepared.algorithm());
+            assert_close(&pwhat, &pgot, &want, &scale);
+            conv2d_prepared(&ctx(isa, other), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut again);
+            assert!(
+                pgot.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{pwhat}: {other} threads differ"
+            );
+        }
     }
 }
 
@@ -383,6 +389,9 @@ fn conv2d_resnet_shapes() {
         cs(32, 14, 14, 24, 1, 1, 1, 0), // 1x1 stride 1
         cs(64, 7, 7, 40, 3, 3, 1, 1),   // layer4-like spatial size
         cs(64, 32, 32, 64, 3, 3, 1, 1), // layer1 channels: K = 576 > KC, N > NC
+        cs(48, 7, 7, 64, 3, 3, 1, 1),   // layer4-like, transposed GEMM
+        cs(24, 14, 14, 50, 3, 3, 2, 1), // layer3/4 downsampling, c_out not a multiple of NR
+        cs(20, 14, 14, 40, 1, 1, 2, 0), // small projection shortcut
     ];
     let mut scratch = Scratch::new();
     for &shape in &shapes {
@@ -398,9 +407,14 @@ fn conv2d_winograd_shapes() {
     for &(c_in, h, w, c_out) in &[(1, 1, 1, 1), (3, 2, 3, 5), (5, 7, 7, 9), (16, 14, 14, 24), (9, 13, 30, 17), (8, 33, 5, 8), (32, 20, 20, 32)] {
         conv_case(&mut rng, cs(c_in, h, w, c_out, 3, 3, 1, 1), 1, &mut scratch);
     }
-    let shape = cs(4, 6, 6, 4, 3, 3, 1, 1);
-    assert_eq!(ConvWeights::new(Isa::Generic, shape, &vec![0.0; 4 * 36]).algorithm(), "winograd-f2x2-3x3");
-    assert_eq!(ConvWeights::new(Isa::Generic, cs(4, 6, 6, 4, 3, 3, 2, 1), &vec![0.0; 4 * 36]).algorithm(), "gemm");
+    let w = vec![0.0; 64 * 64 * 9];
+    let auto = |shape| ConvWeights::new(Isa::Generic, shape, &w).algorithm();
+    assert_eq!(auto(cs(64, 56, 56, 64, 3, 3, 1, 1)), "winograd-f2x2-3x3");
+    assert_eq!(auto(cs(64, 7, 7, 64, 3, 3, 1, 1)), "gemm-t");
+    assert_eq!(auto(cs(64, 56, 56, 64, 3, 3, 2, 1)), "gemm");
+    assert_eq!(auto(cs(4, 6, 6, 4, 3, 3, 2, 1)), "gemm");
+    let forced = ConvWeights::with_algorithm(Isa::Generic, cs(4, 6, 6, 4, 3, 3, 2, 1), &w, ConvAlgo::Winograd);
+    assert_eq!(forced.algorithm(), "gemm");
 }
 
 #[test]

@@ -1,0 +1,403 @@
+//! The C functions driven from Rust: results equal the engine's own, every documented code, outputs
+//! untouched on failure, concurrency. (The C compiler, ASAN and valgrind side is scripts/test-c.sh.)
+
+mod support;
+
+use std::ffi::{CStr, CString};
+use std::os::raw::c_char;
+use std::ptr;
+
+use tmnet_lite::format::MetaValue;
+use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, ReconstructOptions, Weights, WeightsWriter};
+use tmnet_lite_capi::*;
+
+fn model() -> &'static [u8] {
+    static M: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    M.get_or_init(support::model::bytes)
+}
+
+/// A w x h RGBA image: a coloured disc on a transparent background.
+fn image(w: usize, h: usize) -> Vec<u8> {
+    let mut px = Vec::with_capacity(w * h * 4);
+    for y in 0..h {
+        for x in 0..w {
+            let (dx, dy) = (x as f32 - w as f32 / 2.0, y as f32 - h as f32 / 2.0);
+            let inside = dx * dx + dy * dy < (w * w) as f32 / 9.0;
+            px.extend_from_slice(&[(x * 255 / w) as u8, (y * 255 / h) as u8, 128, if inside { 255 } else { 0 }]);
+        }
+    }
+    px
+}
+
+fn last_error() -> String {
+    let mut buf = vec![0 as c_char; tmnet_last_error_length() + 1];
+    let mut n = 0usize;
+    // Safety: the buffer has the required length; `n` is a valid output.
+    let r = unsafe { tmnet_last_error_message(buf.as_mut_ptr(), buf.len(), &mut n) };
+    assert_eq!(r, tmnet_result::Ok);
+    // Safety: the function wrote a NUL-terminated string into `buf`.
+    unsafe { CStr::from_ptr(buf.as_ptr()) }.to_str().unwrap().to_string()
+}
+
+fn engine_options(threads: u32, isa: Option<&CStr>) -> tmnet_engine_options {
+    let mut o = std::mem::MaybeUninit::<tmnet_engine_options>::uninit();
+    // Safety: a valid output; the call fills it completely.
+    assert_eq!(unsafe { tmnet_engine_options_default(o.as_mut_ptr()) }, tmnet_result::Ok);
+    // Safety: initialised by the call above.
+    let mut o = unsafe { o.assume_init() };
+    o.threads = threads;
+    o.isa = isa.map_or(ptr::null(), |s| s.as_ptr());
+    o
+}
+
+fn reconstruct_options() -> tmnet_reconstruct_options {
+    let mut o = std::mem::MaybeUninit::<tmnet_reconstruct_options>::uninit();
+    // Safety: as above.
+    assert_eq!(unsafe { tmnet_reconstruct_options_default(o.as_mut_ptr()) }, tmnet_result::Ok);
+    // Safety: initialised by the call above.
+    unsafe { o.assume_init() }
+}
+
+fn new_engine(bytes: &[u8], opts: Option<&tmnet_engine_options>) -> Result<*mut tmnet_engine, tmnet_result> {
+    let mut e = ptr::null_mut();
+    // Safety: valid buffer, options and output.
+    let r = unsafe { tmnet_engine_new_from_memory(bytes.as_ptr(), bytes.len(), opts.map_or(ptr::null(), |o| o as *const _), &mut e) };
+    if r == tmnet_result::Ok {
+        Ok(e)
+    } else {
+        assert!(e.is_null(), "output written on failure");
+        Err(r)
+    }
+}
+
+fn c_image(px: &[u8], w: usize, h: usize) -> tmnet_image {
+    tmnet_image { data: px.as_ptr(), data_len: px.len(), width: w as u32, height: h as u32, stride: 0, format: TMNET_PIXEL_FORMAT_RGBA8 }
+}
+
+fn reconstruct(e: *const tmnet_engine, img: &tmnet_image, o: Option<&tmnet_reconstruct_options>) -> Result<*mut tmnet_mesh, tmnet_result> {
+    let mut m = ptr::null_mut();
+    // Safety: valid image, options and output.
+    let r = unsafe { tmnet_engine_reconstruct(e, img, o.map_or(ptr::null(), |o| o as *const _), &mut m) };
+    if r == tmnet_result::Ok {
+        Ok(m)
+    } else {
+        assert!(m.is_null(), "output written on failure");
+        Err(r)
+    }
+}
+
+/// A copy of the test model rewritten by `edit` (tensors) and `meta` (metadata).
+fn rewritten(skip: &str, reshape: Option<(&str, Vec<usize>)>, meta: Option<(&str, MetaValue)>) -> Vec<u8> {
+    let w = Weights::from_bytes(model()).unwrap();
+    let mut out = WeightsWriter::new();
+    out.meta_all(w.metadata());
+    if let Some((k, v)) = meta {
+        out.meta(k, v);
+    }
+    for t in w.tensors() {
+        if t.name == skip {
+            continue;
+        }
+        let mut shape = t.shape.clone();
+        let mut data = w.get(&t.name).unwrap().bytes.to_vec();
+        if let Some((name, s)) = &reshape {
+            if *name == t.name {
+                shape = s.clone();
+                data.resize(s.iter().product::<usize>() * t.dtype.size(), 0);
+            }
+        }
+        out.raw(&t.name, t.dtype, &shape, data).unwrap();
+    }
+    out.to_bytes()
+}
+
+#[test]
+fn the_mesh_is_the_engines() {
+    let (w, h) = (56, 48);
+    let px = image(w, h);
+    let isa = CString::new(Isa::Generic.name()).unwrap();
+    let eo = engine_options(1, Some(&isa));
+    let e = new_engine(model(), Some(&eo)).unwrap();
+    let mut ro = reconstruct_options();
+    ro.seed = 99;
+    ro.num_samples = 700;
+    ro.tau2 = 0.04; // tau1 stays the model's
+    let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
+
+    let engine = Engine::new(Weights::from_bytes(model()).unwrap(), EngineOptions { isa: Some(Isa::Generic), threads: 1, clock: None }).unwrap();
+    let opts = ReconstructOptions { seed: 99, num_samples: Some(700), tau: Some([0.1, 0.04]), ..Default::default() };
+    let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &opts).unwrap();
+    assert!(rec.stats.pruned1 > 0 && rec.stats.pruned2 > 0 && rec.stats.refined_vertices > 0, "the test model prunes and refines: {:?}", rec.stats);
+
+    // Safety (this block): `m` is a live mesh; all outputs are valid locals or buffers of the given length.
+    unsafe {
+        let (mut nv, mut nf) = (0, 0);
+        assert_eq!(tmnet_mesh_vertex_count(m, &mut nv), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_face_count(m, &mut nf), tmnet_result::Ok);
+        assert_eq!((nv, nf), (rec.mesh.vertex_count(), rec.mesh.face_count()));
+
+        let (mut p, mut n) = (ptr::null(), 0);
+        assert_eq!(tmnet_mesh_positions(m, &mut p, &mut n), tmnet_result::Ok);
+        let flat: Vec<f32> = rec.mesh.positions.iter().flatten().copied().collect();
+        assert_eq!(std::slice::from_raw_parts(p, n), &flat[..]);
+        let (mut ip, mut ni) = (ptr::null(), 0);
+        assert_eq!(tmnet_mesh_indices(m, &mut ip, &mut ni), tmnet_result::Ok);
+        let faces: Vec<u32> = rec.mesh.faces.iter().flatten().copied().collect();
+        assert_eq!(std::slice::from_raw_parts(ip, ni), &faces[..]);
+
+        let mut copy = vec![0f32; n];
+        let mut written = 0;
+        assert_eq!(tmnet_mesh_copy_positions(m, copy.as_mut_ptr(), copy.len(), &mut written), tmnet_result::Ok);
+        assert_eq!((written, &copy), (n, &flat));
+        let mut icopy = vec![0u32; ni + 5];
+        assert_eq!(tmnet_mesh_copy_indices(m, icopy.as_mut_ptr(), icopy.len(), &mut written), tmnet_result::Ok);
+        assert_eq!((written, &icopy[..ni]), (ni, &faces[..]));
+
+        for (format, bytes) in [
+            (TMNET_MESH_FORMAT_OBJ, tmnet_lite::mesh::obj::write(&rec.mesh)),
+            (TMNET_MESH_FORMAT_PLY, tmnet_lite::mesh::ply::write_binary(&rec.mesh)),
+            (TMNET_MESH_FORMAT_PLY_ASCII, tmnet_lite::mesh::ply::write_ascii(&rec.mesh)),
+        ] {
+            let mut size = 0;
+            assert_eq!(tmnet_mesh_write_size(m, format, &mut size), tmnet_result::Ok);
+            assert_eq!(size, bytes.len());
+            let mut buf = vec![0u8; size];
+            assert_eq!(tmnet_mesh_write_buffer(m, format, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
+            assert_eq!((written, &buf), (size, &bytes));
+        }
+
+        let mut s = tmnet_stats::default();
+        assert_eq!(tmnet_mesh_stats(m, &mut s), tmnet_result::Ok);
+        assert_eq!((s.stages, s.pruned1, s.pruned2, s.refined_vertices), (3, rec.stats.pruned1, rec.stats.pruned2, rec.stats.refined_vertices));
+        let mut t = tmnet_timings::default();
+        assert_eq!(tmnet_mesh_timings(m, &mut t), tmnet_result::Ok);
+        assert!(t.total_ms > 0.0 && t.total_ms >= t.encoder_ms && t.estimate1_ms >= 0.0);
+        let mut name = ptr::null();
+        assert_eq!(tmnet_mesh_isa_name(m, &mut name), tmnet_result::Ok);
+        assert_eq!(CStr::from_ptr(name).to_str().unwrap(), "generic");
+        assert_eq!(tmnet_engine_isa_name(e, &mut name), tmnet_result::Ok);
+        assert_eq!(CStr::from_ptr(name).to_str().unwrap(), "generic");
+        let (mut threads, mut stages) = (0usize, 0u32);
+        assert_eq!(tmnet_engine_threads(e, &mut threads), tmnet_result::Ok);
+        assert_eq!(tmnet_engine_stages(e, &mut stages), tmnet_result::Ok);
+        assert_eq!((threads, stages), (1, 3));
+
+        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
+        assert_eq!(tmnet_engine_free(e), tmnet_result::Ok);
+    }
+}
+
+#[test]
+fn options_map_to_the_engine() {
+    let (w, h) = (40, 40);
+    let px = image(w, h);
+    let e = new_engine(model(), Some(&engine_options(1, None))).unwrap();
+    let engine = Engine::new(Weights::from_bytes(model()).unwrap(), EngineOptions { isa: None, threads: 1, clock: None }).unwrap();
+    let cases: Vec<(Box<dyn Fn(&mut tmnet_reconstruct_options)>, ReconstructOptions)> = vec![
+        (Box::new(|o| o.stages = 1), ReconstructOptions { stages: Some(1), ..Default::default() }),
+        (Box::new(|o| o.stages = 2), ReconstructOptions { stages: Some(2), ..Default::default() }),
+        (Box::new(|o| o.prune = 0), ReconstructOptions { prune: false, ..Default::default() }),
+        (Box::new(|o| o.tau1 = 0.3), ReconstructOptions { tau: Some([0.3, 0.05]), ..Default::default() }),
+        (Box::new(|o| o.min_samples_per_face = 2), ReconstructOptions { min_samples_per_face: 2, ..Default::default() }),
+    ];
+    for (i, (set, opts)) in cases.iter().enumerate() {
+        let mut ro = reconstruct_options();
+        ro.num_samples = 400;
+        set(&mut ro);
+        let opts = ReconstructOptions { num_samples: Some(400), ..opts.clone() };
+        let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
+        let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &opts).unwrap();
+        let (mut nf, mut nv) = (0, 0);
+        // Safety: live mesh, valid outputs.
+        unsafe {
+            tmnet_mesh_face_count(m, &mut nf);
+            tmnet_mesh_vertex_count(m, &mut nv);
+            assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
+        }
+        assert_eq!((nv, nf), (rec.mesh.vertex_count(), rec.mesh.face_count()), "case {i}");
+    }
+    // NULL options = the defaults.
+    let m = reconstruct(e, &c_image(&px, w, h), None).unwrap();
+    let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default()).unwrap();
+    let mut nf = 0;
+    // Safety: live handles, valid output.
+    unsafe {
+        tmnet_mesh_face_count(m, &mut nf);
+        tmnet_mesh_free(m);
+        tmnet_engine_free(e);
+    }
+    assert_eq!(nf, rec.mesh.face_count());
+}
+
+#[test]
+fn every_weights_error_has_its_code() {
+    let cases: Vec<(&str, Vec<u8>, tmnet_result)> = vec![
+        ("missing tensor", rewritten("refine.l4.bias", None, None), tmnet_result::MissingTensor),
+        ("wrong shape", rewritten("", Some(("deform1.l1.weight", vec![32, 34])), None), tmnet_result::ShapeMismatch),
+        ("bad arch", rewritten("", None, Some(("arch", MetaValue::Str("tmnet-xyz".into())))), tmnet_result::Config),
+        ("truncated header", model()[..10].to_vec(), tmnet_result::Format),
+        ("truncated file", model()[..model().len() - 8].to_vec(), tmnet_result::Checksum),
+    ];
+    for (what, bytes, code) in cases {
+        assert_eq!(new_engine(&bytes, None).unwrap_err(), code, "{what}");
+        let msg = last_error();
+        assert!(msg.starts_with("tmnet_engine_new_from_memory: "), "{what}: {msg}");
+        if code == tmnet_result::MissingTensor {
+            assert!(msg.contains("refine.l4.bias"), "the message names the tensor: {msg}");
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("tmnet-capi-ffi-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("bad.tmw");
+    std::fs::write(&p, rewritten("deform2.l2.weight", None, None)).unwrap();
+    let cp = CString::new(p.to_str().unwrap()).unwrap();
+    let mut e = ptr::null_mut();
+    // Safety: valid string and output.
+    assert_eq!(unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) }, tmnet_result::MissingTensor);
+    assert!(e.is_null());
+    assert!(last_error().contains("bad.tmw"), "the message names the file: {}", last_error());
+    std::fs::write(&p, model()).unwrap();
+    // Safety: as above.
+    assert_eq!(unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) }, tmnet_result::Ok);
+    assert_eq!(last_error(), "");
+    // Safety: live engine.
+    assert_eq!(unsafe { tmnet_engine_free(e) }, tmnet_result::Ok);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn unavailable_isa_is_an_option_error() {
+    let missing = [Isa::Avx512, Isa::Avx2, Isa::Neon, Isa::Simd128].into_iter().find(|i| !i.is_available());
+    if let Some(isa) = missing {
+        let name = CString::new(isa.name()).unwrap();
+        assert_eq!(new_engine(model(), Some(&engine_options(0, Some(&name)))).unwrap_err(), tmnet_result::InvalidOptions);
+    }
+    let upper = CString::new(" GENERIC ").unwrap();
+    let e = new_engine(model(), Some(&engine_options(0, Some(&upper)))).unwrap();
+    // Safety: live engine.
+    assert_eq!(unsafe { tmnet_engine_free(e) }, tmnet_result::Ok);
+}
+
+#[test]
+fn result_codes_are_stable() {
+    let expected = [
+        (tmnet_result::Ok, 0),
+        (tmnet_result::NullArgument, 1),
+        (tmnet_result::InvalidArgument, 2),
+        (tmnet_result::InvalidHandle, 3),
+        (tmnet_result::BufferTooSmall, 4),
+        (tmnet_result::Io, 5),
+        (tmnet_result::Panic, 6),
+        (tmnet_result::Format, 100),
+        (tmnet_result::UnsupportedVersion, 101),
+        (tmnet_result::Checksum, 102),
+        (tmnet_result::MissingTensor, 103),
+        (tmnet_result::ShapeMismatch, 104),
+        (tmnet_result::Config, 105),
+        (tmnet_result::InvalidImage, 106),
+        (tmnet_result::InvalidOptions, 107),
+        (tmnet_result::InvalidPoints, 108),
+        (tmnet_result::DegenerateMesh, 109),
+        (tmnet_result::LimitExceeded, 110),
+        (tmnet_result::Other, 199),
+    ];
+    assert_eq!(expected.len(), tmnet_result::ALL.len());
+    for (r, v) in expected {
+        assert_eq!(r as i32, v);
+        // Safety: the function returns a static NUL-terminated string.
+        let msg = unsafe { CStr::from_ptr(tmnet_result_message(v)) }.to_str().unwrap();
+        assert!(!msg.is_empty() && msg != "unknown result code", "{r:?}");
+    }
+    // Safety: as above.
+    assert_eq!(unsafe { CStr::from_ptr(tmnet_result_message(57)) }.to_str().unwrap(), "unknown result code");
+    // Safety: static string.
+    assert_eq!(unsafe { CStr::from_ptr(tmnet_version()) }.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
+}
+
+#[test]
+fn free_during_a_call_on_another_thread_is_safe() {
+    let (w, h) = (64, 64);
+    let px = image(w, h);
+    for _ in 0..3 {
+        let e = new_engine(model(), Some(&engine_options(1, None))).unwrap() as usize;
+        let px2 = px.clone();
+        let t = std::thread::spawn(move || {
+            let mut ro = reconstruct_options();
+            ro.num_samples = 3000;
+            match reconstruct(e as *const tmnet_engine, &c_image(&px2, w, h), Some(&ro)) {
+                Ok(m) => {
+                    let mut nf = 0;
+                    // Safety: live mesh.
+                    unsafe {
+                        assert_eq!(tmnet_mesh_face_count(m, &mut nf), tmnet_result::Ok);
+                        tmnet_mesh_free(m);
+                    }
+                    assert!(nf > 0);
+                }
+                Err(r) => assert_eq!(r, tmnet_result::InvalidHandle),
+            }
+        });
+        // Safety: `e` is a live engine (freed exactly once here).
+        assert_eq!(unsafe { tmnet_engine_free(e as *mut tmnet_engine) }, tmnet_result::Ok);
+        t.join().unwrap();
+        // Safety: a freed handle is refused without being dereferenced.
+        assert_eq!(unsafe { tmnet_engine_free(e as *mut tmnet_engine) }, tmnet_result::InvalidHandle);
+    }
+}
+
+#[test]
+fn failures_leave_outputs_untouched() {
+    let (w, h) = (32, 32);
+    let px = image(w, h);
+    let e = new_engine(model(), Some(&engine_options(1, None))).unwrap();
+    let mut ro = reconstruct_options();
+    ro.num_samples = 300;
+    let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
+    // Safety (this block): live handles; every buffer is as long as the length passed.
+    unsafe {
+        let mut nv = 0;
+        tmnet_mesh_vertex_count(m, &mut nv);
+        let mut buf = vec![-7.0f32; 3 * nv];
+        let mut written = 12345usize;
+        assert_eq!(tmnet_mesh_copy_positions(m, buf.as_mut_ptr(), 3 * nv - 1, &mut written), tmnet_result::BufferTooSmall);
+        assert!(buf.iter().all(|&v| v == -7.0) && written == 12345);
+        assert!(last_error().contains(&format!("the mesh has {}", 3 * nv)), "{}", last_error());
+        let mut size = 0;
+        tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_PLY, &mut size);
+        let mut bytes = vec![9u8; size];
+        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_PLY, bytes.as_mut_ptr(), size - 1, &mut written), tmnet_result::BufferTooSmall);
+        assert!(bytes.iter().all(|&b| b == 9) && written == 12345);
+        // Misaligned output pointer.
+        let mut raw = [0u8; 16];
+        let mis = raw.as_mut_ptr().add(1).cast::<usize>();
+        assert_eq!(tmnet_mesh_vertex_count(m, mis), tmnet_result::InvalidArgument);
+        assert_eq!(raw, [0u8; 16]);
+        // Uninitialised options are refused.
+        let mut bad = ro;
+        bad.struct_size = 0;
+        assert_eq!(reconstruct(e, &c_image(&px, w, h), Some(&bad)).unwrap_err(), tmnet_result::InvalidArgument);
+        assert!(last_error().contains("tmnet_reconstruct_options_default"), "{}", last_error());
+        // Wrong kinds.
+        assert_eq!(tmnet_mesh_vertex_count(e.cast::<tmnet_mesh>(), &mut nv), tmnet_result::InvalidHandle);
+        assert_eq!(tmnet_engine_free(m.cast::<tmnet_engine>()), tmnet_result::InvalidHandle);
+        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
+        assert_eq!(tmnet_engine_free(e), tmnet_result::Ok);
+    }
+}
+
+#[test]
+fn last_errors_are_per_thread() {
+    // Safety: NULL is refused.
+    assert_eq!(unsafe { tmnet_mesh_vertex_count(ptr::null(), ptr::null_mut()) }, tmnet_result::NullArgument);
+    let here = last_error();
+    assert!(here.starts_with("tmnet_mesh_vertex_count: argument 'mesh' is NULL"), "{here}");
+    std::thread::spawn(|| {
+        assert_eq!(tmnet_last_error_length(), 0);
+        // Safety: NULL is refused.
+        assert_eq!(unsafe { tmnet_engine_options_default(ptr::null_mut()) }, tmnet_result::NullArgument);
+        assert!(last_error().starts_with("tmnet_engine_options_default"));
+    })
+    .join()
+    .unwrap();
+    assert_eq!(last_error(), here);
+}

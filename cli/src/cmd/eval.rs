@@ -1,0 +1,179 @@
+//! `tmnet-lite eval DATASET`: reconstruct every test shape of a dataset (read with
+//! `tmnet_lite_data::Dataset`) with the engine, and score the meshes against the shapes' ground-truth
+//! points with `tmnet_lite_eval::Evaluator` (Chamfer, EMD, F-score; per category and column).
+
+use std::path::PathBuf;
+
+use clap::Args;
+use tmnet_lite::ImageView;
+use tmnet_lite_data::dataset::{Dataset, Split};
+use tmnet_lite_eval::{EvalConfig, EvalItem, Evaluator, GroundTruth};
+
+use crate::args::{EngineArgs, PipelineArgs};
+use crate::exit::{from_core, CliError, CliResult, Code};
+use crate::imageio::{self, FramingOptions, Loaded};
+use crate::output;
+use crate::ui::Ui;
+
+/// Which meshes to score.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Column {
+    /// The deform-only baseline (no pruning, no refinement).
+    Baseline,
+    /// The full pipeline (topology modification).
+    Tmnet,
+}
+
+impl Column {
+    fn label(self) -> &'static str {
+        match self {
+            Column::Baseline => "baseline (deform only)",
+            Column::Tmnet => "+ topology modification",
+        }
+    }
+}
+
+/// Metric protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Protocol {
+    /// The paper's: 10 000 points, all GT points, ICP alignment, CD + EMD (+ F-score).
+    Paper,
+    /// The authors' README: 2048 points each side, no ICP.
+    Readme,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Dataset folder (with manifest.json), as written by `tmnet-lite-data build`.
+    #[arg(value_name = "DATASET")]
+    pub dataset: PathBuf,
+    /// Split to evaluate.
+    #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
+    pub split: String,
+    /// Only these categories (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub categories: Option<Vec<String>>,
+    /// Views per shape (the first N; 0 = all).
+    #[arg(long, default_value_t = 1)]
+    pub views: usize,
+    /// At most this many shapes (evenly spaced over the split).
+    #[arg(long, value_name = "N")]
+    pub max_shapes: Option<usize>,
+    /// Columns (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "baseline,tmnet")]
+    pub columns: Vec<Column>,
+    /// Metric protocol.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub protocol: Protocol,
+    /// Skip the EMD (the slowest metric).
+    #[arg(long)]
+    pub no_emd: bool,
+    /// Re-frame the renders like photos (crop + centre to --fill); default: feed them as rendered,
+    /// which is how the model saw its training images.
+    #[arg(long)]
+    pub reframe: bool,
+    /// Fill fraction for --reframe.
+    #[arg(long, default_value_t = 0.7)]
+    pub fill: f32,
+    /// Write the report here too (.json: JSON, otherwise Markdown).
+    #[arg(short, long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Print the JSON report on stdout instead of Markdown.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+}
+
+fn to_loaded(img: &tmnet_lite_data::RgbaImage) -> CliResult<Loaded> {
+    let rgba = image::RgbaImage::from_raw(img.width, img.height, img.data.clone())
+        .ok_or_else(|| CliError::msg(Code::Input, "a dataset view has an inconsistent size"))?;
+    let has_alpha = rgba.pixels().any(|p| p[3] < 255);
+    Ok(Loaded { rgba, has_alpha })
+}
+
+pub fn run(a: &EvalArgs) -> CliResult<Code> {
+    let ds = Dataset::open(&a.dataset).map_err(|e| CliError::msg(Code::Input, e))?;
+    let split = Split::parse(&a.split).expect("clap checked the split");
+    let mut shapes: Vec<_> = ds
+        .shapes(split)
+        .into_iter()
+        .filter(|s| a.categories.as_ref().is_none_or(|c| c.iter().any(|c| *c == s.category)))
+        .collect();
+    if let Some(m) = a.max_shapes {
+        if m > 0 && shapes.len() > m {
+            let n = shapes.len();
+            shapes = (0..m).map(|i| shapes[i * n / m]).collect();
+        }
+    }
+    if shapes.is_empty() {
+        return Err(CliError::msg(Code::Input, format!("{}: no {} shapes to evaluate", a.dataset.display(), a.split)));
+    }
+    let (engine, model) = crate::cmd::load_engine(&a.engine)?;
+    let cfg = engine.config().clone();
+    let mut columns = a.columns.clone();
+    columns.dedup();
+    let ui = Ui::new(a.quiet, 2);
+    let bar_total: usize = shapes.iter().map(|s| if a.views == 0 { s.n_views } else { a.views.min(s.n_views) }).sum();
+    ui.note(&format!(
+        "evaluating {} {} shape(s), {bar_total} view(s), columns {:?}, model {}",
+        shapes.len(),
+        a.split,
+        columns,
+        model.name
+    ));
+    let mut items = Vec::new();
+    let mut gt = GroundTruth::new();
+    let mut failures = 0usize;
+    for s in &shapes {
+        let pc = ds.load_points(s).map_err(|e| CliError::msg(Code::Input, e))?;
+        let n_views = if a.views == 0 { s.n_views } else { a.views.min(s.n_views) };
+        for v in 0..n_views {
+            let view = ds.load_view(s, v).map_err(|e| CliError::msg(Code::Input, e))?;
+            let loaded = to_loaded(&view)?;
+            let fo = FramingOptions { fill: a.fill, crop: a.reframe, background: cfg.background, size: cfg.input_size as u32 };
+            let framed = imageio::frame(&loaded, None, &fo, u64::MAX)?;
+            let n = framed.rgb.width() as usize;
+            let iv = ImageView::rgb(framed.rgb.as_raw(), n, n);
+            let id = if n_views > 1 { format!("{}#{v}", s.id) } else { s.id.clone() };
+            for &c in &columns {
+                let mut opts = crate::cmd::reconstruct_options(&a.pipeline, false)?;
+                opts.prune = c == Column::Tmnet;
+                match engine.reconstruct(&iv, &opts) {
+                    Ok(r) => items.push(EvalItem { category: s.category.clone(), id: id.clone(), column: c.label().into(), positions: r.mesh.positions, faces: r.mesh.faces }),
+                    Err(e) => {
+                        failures += 1;
+                        let e = from_core(e, &id);
+                        ui.warn(&format!("{e}"));
+                        items.push(EvalItem { category: s.category.clone(), id: id.clone(), column: c.label().into(), positions: vec![], faces: vec![] });
+                    }
+                }
+            }
+            gt.insert(format!("{}/{}", s.category, id), pc.points.clone());
+        }
+    }
+    let mut ec = match a.protocol {
+        Protocol::Paper => EvalConfig::paper(),
+        Protocol::Readme => EvalConfig::readme(),
+    };
+    if a.no_emd {
+        ec.emd = false;
+    }
+    if failures > 0 {
+        ui.warn(&format!("{failures} reconstruction(s) failed; they count as failed shapes in the report"));
+    }
+    let ev = Evaluator::new(ec);
+    let report = ev.evaluate(&items, &gt, &|_| {});
+    let text = if a.json { report.to_json() } else { report.to_markdown() };
+    println!("{text}");
+    if let Some(p) = &a.output {
+        let body = if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) { report.to_json() } else { report.to_markdown() };
+        output::write_atomic(p, body.as_bytes())?;
+    }
+    Ok(Code::Ok)
+}

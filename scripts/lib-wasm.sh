@@ -1,0 +1,160 @@
+# Shared by scripts/web.sh, scripts/test-wasm.sh and scripts/test-browser.sh (sourced, not run).
+# Installs what the wasm builds need on a fresh Debian machine and builds the two flavours of the
+# module (simd128 and baseline) into web/pkg/.
+#
+# Environment:
+#   TMNET_WASM_TARGET_DIR  cargo target dir base for the wasm builds (default: $CARGO_TARGET_DIR or target/)
+#   TMNET_NO_INSTALL=1     never install anything (fail with a hint instead)
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+WASM_TARGET=wasm32-unknown-unknown
+WASM_BASE="${TMNET_WASM_TARGET_DIR:-${CARGO_TARGET_DIR:-$ROOT/target}}"
+PKG="$ROOT/web/pkg"
+GZIP_BUDGET=$((400 * 1024)) # bytes, gzipped, per module, without weights
+
+log() { echo "[wasm] $*" >&2; }
+die() { echo "[wasm] error: $*" >&2; exit 1; }
+
+# The wasm-bindgen version Cargo.lock resolved (the CLI must be exactly this version).
+wasm_bindgen_version() {
+  awk '/^name = "wasm-bindgen"$/ { getline; gsub(/version = |"/, ""); print; exit }' "$ROOT/Cargo.lock"
+}
+
+ensure_wasm_target() {
+  if ! rustup target list --installed 2>/dev/null | grep -qx "$WASM_TARGET"; then
+    log "rustup target add $WASM_TARGET"
+    rustup target add "$WASM_TARGET"
+  fi
+}
+
+# wasm-bindgen + wasm-bindgen-test-runner at exactly the Cargo.lock version, cached in ~/.cargo/bin.
+ensure_wasm_bindgen_cli() {
+  local v have
+  v="$(wasm_bindgen_version)"
+  [ -n "$v" ] || die "wasm-bindgen is not in Cargo.lock (run cargo generate-lockfile?)"
+  have="$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')"
+  if [ "$have" = "$v" ] && command -v wasm-bindgen-test-runner >/dev/null; then
+    return
+  fi
+  [ -n "$have" ] && log "wasm-bindgen $have on PATH, but Cargo.lock has $v: installing $v"
+  [ "${TMNET_NO_INSTALL:-0}" = 1 ] && die "wasm-bindgen-cli $v is needed: cargo install wasm-bindgen-cli --version =$v --locked"
+  log "cargo install wasm-bindgen-cli --version =$v (a few minutes, once)"
+  # No default features: the TLS stack only serves the runner's WebDriver downloads, unused here.
+  if ! cargo install wasm-bindgen-cli --version "=$v" --locked --no-default-features; then
+    # --locked fails when a pinned transitive crate is missing from the registry mirror.
+    log "installing with the CLI's own Cargo.lock failed; retrying with fresh dependency resolution"
+    cargo install wasm-bindgen-cli --version "=$v" --no-default-features
+  fi
+  have="$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')"
+  [ "$have" = "$v" ] || die "wasm-bindgen on PATH is '$have', expected $v (is ~/.cargo/bin first on PATH?)"
+}
+
+# apt_ensure COMMAND PACKAGE: install PACKAGE when COMMAND is missing (Debian, as root).
+apt_ensure() {
+  local cmd="$1" pkg="$2"
+  command -v "$cmd" >/dev/null && return 0
+  if [ "${TMNET_NO_INSTALL:-0}" = 1 ] || ! command -v apt-get >/dev/null || [ "$(id -u)" != 0 ]; then
+    log "$cmd not found (Debian package $pkg)"
+    return 1
+  fi
+  log "apt-get install -y $pkg"
+  if ! DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "$pkg" >/dev/null; then
+    apt-get update >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "$pkg" >/dev/null
+  fi
+  command -v "$cmd" >/dev/null
+}
+
+# npm ci in web/ when node_modules does not match package-lock.json. Never downloads a browser.
+ensure_web_node_modules() {
+  command -v npm >/dev/null || die "node and npm are needed (Debian: apt-get install nodejs npm)"
+  local stamp="$ROOT/web/node_modules/.package-lock.json"
+  if [ -f "$stamp" ] && [ "$stamp" -nt "$ROOT/web/package-lock.json" ] && [ -f "$ROOT/web/node_modules/three/build/three.module.js" ]; then
+    return
+  fi
+  log "npm ci (web/)"
+  (cd "$ROOT/web" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund --loglevel=error)
+}
+
+# Profile for the shipped module: small and fast. Env overrides, so the workspace profile is untouched.
+release_env() {
+  export CARGO_PROFILE_RELEASE_OPT_LEVEL=3
+  export CARGO_PROFILE_RELEASE_LTO=fat
+  export CARGO_PROFILE_RELEASE_CODEGEN_UNITS=1
+  export CARGO_PROFILE_RELEASE_PANIC=abort
+  export CARGO_PROFILE_RELEASE_DEBUG=false
+}
+
+# build_flavour simd|nosimd: cargo build + wasm-bindgen --target web + wasm-opt into web/pkg/<flavour>/.
+build_flavour() {
+  local flavour="$1" flags="" tdir out wasm opt_flags
+  case "$flavour" in
+    simd) flags="-C target-feature=+simd128" ;;
+    nosimd) flags="" ;;
+    *) die "unknown flavour $flavour" ;;
+  esac
+  tdir="$WASM_BASE/wasm-$flavour"
+  out="$PKG/$flavour"
+  log "cargo build --release ($flavour${flags:+, $flags})"
+  (
+    release_env
+    # RUSTFLAGS replaces any other rustflags; each flavour has its own target dir, so the two never
+    # invalidate each other's build cache.
+    RUSTFLAGS="$flags" cargo build -p tmnet-lite-wasm --lib --release --target "$WASM_TARGET" --target-dir "$tdir"
+  )
+  wasm="$tdir/$WASM_TARGET/release/tmnet_lite_wasm.wasm"
+  [ -f "$wasm" ] || die "missing $wasm"
+  if [ -f "$out/tmnet_lite_wasm_bg.wasm" ] && [ "$out/tmnet_lite_wasm_bg.wasm" -nt "$wasm" ] && [ "$out/.built-from" -nt "$wasm" ]; then
+    log "$flavour: web/pkg/$flavour is up to date"
+    return
+  fi
+  rm -rf "$out"
+  mkdir -p "$out"
+  wasm-bindgen "$wasm" --target web --weak-refs --out-dir "$out" --out-name tmnet_lite_wasm
+  if command -v wasm-opt >/dev/null; then
+    opt_flags=(-O3 --enable-bulk-memory --enable-mutable-globals --enable-nontrapping-float-to-int
+      --enable-sign-ext --enable-reference-types --enable-multivalue)
+    [ "$flavour" = simd ] && opt_flags+=(--enable-simd)
+    if wasm-opt "${opt_flags[@]}" "$out/tmnet_lite_wasm_bg.wasm" -o "$out/opt.wasm" 2>"$out/wasm-opt.log"; then
+      mv "$out/opt.wasm" "$out/tmnet_lite_wasm_bg.wasm"
+      rm -f "$out/wasm-opt.log"
+      echo "wasm-opt $(wasm-opt --version | awk '{print $3}')" >"$out/.built-from"
+    else
+      log "wasm-opt failed (see web/pkg/$flavour/wasm-opt.log); keeping the unoptimised module"
+      rm -f "$out/opt.wasm"
+      echo "no wasm-opt (failed)" >"$out/.built-from"
+    fi
+  else
+    log "wasm-opt not found (Debian: binaryen): module not optimised further"
+    echo "no wasm-opt" >"$out/.built-from"
+  fi
+}
+
+# Prints and records raw/gzip sizes; fails when a module is over the gzip budget.
+size_report() {
+  local f raw gz over=0 json="{"
+  for flavour in simd nosimd; do
+    f="$PKG/$flavour/tmnet_lite_wasm_bg.wasm"
+    [ -f "$f" ] || continue
+    raw=$(stat -c %s "$f")
+    gz=$(gzip -9 -c "$f" | wc -c)
+    printf '[wasm] size %-6s %8d bytes raw, %7d bytes gzip -9 (%s; budget %d KB gzipped)\n' \
+      "$flavour" "$raw" "$gz" "$(cat "$PKG/$flavour/.built-from" 2>/dev/null)" $((GZIP_BUDGET / 1024)) >&2
+    json="$json\"$flavour\": {\"raw\": $raw, \"gzip\": $gz},"
+    [ "$gz" -le "$GZIP_BUDGET" ] || over=1
+  done
+  json="${json%,}, \"budgetGzip\": $GZIP_BUDGET}"
+  echo "$json" >"$PKG/sizes.json"
+  [ "$over" = 0 ] || die "a module is over the ${GZIP_BUDGET}-byte gzip budget"
+}
+
+# Both flavours, the demo assets (test model, samples, manifest with native face counts), sizes.
+build_demo() {
+  ensure_wasm_target
+  ensure_wasm_bindgen_cli
+  command -v wasm-opt >/dev/null || apt_ensure wasm-opt binaryen || true
+  build_flavour simd
+  build_flavour nosimd
+  log "demo assets (native): test model, samples, manifest"
+  cargo run -q --profile test -p tmnet-lite-wasm --example demo_assets -- "$PKG"
+  size_report
+}

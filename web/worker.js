@@ -1,0 +1,195 @@
+// Module Web Worker: every wasm call runs here, so the page never freezes.
+//
+// Protocol (page -> worker):
+//   { type: "init", modelUrl, modelName, forceSimd?: boolean }  load the wasm build + the model
+//   { type: "reconstruct", id, bytes: ArrayBuffer, name, options }  decode an image file, reconstruct
+//   { type: "export", id, format: "obj" | "ply" }              bytes of the last result
+// (worker -> page):
+//   { type: "status", phase, message, loaded?, total? }         progress
+//   { type: "ready", info }                                     after init
+//   { type: "result", id, mesh, timings, stats, image }         typed arrays are transferred
+//   { type: "export", id, format, bytes }
+//   { type: "error", id?, phase, message, kind? }              a TmnetError carries the core's kind
+
+import { decodePng, isPng } from "./png.js";
+
+const MODEL_CACHE = "tmnet-lite-models-v1";
+
+// The smallest module using a simd128 instruction (i8x16.splat + i8x16.popcnt); validating it tells
+// whether this engine supports wasm SIMD without running anything.
+const SIMD_PROBE = new Uint8Array([
+  0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11,
+]);
+
+export function simdSupported() {
+  try {
+    return WebAssembly.validate(SIMD_PROBE);
+  } catch {
+    return false;
+  }
+}
+
+let wasm = null; // the imported wasm-bindgen module
+let engine = null; // Reconstructor
+let last = null; // { id, result: MeshResult }
+
+const post = (msg, transfer = []) => self.postMessage(msg, transfer);
+const status = (phase, message, extra = {}) => post({ type: "status", phase, message, ...extra });
+
+function errorMessage(e) {
+  if (e && typeof e === "object" && "message" in e) return String(e.message);
+  return String(e);
+}
+
+/** Fetch `url` once and keep it in the Cache API; later loads (also offline) come from the cache. */
+async function fetchModel(url) {
+  const absolute = new URL(url, self.location.href).href;
+  let cache = null;
+  try {
+    cache = await caches.open(MODEL_CACHE);
+  } catch {
+    cache = null; // Cache API unavailable (e.g. an insecure origin): download every time
+  }
+  if (cache) {
+    const hit = await cache.match(absolute);
+    if (hit) {
+      const bytes = new Uint8Array(await hit.arrayBuffer());
+      status("model", `model loaded from the browser cache (${(bytes.length / 1e6).toFixed(2)} MB)`, { loaded: bytes.length, total: bytes.length, cached: true });
+      return { bytes, cached: true };
+    }
+  }
+  const resp = await fetch(absolute);
+  if (!resp.ok) throw new Error(`fetching the model ${url} failed: HTTP ${resp.status}`);
+  const total = Number(resp.headers.get("content-length")) || 0;
+  const reader = resp.body.getReader();
+  const parts = [];
+  let loaded = 0;
+  for (;;) {
+    const { done, value } = await reader.read();
+    if (done) break;
+    parts.push(value);
+    loaded += value.length;
+    status("model", `downloading the model: ${(loaded / 1e6).toFixed(2)}${total ? ` / ${(total / 1e6).toFixed(2)}` : ""} MB`, { loaded, total });
+  }
+  const bytes = new Uint8Array(loaded);
+  let o = 0;
+  for (const p of parts) bytes.set(p, o), (o += p.length);
+  if (cache) {
+    try {
+      await cache.put(absolute, new Response(bytes, { headers: { "content-type": "application/octet-stream" } }));
+      // Drop older versions of the same file (same path, another ?v=checksum).
+      const path = new URL(absolute).pathname;
+      for (const key of await cache.keys()) {
+        if (key.url !== absolute && new URL(key.url).pathname === path) await cache.delete(key);
+      }
+    } catch (e) {
+      status("model", `could not store the model in the cache: ${errorMessage(e)}`);
+    }
+  }
+  return { bytes, cached: false };
+}
+
+async function init({ modelUrl, modelName, forceSimd }) {
+  const simd = forceSimd === undefined || forceSimd === null ? simdSupported() : Boolean(forceSimd) && simdSupported();
+  const flavour = simd ? "simd" : "nosimd";
+  status("wasm", `loading the ${simd ? "SIMD" : "non-SIMD"} WebAssembly build`);
+  const t0 = performance.now();
+  wasm = await import(`./pkg/${flavour}/tmnet_lite_wasm.js`);
+  await wasm.default();
+  const tWasm = performance.now() - t0;
+  const t1 = performance.now();
+  const { bytes, cached } = await fetchModel(modelUrl);
+  const tFetch = performance.now() - t1;
+  status("model", "parsing the weights");
+  const t2 = performance.now();
+  engine = new wasm.Reconstructor(bytes);
+  const tParse = performance.now() - t2;
+  post({
+    type: "ready",
+    info: {
+      version: wasm.version(),
+      simdBuild: wasm.isSimdBuild(),
+      simdSupported: simdSupported(),
+      flavour,
+      isa: engine.isa,
+      config: engine.config(),
+      modelName,
+      modelUrl,
+      modelBytes: bytes.length,
+      modelCached: cached,
+      loadMs: { wasm: tWasm, model: tFetch, parse: tParse },
+    },
+  });
+}
+
+/** Decode an image file to straight-alpha RGBA8: exact for PNG, the browser's decoder otherwise. */
+async function decodeImage(buffer) {
+  const bytes = new Uint8Array(buffer);
+  if (isPng(bytes)) {
+    const img = await decodePng(buffer);
+    if (img) return { ...img, decoder: "png.js" };
+  }
+  const bitmap = await createImageBitmap(new Blob([bytes]), { premultiplyAlpha: "none", colorSpaceConversion: "none" });
+  const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
+  const ctx = canvas.getContext("2d", { willReadFrequently: true });
+  ctx.drawImage(bitmap, 0, 0);
+  const data = ctx.getImageData(0, 0, bitmap.width, bitmap.height).data;
+  return { width: bitmap.width, height: bitmap.height, data, decoder: "browser" };
+}
+
+async function reconstruct({ id, bytes, name, options }) {
+  if (!engine) throw new Error("the model is not loaded yet");
+  status("decode", `decoding ${name}`);
+  const t0 = performance.now();
+  const img = await decodeImage(bytes);
+  const decodeMs = performance.now() - t0;
+  status("reconstruct", `reconstructing ${name} (${img.width}x${img.height})`);
+  const result = engine.reconstruct(new Uint8Array(img.data.buffer, img.data.byteOffset, img.data.byteLength), img.width, img.height, options || undefined);
+  if (last) last.result.free();
+  last = { id, result };
+  const mesh = {
+    positions: result.positions(),
+    indices: result.indices(),
+    templatePositions: result.templatePositions(),
+    templateIndices: result.templateIndices(),
+    faceStage: result.faceStage(),
+    boundaryVertices: result.boundaryVertices(),
+  };
+  const transfer = Object.values(mesh).map((a) => a.buffer);
+  post(
+    {
+      type: "result",
+      id,
+      name,
+      mesh,
+      timings: result.timings(),
+      stats: result.stats(),
+      isa: result.isa,
+      image: { width: img.width, height: img.height, decoder: img.decoder, decodeMs },
+    },
+    transfer,
+  );
+}
+
+function exportMesh({ id, format }) {
+  if (!last || last.id !== id) throw new Error("that result is no longer available");
+  const bytes = format === "obj" ? last.result.toObj() : format === "ply" ? last.result.toPly() : null;
+  if (!bytes) throw new Error(`unknown format ${format}`);
+  post({ type: "export", id, format, bytes }, [bytes.buffer]);
+}
+
+// Messages are handled one at a time, in order.
+let queue = Promise.resolve();
+self.onmessage = (e) => {
+  const msg = e.data;
+  queue = queue.then(async () => {
+    try {
+      if (msg.type === "init") await init(msg);
+      else if (msg.type === "reconstruct") await reconstruct(msg);
+      else if (msg.type === "export") exportMesh(msg);
+      else throw new Error(`unknown message ${msg.type}`);
+    } catch (err) {
+      post({ type: "error", id: msg.id, phase: msg.type, message: errorMessage(err), kind: err && err.kind });
+    }
+  });
+};
