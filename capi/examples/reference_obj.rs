@@ -23,10 +23,24 @@ fn run(args: &[String]) -> Result<String, String> {
         None | Some("-") => None,
         Some(s) => Some(Isa::from_name(s).ok_or(format!("unknown isa '{s}'"))?),
     };
-    let engine = Engine::new(weights, EngineOptions { isa, threads: num(2)? as usize, clock: None }).map_err(|e| e.to_string())?;
+    let engine = Engine::new(
+        weights,
+        EngineOptions {
+            isa,
+            threads: num(2)? as usize,
+            clock: None,
+        },
+    )
+    .map_err(|e| e.to_string())?;
     let img = support::pam::decode(&std::fs::read(image).map_err(|e| format!("{image}: {e}"))?)?;
     let format = if img.channels == 4 { PixelFormat::Rgba8 } else { PixelFormat::Rgb8 };
-    let view = ImageView { data: &img.data, width: img.width, height: img.height, stride: img.width * img.channels, format };
+    let view = ImageView {
+        data: &img.data,
+        width: img.width,
+        height: img.height,
+        stride: img.width * img.channels,
+        format,
+    };
     let mut opts = ReconstructOptions::default();
     if num(0)? != 0 {
         opts.seed = num(0)?;
@@ -36,7 +50,12 @@ fn run(args: &[String]) -> Result<String, String> {
     }
     let rec = engine.reconstruct(&view, &opts).map_err(|e| e.to_string())?;
     std::fs::write(out, tmnet_lite::mesh::obj::write(&rec.mesh)).map_err(|e| format!("{out}: {e}"))?;
-    Ok(format!("wrote {out}: {} vertices, {} faces, isa {}", rec.mesh.vertex_count(), rec.mesh.face_count(), rec.isa.name()))
+    Ok(format!(
+        "wrote {out}: {} vertices, {} faces, isa {}",
+        rec.mesh.vertex_count(),
+        rec.mesh.face_count(),
+        rec.isa.name()
+    ))
 }
 
 fn main() {

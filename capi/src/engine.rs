@@ -5,7 +5,7 @@ use std::os::raw::c_char;
 
 use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, PixelFormat, ReconstructOptions, Weights};
 
-use crate::ffi::{self, invalid, FfiResult, Failure};
+use crate::ffi::{self, invalid, Failure, FfiResult};
 use crate::handle::{self, Handle, Kind};
 use crate::mesh::tmnet_mesh;
 use crate::result::tmnet_result;
@@ -101,7 +101,11 @@ pub struct tmnet_image {
 
 impl Default for tmnet_engine_options {
     fn default() -> Self {
-        tmnet_engine_options { struct_size: std::mem::size_of::<Self>(), threads: 0, isa: std::ptr::null() }
+        tmnet_engine_options {
+            struct_size: std::mem::size_of::<Self>(),
+            threads: 0,
+            isa: std::ptr::null(),
+        }
     }
 }
 
@@ -184,7 +188,11 @@ unsafe fn engine_options(p: *const tmnet_engine_options) -> FfiResult<EngineOpti
             })?)
         }
     };
-    Ok(EngineOptions { isa, threads: o.threads as usize, clock: None })
+    Ok(EngineOptions {
+        isa,
+        threads: o.threads as usize,
+        clock: None,
+    })
 }
 
 fn new_engine(weights: Weights<'static>, opts: EngineOptions, out: *mut *mut tmnet_engine) -> FfiResult {
@@ -219,9 +227,10 @@ pub unsafe extern "C" fn tmnet_engine_new_from_memory(
     out_engine: *mut *mut tmnet_engine,
 ) -> tmnet_result {
     ffi::guard("tmnet_engine_new_from_memory", || {
-        // Safety (all three): forwarded contracts.
+        // Safety: `data` is NULL or valid for `len` bytes (the caller's contract).
         let bytes = unsafe { ffi::in_slice(data, len, "data")? };
         let out = ffi::out_ptr(out_engine, "out_engine")?;
+        // Safety: `options` is NULL or a valid options struct (the caller's contract).
         let opts = unsafe { engine_options(options)? };
         new_engine(Weights::from_vec(bytes.to_vec())?, opts, out)
     })
@@ -245,12 +254,17 @@ pub unsafe extern "C" fn tmnet_engine_new_from_path(
     out_engine: *mut *mut tmnet_engine,
 ) -> tmnet_result {
     ffi::guard("tmnet_engine_new_from_path", || {
-        // Safety (all three): forwarded contracts.
+        // Safety: `path` is NULL or NUL-terminated (the caller's contract).
         let path = unsafe { ffi::in_path(path, "path")? };
         let out = ffi::out_ptr(out_engine, "out_engine")?;
+        // Safety: `options` is NULL or a valid options struct (the caller's contract).
         let opts = unsafe { engine_options(options)? };
         let bytes = std::fs::read(path).map_err(|e| Failure::new(tmnet_result::Io, format!("cannot read '{}': {e}", path.display())))?;
-        new_engine(Weights::from_vec(bytes).map_err(|e| Failure::from(e.context(path.display())))?, opts, out)
+        new_engine(
+            Weights::from_vec(bytes).map_err(|e| Failure::from(e.context(path.display())))?,
+            opts,
+            out,
+        )
     })
 }
 
@@ -349,7 +363,11 @@ unsafe fn reconstruct_options(p: *const tmnet_reconstruct_options, engine: &Engi
         // Safety: forwarded contract.
         *unsafe { ffi::in_ref(p, "options")? }
     };
-    ffi::check_struct_size(o.struct_size, std::mem::size_of::<tmnet_reconstruct_options>(), "tmnet_reconstruct_options")?;
+    ffi::check_struct_size(
+        o.struct_size,
+        std::mem::size_of::<tmnet_reconstruct_options>(),
+        "tmnet_reconstruct_options",
+    )?;
     let model_tau = engine.config().tau;
     let pick = |v: f32, d: f32| if v == TMNET_TAU_DEFAULT { d } else { v };
     let tau = if o.tau1 == TMNET_TAU_DEFAULT && o.tau2 == TMNET_TAU_DEFAULT {
@@ -393,23 +411,37 @@ pub unsafe extern "C" fn tmnet_engine_reconstruct(
 ) -> tmnet_result {
     ffi::guard("tmnet_engine_reconstruct", || {
         let e = handle::acquire(engine, "engine")?;
-        // Safety (image, data, options): forwarded contracts.
+        // Safety: `image` is NULL or a readable tmnet_image (the caller's contract).
         let img = unsafe { ffi::in_ref(image, "image")? };
         let out = ffi::out_ptr(out_mesh, "out_mesh")?;
+        // Safety: `options` is NULL or a valid options struct (the caller's contract).
         let opts = unsafe { reconstruct_options(options, &e.engine)? };
+        // Safety: `image->data` is NULL or valid for `data_len` bytes (the caller's contract).
         let data = unsafe { ffi::in_slice(img.data, img.data_len, "image->data")? };
         let format = match img.format {
             TMNET_PIXEL_FORMAT_RGBA8 => PixelFormat::Rgba8,
             TMNET_PIXEL_FORMAT_RGB8 => PixelFormat::Rgb8,
-            other => return Err(invalid(format!("image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"))),
+            other => {
+                return Err(invalid(format!(
+                    "image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"
+                )))
+            }
         };
         let (width, height) = (img.width as usize, img.height as usize);
         let stride = if img.stride == 0 {
-            width.checked_mul(format.channels()).ok_or_else(|| invalid("image width overflows the row size"))?
+            width
+                .checked_mul(format.channels())
+                .ok_or_else(|| invalid("image width overflows the row size"))?
         } else {
             img.stride
         };
-        let view = ImageView { data, width, height, stride, format };
+        let view = ImageView {
+            data,
+            width,
+            height,
+            stride,
+            format,
+        };
         let rec = e.engine.reconstruct(&view, &opts)?;
         let h = handle::publish(tmnet_mesh::new(rec));
         // Safety: checked non-NULL and aligned; writable by the caller's contract.

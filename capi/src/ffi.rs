@@ -17,7 +17,10 @@ pub(crate) struct Failure {
 
 impl Failure {
     pub fn new(code: tmnet_result, message: impl Into<String>) -> Self {
-        Failure { code, message: message.into() }
+        Failure {
+            code,
+            message: message.into(),
+        }
     }
 }
 
@@ -44,7 +47,10 @@ thread_local! {
 }
 
 fn set_last_error(function: &str, message: &str) {
-    let text: String = format!("{function}: {message}").chars().map(|c| if c == '\0' { '?' } else { c }).collect();
+    let text: String = format!("{function}: {message}")
+        .chars()
+        .map(|c| if c == '\0' { '?' } else { c })
+        .collect();
     // `try_with`: during thread teardown the slot may be gone; the message is then dropped.
     let _ = LAST_ERROR.try_with(|m| *m.borrow_mut() = text);
 }
@@ -186,7 +192,9 @@ pub(crate) unsafe fn in_path<'a>(p: *const c_char, arg: &str) -> FfiResult<&'a s
     }
     #[cfg(not(unix))]
     {
-        s.to_str().map(std::path::Path::new).map_err(|_| invalid(format!("argument '{arg}' is not valid UTF-8")))
+        s.to_str()
+            .map(std::path::Path::new)
+            .map_err(|_| invalid(format!("argument '{arg}' is not valid UTF-8")))
     }
 }
 
@@ -226,7 +234,10 @@ mod tests {
 
     #[test]
     fn pointer_checks() {
-        assert_eq!(out_ptr(std::ptr::null_mut::<u32>(), "x").unwrap_err().code, tmnet_result::NullArgument);
+        assert_eq!(
+            out_ptr(std::ptr::null_mut::<u32>(), "x").unwrap_err().code,
+            tmnet_result::NullArgument
+        );
         let mut buf = [0u32; 2];
         let mis = (buf.as_mut_ptr() as *mut u8).wrapping_add(1) as *mut u32;
         assert_eq!(out_ptr(mis, "x").unwrap_err().code, tmnet_result::InvalidArgument);

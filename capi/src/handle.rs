@@ -18,7 +18,7 @@
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
-use crate::ffi::{null, FfiResult, Failure};
+use crate::ffi::{null, Failure, FfiResult};
 use crate::result::tmnet_result;
 
 /// What a registered address is.

@@ -9,7 +9,7 @@ use tmnet_lite::mesh::{obj, ply};
 use tmnet_lite::{Mesh, Reconstruction};
 
 use crate::engine::isa_cname;
-use crate::ffi::{self, invalid, FfiResult, Failure};
+use crate::ffi::{self, invalid, Failure, FfiResult};
 use crate::handle::{self, Handle, Kind};
 use crate::result::tmnet_result;
 
@@ -228,7 +228,12 @@ unsafe fn copy_out<T: Copy>(src: &[T], dst: *mut T, cap: usize, written: *mut us
 /// `dst` must be NULL or valid for writes of `dst_len` floats; `out_written` NULL or valid for one
 /// write.
 #[no_mangle]
-pub unsafe extern "C" fn tmnet_mesh_copy_positions(mesh: *const tmnet_mesh, dst: *mut f32, dst_len: usize, out_written: *mut usize) -> tmnet_result {
+pub unsafe extern "C" fn tmnet_mesh_copy_positions(
+    mesh: *const tmnet_mesh,
+    dst: *mut f32,
+    dst_len: usize,
+    out_written: *mut usize,
+) -> tmnet_result {
     ffi::guard("tmnet_mesh_copy_positions", || {
         let m = handle::acquire(mesh, "mesh")?;
         let dst = ffi::out_ptr(dst, "dst")?;
@@ -252,7 +257,12 @@ pub unsafe extern "C" fn tmnet_mesh_copy_positions(mesh: *const tmnet_mesh, dst:
 /// `dst` must be NULL or valid for writes of `dst_len` indices; `out_written` NULL or valid for one
 /// write.
 #[no_mangle]
-pub unsafe extern "C" fn tmnet_mesh_copy_indices(mesh: *const tmnet_mesh, dst: *mut u32, dst_len: usize, out_written: *mut usize) -> tmnet_result {
+pub unsafe extern "C" fn tmnet_mesh_copy_indices(
+    mesh: *const tmnet_mesh,
+    dst: *mut u32,
+    dst_len: usize,
+    out_written: *mut usize,
+) -> tmnet_result {
     ffi::guard("tmnet_mesh_copy_indices", || {
         let m = handle::acquire(mesh, "mesh")?;
         let dst = ffi::out_ptr(dst, "dst")?;
@@ -311,7 +321,12 @@ pub unsafe extern "C" fn tmnet_mesh_stats(mesh: *const tmnet_mesh, out_stats: *m
         let m = handle::acquire(mesh, "mesh")?;
         let out = ffi::out_ptr(out_stats, "out_stats")?;
         let s = &m.rec.stats;
-        let c = tmnet_stats { stages: s.stages, pruned1: s.pruned1, pruned2: s.pruned2, refined_vertices: s.refined_vertices };
+        let c = tmnet_stats {
+            stages: s.stages,
+            pruned1: s.pruned1,
+            pruned2: s.pruned2,
+            refined_vertices: s.refined_vertices,
+        };
         // Safety: checked non-NULL and aligned; writable by the caller's contract.
         unsafe { out.write(c) };
         Ok(())
@@ -342,7 +357,11 @@ fn encode(mesh: &Mesh, format: tmnet_mesh_format) -> FfiResult<Vec<u8>> {
         TMNET_MESH_FORMAT_OBJ => obj::write,
         TMNET_MESH_FORMAT_PLY => ply::write_binary,
         TMNET_MESH_FORMAT_PLY_ASCII => ply::write_ascii,
-        other => return Err(invalid(format!("format {other} is not a tmnet_mesh_format (OBJ = 0, PLY = 1, PLY_ASCII = 2)"))),
+        other => {
+            return Err(invalid(format!(
+                "format {other} is not a tmnet_mesh_format (OBJ = 0, PLY = 1, PLY_ASCII = 2)"
+            )))
+        }
     };
     mesh.validate()?;
     Ok(write(mesh))
@@ -406,14 +425,20 @@ static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 /// synced, then renamed over `path`. On error the temporary file is removed and `path` untouched.
 fn write_atomic(path: &Path, bytes: &[u8]) -> FfiResult {
     let io = |what: &str, e: std::io::Error| Failure::new(tmnet_result::Io, format!("'{}': {what}: {e}", path.display()));
-    let name = path.file_name().ok_or_else(|| invalid(format!("'{}' does not name a file", path.display())))?;
+    let name = path
+        .file_name()
+        .ok_or_else(|| invalid(format!("'{}' does not name a file", path.display())))?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
-    tmp_name.push(format!(".tmp-{}-{}", std::process::id(), TMP_COUNTER.fetch_add(1, Ordering::Relaxed)));
+    tmp_name.push(format!(
+        ".tmp-{}-{}",
+        std::process::id(),
+        TMP_COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
     let tmp = dir.join(tmp_name);
     let result = (|| {
         let mut f = std::fs::OpenOptions::new()

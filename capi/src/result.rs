@@ -2,7 +2,7 @@
 
 use std::os::raw::{c_char, c_int};
 
-use crate::ffi::{self, FfiResult, Failure};
+use crate::ffi::{self, Failure, FfiResult};
 
 /// What a call returned. The numeric values are stable: a code keeps its value in every later
 /// version, and new codes only get new values. 1..=99 are API-level conditions (arguments, handles,
@@ -60,28 +60,31 @@ pub enum tmnet_result {
 }
 
 impl tmnet_result {
-    /// Every code, in numeric order.
-    pub const ALL: [tmnet_result; 19] = [
-        tmnet_result::Ok,
-        tmnet_result::NullArgument,
-        tmnet_result::InvalidArgument,
-        tmnet_result::InvalidHandle,
-        tmnet_result::BufferTooSmall,
-        tmnet_result::Io,
-        tmnet_result::Panic,
-        tmnet_result::Format,
-        tmnet_result::UnsupportedVersion,
-        tmnet_result::Checksum,
-        tmnet_result::MissingTensor,
-        tmnet_result::ShapeMismatch,
-        tmnet_result::Config,
-        tmnet_result::InvalidImage,
-        tmnet_result::InvalidOptions,
-        tmnet_result::InvalidPoints,
-        tmnet_result::DegenerateMesh,
-        tmnet_result::LimitExceeded,
-        tmnet_result::Other,
-    ];
+    /// Every code, in numeric order. (A function, not an associated const, so that cbindgen does
+    /// not export it.)
+    pub fn all() -> [tmnet_result; 19] {
+        [
+            tmnet_result::Ok,
+            tmnet_result::NullArgument,
+            tmnet_result::InvalidArgument,
+            tmnet_result::InvalidHandle,
+            tmnet_result::BufferTooSmall,
+            tmnet_result::Io,
+            tmnet_result::Panic,
+            tmnet_result::Format,
+            tmnet_result::UnsupportedVersion,
+            tmnet_result::Checksum,
+            tmnet_result::MissingTensor,
+            tmnet_result::ShapeMismatch,
+            tmnet_result::Config,
+            tmnet_result::InvalidImage,
+            tmnet_result::InvalidOptions,
+            tmnet_result::InvalidPoints,
+            tmnet_result::DegenerateMesh,
+            tmnet_result::LimitExceeded,
+            tmnet_result::Other,
+        ]
+    }
 
     /// The code of an engine error kind.
     pub fn from_kind(kind: tmnet_lite::ErrorKind) -> Self {
@@ -104,7 +107,7 @@ impl tmnet_result {
 
     /// The code with numeric value `code`, if there is one.
     pub fn from_code(code: c_int) -> Option<Self> {
-        Self::ALL.into_iter().find(|r| *r as c_int == code)
+        Self::all().into_iter().find(|r| *r as c_int == code)
     }
 
     /// The static message (NUL-terminated).

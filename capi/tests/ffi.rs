@@ -71,7 +71,14 @@ fn new_engine(bytes: &[u8], opts: Option<&tmnet_engine_options>) -> Result<*mut 
 }
 
 fn c_image(px: &[u8], w: usize, h: usize) -> tmnet_image {
-    tmnet_image { data: px.as_ptr(), data_len: px.len(), width: w as u32, height: h as u32, stride: 0, format: TMNET_PIXEL_FORMAT_RGBA8 }
+    tmnet_image {
+        data: px.as_ptr(),
+        data_len: px.len(),
+        width: w as u32,
+        height: h as u32,
+        stride: 0,
+        format: TMNET_PIXEL_FORMAT_RGBA8,
+    }
 }
 
 fn reconstruct(e: *const tmnet_engine, img: &tmnet_image, o: Option<&tmnet_reconstruct_options>) -> Result<*mut tmnet_mesh, tmnet_result> {
@@ -116,7 +123,7 @@ fn the_mesh_is_the_engines() {
     let (w, h) = (56, 48);
     let px = image(w, h);
     let isa = CString::new(Isa::Generic.name()).unwrap();
-    let eo = engine_options(1, Some(&isa));
+    let eo = engine_options(1, Some(isa.as_c_str()));
     let e = new_engine(model(), Some(&eo)).unwrap();
     let mut ro = reconstruct_options();
     ro.seed = 99;
@@ -124,12 +131,29 @@ fn the_mesh_is_the_engines() {
     ro.tau2 = 0.04; // tau1 stays the model's
     let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
 
-    let engine = Engine::new(Weights::from_bytes(model()).unwrap(), EngineOptions { isa: Some(Isa::Generic), threads: 1, clock: None }).unwrap();
-    let opts = ReconstructOptions { seed: 99, num_samples: Some(700), tau: Some([0.1, 0.04]), ..Default::default() };
+    let engine = Engine::new(
+        Weights::from_bytes(model()).unwrap(),
+        EngineOptions {
+            isa: Some(Isa::Generic),
+            threads: 1,
+            clock: None,
+        },
+    )
+    .unwrap();
+    let opts = ReconstructOptions {
+        seed: 99,
+        num_samples: Some(700),
+        tau: Some([0.1, 0.04]),
+        ..Default::default()
+    };
     let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &opts).unwrap();
-    assert!(rec.stats.pruned1 > 0 && rec.stats.pruned2 > 0 && rec.stats.refined_vertices > 0, "the test model prunes and refines: {:?}", rec.stats);
+    assert!(
+        rec.stats.pruned1 > 0 && rec.stats.pruned2 > 0 && rec.stats.refined_vertices > 0,
+        "the test model prunes and refines: {:?}",
+        rec.stats
+    );
 
-    // Safety (this block): `m` is a live mesh; all outputs are valid locals or buffers of the given length.
+    // Safety: `m` is a live mesh; all outputs are valid locals or buffers of the given length.
     unsafe {
         let (mut nv, mut nf) = (0, 0);
         assert_eq!(tmnet_mesh_vertex_count(m, &mut nv), tmnet_result::Ok);
@@ -147,10 +171,16 @@ fn the_mesh_is_the_engines() {
 
         let mut copy = vec![0f32; n];
         let mut written = 0;
-        assert_eq!(tmnet_mesh_copy_positions(m, copy.as_mut_ptr(), copy.len(), &mut written), tmnet_result::Ok);
+        assert_eq!(
+            tmnet_mesh_copy_positions(m, copy.as_mut_ptr(), copy.len(), &mut written),
+            tmnet_result::Ok
+        );
         assert_eq!((written, &copy), (n, &flat));
         let mut icopy = vec![0u32; ni + 5];
-        assert_eq!(tmnet_mesh_copy_indices(m, icopy.as_mut_ptr(), icopy.len(), &mut written), tmnet_result::Ok);
+        assert_eq!(
+            tmnet_mesh_copy_indices(m, icopy.as_mut_ptr(), icopy.len(), &mut written),
+            tmnet_result::Ok
+        );
         assert_eq!((written, &icopy[..ni]), (ni, &faces[..]));
 
         for (format, bytes) in [
@@ -162,13 +192,19 @@ fn the_mesh_is_the_engines() {
             assert_eq!(tmnet_mesh_write_size(m, format, &mut size), tmnet_result::Ok);
             assert_eq!(size, bytes.len());
             let mut buf = vec![0u8; size];
-            assert_eq!(tmnet_mesh_write_buffer(m, format, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
+            assert_eq!(
+                tmnet_mesh_write_buffer(m, format, buf.as_mut_ptr(), size, &mut written),
+                tmnet_result::Ok
+            );
             assert_eq!((written, &buf), (size, &bytes));
         }
 
         let mut s = tmnet_stats::default();
         assert_eq!(tmnet_mesh_stats(m, &mut s), tmnet_result::Ok);
-        assert_eq!((s.stages, s.pruned1, s.pruned2, s.refined_vertices), (3, rec.stats.pruned1, rec.stats.pruned2, rec.stats.refined_vertices));
+        assert_eq!(
+            (s.stages, s.pruned1, s.pruned2, s.refined_vertices),
+            (3, rec.stats.pruned1, rec.stats.pruned2, rec.stats.refined_vertices)
+        );
         let mut t = tmnet_timings::default();
         assert_eq!(tmnet_mesh_timings(m, &mut t), tmnet_result::Ok);
         assert!(t.total_ms > 0.0 && t.total_ms >= t.encoder_ms && t.estimate1_ms >= 0.0);
@@ -192,19 +228,60 @@ fn options_map_to_the_engine() {
     let (w, h) = (40, 40);
     let px = image(w, h);
     let e = new_engine(model(), Some(&engine_options(1, None))).unwrap();
-    let engine = Engine::new(Weights::from_bytes(model()).unwrap(), EngineOptions { isa: None, threads: 1, clock: None }).unwrap();
+    let engine = Engine::new(
+        Weights::from_bytes(model()).unwrap(),
+        EngineOptions {
+            isa: None,
+            threads: 1,
+            clock: None,
+        },
+    )
+    .unwrap();
     let cases: Vec<(Box<dyn Fn(&mut tmnet_reconstruct_options)>, ReconstructOptions)> = vec![
-        (Box::new(|o| o.stages = 1), ReconstructOptions { stages: Some(1), ..Default::default() }),
-        (Box::new(|o| o.stages = 2), ReconstructOptions { stages: Some(2), ..Default::default() }),
-        (Box::new(|o| o.prune = 0), ReconstructOptions { prune: false, ..Default::default() }),
-        (Box::new(|o| o.tau1 = 0.3), ReconstructOptions { tau: Some([0.3, 0.05]), ..Default::default() }),
-        (Box::new(|o| o.min_samples_per_face = 2), ReconstructOptions { min_samples_per_face: 2, ..Default::default() }),
+        (
+            Box::new(|o| o.stages = 1),
+            ReconstructOptions {
+                stages: Some(1),
+                ..Default::default()
+            },
+        ),
+        (
+            Box::new(|o| o.stages = 2),
+            ReconstructOptions {
+                stages: Some(2),
+                ..Default::default()
+            },
+        ),
+        (
+            Box::new(|o| o.prune = 0),
+            ReconstructOptions {
+                prune: false,
+                ..Default::default()
+            },
+        ),
+        (
+            Box::new(|o| o.tau1 = 0.3),
+            ReconstructOptions {
+                tau: Some([0.3, 0.05]),
+                ..Default::default()
+            },
+        ),
+        (
+            Box::new(|o| o.min_samples_per_face = 2),
+            ReconstructOptions {
+                min_samples_per_face: 2,
+                ..Default::default()
+            },
+        ),
     ];
     for (i, (set, opts)) in cases.iter().enumerate() {
         let mut ro = reconstruct_options();
         ro.num_samples = 400;
         set(&mut ro);
-        let opts = ReconstructOptions { num_samples: Some(400), ..opts.clone() };
+        let opts = ReconstructOptions {
+            num_samples: Some(400),
+            ..opts.clone()
+        };
         let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
         let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &opts).unwrap();
         let (mut nf, mut nv) = (0, 0);
@@ -218,7 +295,9 @@ fn options_map_to_the_engine() {
     }
     // NULL options = the defaults.
     let m = reconstruct(e, &c_image(&px, w, h), None).unwrap();
-    let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default()).unwrap();
+    let rec = engine
+        .reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default())
+        .unwrap();
     let mut nf = 0;
     // Safety: live handles, valid output.
     unsafe {
@@ -232,9 +311,21 @@ fn options_map_to_the_engine() {
 #[test]
 fn every_weights_error_has_its_code() {
     let cases: Vec<(&str, Vec<u8>, tmnet_result)> = vec![
-        ("missing tensor", rewritten("refine.l4.bias", None, None), tmnet_result::MissingTensor),
-        ("wrong shape", rewritten("", Some(("deform1.l1.weight", vec![32, 34])), None), tmnet_result::ShapeMismatch),
-        ("bad arch", rewritten("", None, Some(("arch", MetaValue::Str("tmnet-xyz".into())))), tmnet_result::Config),
+        (
+            "missing tensor",
+            rewritten("refine.l4.bias", None, None),
+            tmnet_result::MissingTensor,
+        ),
+        (
+            "wrong shape",
+            rewritten("", Some(("deform1.l1.weight", vec![32, 34])), None),
+            tmnet_result::ShapeMismatch,
+        ),
+        (
+            "bad arch",
+            rewritten("", None, Some(("arch", MetaValue::Str("tmnet-xyz".into())))),
+            tmnet_result::Config,
+        ),
         ("truncated header", model()[..10].to_vec(), tmnet_result::Format),
         ("truncated file", model()[..model().len() - 8].to_vec(), tmnet_result::Checksum),
     ];
@@ -253,12 +344,18 @@ fn every_weights_error_has_its_code() {
     let cp = CString::new(p.to_str().unwrap()).unwrap();
     let mut e = ptr::null_mut();
     // Safety: valid string and output.
-    assert_eq!(unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) }, tmnet_result::MissingTensor);
+    assert_eq!(
+        unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) },
+        tmnet_result::MissingTensor
+    );
     assert!(e.is_null());
     assert!(last_error().contains("bad.tmw"), "the message names the file: {}", last_error());
     std::fs::write(&p, model()).unwrap();
     // Safety: as above.
-    assert_eq!(unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) }, tmnet_result::Ok);
+    assert_eq!(
+        unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) },
+        tmnet_result::Ok
+    );
     assert_eq!(last_error(), "");
     // Safety: live engine.
     assert_eq!(unsafe { tmnet_engine_free(e) }, tmnet_result::Ok);
@@ -267,13 +364,18 @@ fn every_weights_error_has_its_code() {
 
 #[test]
 fn unavailable_isa_is_an_option_error() {
-    let missing = [Isa::Avx512, Isa::Avx2, Isa::Neon, Isa::Simd128].into_iter().find(|i| !i.is_available());
+    let missing = [Isa::Avx512, Isa::Avx2, Isa::Neon, Isa::Simd128]
+        .into_iter()
+        .find(|i| !i.is_available());
     if let Some(isa) = missing {
         let name = CString::new(isa.name()).unwrap();
-        assert_eq!(new_engine(model(), Some(&engine_options(0, Some(&name)))).unwrap_err(), tmnet_result::InvalidOptions);
+        assert_eq!(
+            new_engine(model(), Some(&engine_options(0, Some(name.as_c_str())))).unwrap_err(),
+            tmnet_result::InvalidOptions
+        );
     }
     let upper = CString::new(" GENERIC ").unwrap();
-    let e = new_engine(model(), Some(&engine_options(0, Some(&upper)))).unwrap();
+    let e = new_engine(model(), Some(&engine_options(0, Some(upper.as_c_str())))).unwrap();
     // Safety: live engine.
     assert_eq!(unsafe { tmnet_engine_free(e) }, tmnet_result::Ok);
 }
@@ -301,7 +403,7 @@ fn result_codes_are_stable() {
         (tmnet_result::LimitExceeded, 110),
         (tmnet_result::Other, 199),
     ];
-    assert_eq!(expected.len(), tmnet_result::ALL.len());
+    assert_eq!(expected.len(), tmnet_result::all().len());
     for (r, v) in expected {
         assert_eq!(r as i32, v);
         // Safety: the function returns a static NUL-terminated string.
@@ -309,9 +411,15 @@ fn result_codes_are_stable() {
         assert!(!msg.is_empty() && msg != "unknown result code", "{r:?}");
     }
     // Safety: as above.
-    assert_eq!(unsafe { CStr::from_ptr(tmnet_result_message(57)) }.to_str().unwrap(), "unknown result code");
+    assert_eq!(
+        unsafe { CStr::from_ptr(tmnet_result_message(57)) }.to_str().unwrap(),
+        "unknown result code"
+    );
     // Safety: static string.
-    assert_eq!(unsafe { CStr::from_ptr(tmnet_version()) }.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
+    assert_eq!(
+        unsafe { CStr::from_ptr(tmnet_version()) }.to_str().unwrap(),
+        env!("CARGO_PKG_VERSION")
+    );
 }
 
 #[test]
@@ -353,19 +461,25 @@ fn failures_leave_outputs_untouched() {
     let mut ro = reconstruct_options();
     ro.num_samples = 300;
     let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
-    // Safety (this block): live handles; every buffer is as long as the length passed.
+    // Safety: live handles; every buffer is as long as the length passed.
     unsafe {
         let mut nv = 0;
         tmnet_mesh_vertex_count(m, &mut nv);
         let mut buf = vec![-7.0f32; 3 * nv];
         let mut written = 12345usize;
-        assert_eq!(tmnet_mesh_copy_positions(m, buf.as_mut_ptr(), 3 * nv - 1, &mut written), tmnet_result::BufferTooSmall);
+        assert_eq!(
+            tmnet_mesh_copy_positions(m, buf.as_mut_ptr(), 3 * nv - 1, &mut written),
+            tmnet_result::BufferTooSmall
+        );
         assert!(buf.iter().all(|&v| v == -7.0) && written == 12345);
         assert!(last_error().contains(&format!("the mesh has {}", 3 * nv)), "{}", last_error());
         let mut size = 0;
         tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_PLY, &mut size);
         let mut bytes = vec![9u8; size];
-        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_PLY, bytes.as_mut_ptr(), size - 1, &mut written), tmnet_result::BufferTooSmall);
+        assert_eq!(
+            tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_PLY, bytes.as_mut_ptr(), size - 1, &mut written),
+            tmnet_result::BufferTooSmall
+        );
         assert!(bytes.iter().all(|&b| b == 9) && written == 12345);
         // Misaligned output pointer.
         let mut raw = [0u8; 16];
@@ -375,10 +489,16 @@ fn failures_leave_outputs_untouched() {
         // Uninitialised options are refused.
         let mut bad = ro;
         bad.struct_size = 0;
-        assert_eq!(reconstruct(e, &c_image(&px, w, h), Some(&bad)).unwrap_err(), tmnet_result::InvalidArgument);
+        assert_eq!(
+            reconstruct(e, &c_image(&px, w, h), Some(&bad)).unwrap_err(),
+            tmnet_result::InvalidArgument
+        );
         assert!(last_error().contains("tmnet_reconstruct_options_default"), "{}", last_error());
         // Wrong kinds.
-        assert_eq!(tmnet_mesh_vertex_count(e.cast::<tmnet_mesh>(), &mut nv), tmnet_result::InvalidHandle);
+        assert_eq!(
+            tmnet_mesh_vertex_count(e.cast::<tmnet_mesh>(), &mut nv),
+            tmnet_result::InvalidHandle
+        );
         assert_eq!(tmnet_engine_free(m.cast::<tmnet_engine>()), tmnet_result::InvalidHandle);
         assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
         assert_eq!(tmnet_engine_free(e), tmnet_result::Ok);
@@ -388,7 +508,10 @@ fn failures_leave_outputs_untouched() {
 #[test]
 fn last_errors_are_per_thread() {
     // Safety: NULL is refused.
-    assert_eq!(unsafe { tmnet_mesh_vertex_count(ptr::null(), ptr::null_mut()) }, tmnet_result::NullArgument);
+    assert_eq!(
+        unsafe { tmnet_mesh_vertex_count(ptr::null(), ptr::null_mut()) },
+        tmnet_result::NullArgument
+    );
     let here = last_error();
     assert!(here.starts_with("tmnet_mesh_vertex_count: argument 'mesh' is NULL"), "{here}");
     std::thread::spawn(|| {

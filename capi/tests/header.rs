@@ -76,7 +76,12 @@ fn header_declares_every_entry_point() {
         while let Some(l) = lines.next() {
             if l.trim() == "#[no_mangle]" {
                 let decl = lines.next().unwrap_or_default();
-                let name = decl.split("fn ").nth(1).and_then(|s| s.split('(').next()).unwrap_or_default().to_string();
+                let name = decl
+                    .split("fn ")
+                    .nth(1)
+                    .and_then(|s| s.split('(').next())
+                    .unwrap_or_default()
+                    .to_string();
                 if !header.contains(&format!("{name}(")) {
                     missing.push(name);
                 }

@@ -143,6 +143,9 @@ pub struct ResumeArgs {
     /// Run directory.
     #[arg(long)]
     pub run_dir: PathBuf,
+    /// Change the remaining schedule first (finished stages and the current stage's kind stay).
+    #[arg(long)]
+    pub schedule: Option<String>,
     /// Session options.
     #[command(flatten)]
     pub session: SessionArgs,
@@ -273,6 +276,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
         }
         TrainCommand::Resume(a) => {
             init_threads(a.session.threads);
+            if let Some(s) = &a.schedule {
+                train::set_schedule(&a.run_dir, s)?;
+            }
             let st = train::train(&a.run_dir, &session(&a.session))?;
             println!("state: stage {} step {} global {} elapsed {:.0}s done {}", st.stage, st.step, st.global_step, st.elapsed_s, st.done);
             let _ = plot::plot_run(&train::RunDir(a.run_dir), None);

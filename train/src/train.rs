@@ -228,12 +228,15 @@ fn stage_level(kind: StageKind) -> usize {
 
 /// Validation: mean Chamfer of the stage-1 mesh and of the final mesh of the stages trained.
 pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages: usize, dev: &Device) -> Result<(f32, f32, usize)> {
-    let n = val.source.len().min(cfg.val_shapes);
+    let total = val.source.len();
+    let n = total.min(cfg.val_shapes);
+    // Spread over the split (it is ordered by category).
+    let sel: Vec<usize> = (0..n).map(|k| k * total / n.max(1)).collect();
     let s = cfg.arch.input_size;
     let mut cd1 = 0f64;
     let mut cdf = 0f64;
     let eval = model.valid();
-    for chunk in (0..n).collect::<Vec<_>>().chunks(8) {
+    for chunk in sel.chunks(8) {
         let mut imgs = Vec::new();
         for &i in chunk {
             imgs.extend(val.image(i, 0, s)?);
@@ -251,6 +254,43 @@ pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages:
         }
     }
     Ok(((cd1 / n.max(1) as f64) as f32, (cdf / n.max(1) as f64) as f32, n))
+}
+
+/// Replace the schedule of a run: stages already finished and the current stage must keep their
+/// kind (the current stage's new length must not be below its progress); later stages are free.
+pub fn set_schedule(dir: &Path, schedule: &str) -> Result<()> {
+    let run = RunDir(dir.to_path_buf());
+    let mut cfg = run.read_config()?;
+    let default_lr = cfg.schedule.first().map(|s| s.lr).unwrap_or(1e-3);
+    let new = crate::config::parse_schedule(schedule, default_lr)?;
+    let state = match run.latest_ckpt() {
+        Some(d) => serde_json::from_str::<State>(&fs::read_to_string(d.join("state.json"))?)?,
+        None => State::default(),
+    };
+    for i in 0..=state.stage.min(cfg.schedule.len().saturating_sub(1)) {
+        if new.get(i).map(|s| s.kind) != cfg.schedule.get(i).map(|s| s.kind) {
+            bail!("stage {} of the new schedule must stay {:?}", i + 1, cfg.schedule[i].kind);
+        }
+        if i < state.stage && new[i] != cfg.schedule[i] {
+            bail!("stage {} is finished and cannot change", i + 1);
+        }
+    }
+    if let Some(cur) = new.get(state.stage) {
+        if cur.steps < state.step {
+            bail!("the current stage is already at step {}", state.step);
+        }
+    }
+    if state.done {
+        let mut st = state.clone();
+        if new.len() > cfg.schedule.len() {
+            st.done = false;
+            let d = run.ckpt();
+            fs::write(d.join("state.json"), serde_json::to_string_pretty(&st)?)?;
+        }
+    }
+    cfg.schedule = new;
+    fs::write(run.config(), serde_json::to_string_pretty(&cfg)?)?;
+    Ok(())
 }
 
 /// Train (or resume) the run in `dir`.

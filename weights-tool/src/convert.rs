@@ -128,7 +128,7 @@ pub struct Bn<'a> {
 /// Fold `bn` into a conv/linear with weight `w` (`out` rows) and optional bias (zero if absent):
 /// `s = gamma / sqrt(var + eps)`, `W' = s * W`, `b' = s * (b - mean) + beta`, all in f64.
 pub fn fold_bn(w: &[f64], out: usize, bias: Option<&[f64]>, bn: Option<&Bn<'_>>, eps: f64) -> (Vec<f64>, Vec<f64>) {
-    let per = if out == 0 { 0 } else { w.len() / out };
+    let per = w.len().checked_div(out).unwrap_or(0);
     let b: Vec<f64> = bias.map(|b| b.to_vec()).unwrap_or_else(|| vec![0.0; out]);
     let Some(bn) = bn else {
         return (w.to_vec(), b);

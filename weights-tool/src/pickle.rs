@@ -554,7 +554,7 @@ impl<'a> Vm<'a> {
                     let v = self.alloc(Obj::List(Vec::new()))?;
                     self.push(v)?
                 }
-                0x85 | 0x86 | 0x87 => {
+                0x85..=0x87 => {
                     let n = (op - 0x84) as usize;
                     let mut items = Vec::with_capacity(n);
                     for _ in 0..n {

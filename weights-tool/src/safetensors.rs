@@ -18,7 +18,7 @@ pub fn looks_safetensors(bytes: &[u8]) -> bool {
         return false;
     }
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap_or([0; 8]));
-    n >= 2 && n <= MAX_HEADER && bytes[8] == b'{'
+    (2..=MAX_HEADER).contains(&n) && bytes[8] == b'{'
 }
 
 /// Read a safetensors file.

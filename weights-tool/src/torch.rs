@@ -244,11 +244,7 @@ fn build_state_dict(p: &Unpickled, pickle_at: usize, data: &HashMap<String, &[u8
         }
         sd.tensors.push((name.to_owned(), tensor));
     }
-    for (key, names) in &users {
-        if names.len() > 1 {
-            sd.notes.push(format!("storage '{}' is shared by {} tensors: {}", key, names.len(), names.join(", ")));
-        }
-    }
+    sd.notes.extend(shared_storage_notes(&users));
     let locs: Vec<&str> = locations.iter().map(|s| s.as_str()).filter(|l| *l != "cpu").collect();
     if !locs.is_empty() {
         sd.notes.push(format!("storages were saved on {} (location ignored)", locs.join(", ")));
@@ -258,6 +254,41 @@ fn build_state_dict(p: &Unpickled, pickle_at: usize, data: &HashMap<String, &[u8
     }
     strip_module_prefix(sd);
     Ok(())
+}
+
+/// Describe storages used by several tensors. Aliased modules (the authors' subnet-2 checkpoint has
+/// `estimate2 = estimate`) share every storage under two prefixes; those are summarized per prefix set.
+fn shared_storage_notes(users: &BTreeMap<String, Vec<String>>) -> Vec<String> {
+    let mut by_prefixes: BTreeMap<Vec<String>, usize> = BTreeMap::new();
+    let mut single = Vec::new();
+    for (key, names) in users.iter().filter(|(_, n)| n.len() > 1) {
+        // Longest common suffix made of whole dot-separated components.
+        let parts: Vec<Vec<&str>> = names.iter().map(|n| n.split('.').collect()).collect();
+        let mut k = 0;
+        while parts.iter().all(|p| p.len() > k + 1) && parts.iter().all(|p| p[p.len() - 1 - k] == parts[0][parts[0].len() - 1 - k]) {
+            k += 1;
+        }
+        if k == 0 {
+            single.push(format!("storage '{}' is shared by {} tensors: {}", key, names.len(), names.join(", ")));
+            continue;
+        }
+        let prefixes: Vec<String> = parts.iter().map(|p| p[..p.len() - k].join(".")).collect();
+        *by_prefixes.entry(prefixes).or_default() += 1;
+    }
+    let mut out: Vec<String> = by_prefixes
+        .into_iter()
+        .map(|(p, n)| {
+            let list = p.iter().map(|x| format!("{x}.*")).collect::<Vec<_>>().join(" and ");
+            format!("{n} storage(s) are shared by {list} (aliased modules: the same tensors under {} names)", p.len())
+        })
+        .collect();
+    let cap = 16;
+    let extra = single.len().saturating_sub(cap);
+    out.extend(single.into_iter().take(cap));
+    if extra > 0 {
+        out.push(format!("... and {extra} more shared storages"));
+    }
+    out
 }
 
 /// `nn.DataParallel` checkpoints prefix every key with `module.`.
@@ -338,10 +369,7 @@ fn gather(name: &str, s: &StorageRef, t: &TensorRef, storage: &[u8]) -> Result<T
         let rank = t.size.len();
         let mut idx = vec![0u64; rank];
         for _ in 0..numel {
-            let mut e = t.offset;
-            for i in 0..rank {
-                e += idx[i] * t.stride[i];
-            }
+            let e = t.offset + idx.iter().zip(&t.stride).map(|(&i, &s)| i * s).sum::<u64>();
             let b = e as usize * es;
             out.extend_from_slice(&storage[b..b + es]);
             for i in (0..rank).rev() {

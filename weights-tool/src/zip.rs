@@ -316,7 +316,9 @@ mod tests {
         assert_eq!(a.data(a.entry("a/data.pkl").unwrap()).unwrap(), b"hello");
         assert_eq!(a.entry("a/data/0").unwrap().offset % 64, 0);
         for cut in 0..z.len() {
-            let _ = ZipArchive::parse(&z[..cut]).map(|a| a.entries.iter().map(|e| a.data(e).is_ok()).count());
+            if let Ok(a) = ZipArchive::parse(&z[..cut]) {
+                a.entries.iter().for_each(|e| drop(a.data(e)));
+            }
         }
         let mut bad = z.clone();
         let off = a.entry("a/data.pkl").unwrap().offset;

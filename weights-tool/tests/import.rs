@@ -99,7 +99,7 @@ fn shared_storages_and_locations_are_reported() {
     for name in ["svr_tiny_legacy.pth", "svr_tiny_zip.pth"] {
         let sd = read_checkpoint(&read_fixture(name)).unwrap();
         assert!(
-            sd.notes.iter().any(|n| n.contains("shared by 2 tensors: estimate.conv1.weight, estimate2.conv1.weight")),
+            sd.notes.iter().any(|n| n.contains("23 storage(s) are shared by estimate.* and estimate2.*")),
             "{name}: {:?}",
             sd.notes
         );
@@ -195,7 +195,7 @@ fn forbidden_globals_are_named_and_nothing_runs() {
         // Replace the state_dict pickle (4th) with the malicious one: rebuild by hand.
         file.clear();
         file.extend(P::default().proto().raw(&[0x8a, 10]).raw(&0x1950a86a20f9469cfc6cu128.to_le_bytes()[..10]).stop());
-        file.extend(P::default().proto().raw(&[b'M']).raw(&1001u16.to_le_bytes()).stop());
+        file.extend(P::default().proto().raw(b"M").raw(&1001u16.to_le_bytes()).stop());
         file.extend(P::default().proto().op(b'}').stop());
         file.extend(&pkl);
         let (k, msg) = err_kind(&file);
@@ -256,7 +256,7 @@ fn declared_sizes_beyond_the_file_fail_without_allocating() {
     // A pickle string claiming 4 GiB.
     let mut file = Vec::new();
     file.extend(P::default().proto().raw(&[0x8a, 10]).raw(&0x1950a86a20f9469cfc6cu128.to_le_bytes()[..10]).stop());
-    file.extend(P::default().proto().raw(&[b'M']).raw(&1001u16.to_le_bytes()).stop());
+    file.extend(P::default().proto().raw(b"M").raw(&1001u16.to_le_bytes()).stop());
     file.extend(P::default().proto().op(b'}').stop());
     file.extend_from_slice(&[0x80, 2, b'X', 0xff, 0xff, 0xff, 0xff, b'a']);
     let (k, m) = err_kind(&file);

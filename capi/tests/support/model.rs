@@ -51,7 +51,8 @@ pub fn config() -> ModelConfig {
 
 fn conv(w: &mut WeightsWriter, rng: &mut Rng, name: &str, o: usize, i: usize, k: usize, gain: f32) {
     let s = gain * (6.0 / (i * k * k) as f32).sqrt();
-    w.f32(&format!("{name}.weight"), &[o, i, k, k], &rng.fill(o * i * k * k, s), DType::F32).unwrap();
+    w.f32(&format!("{name}.weight"), &[o, i, k, k], &rng.fill(o * i * k * k, s), DType::F32)
+        .unwrap();
     w.f32(&format!("{name}.bias"), &[o], &rng.fill(o, 0.01), DType::F32).unwrap();
 }
 
@@ -80,7 +81,8 @@ fn head(w: &mut WeightsWriter, rng: &mut Rng, name: &str, out: usize, last: impl
     let k = *HEADS.last().unwrap();
     let (m, b) = last(rng, k);
     assert_eq!((m.len(), b.len()), (out * k, out));
-    w.f32(&names::head_weight(name, HEADS.len() + 1), &[out, k], &m, DType::F32).unwrap();
+    w.f32(&names::head_weight(name, HEADS.len() + 1), &[out, k], &m, DType::F32)
+        .unwrap();
     w.f32(&names::head_bias(name, HEADS.len() + 1), &[out], &b, DType::F32).unwrap();
 }
 
@@ -104,7 +106,8 @@ pub fn bytes() -> Vec<u8> {
         c_in = c;
     }
     let c4 = 8 * WIDTH;
-    w.f32("encoder.fc.weight", &[LATENT, c4], &rng.fill(LATENT * c4, 0.05), DType::F32).unwrap();
+    w.f32("encoder.fc.weight", &[LATENT, c4], &rng.fill(LATENT * c4, 0.05), DType::F32)
+        .unwrap();
     w.f32("encoder.fc.bias", &[LATENT], &rng.fill(LATENT, 0.1), DType::F32).unwrap();
     // deform1: tanh(0.9 (u_o - u_{o+3}) + 0.05 * random features) = about tanh(0.9 v).
     head(&mut w, &mut rng, "deform1", 3, |rng, k| {

@@ -43,5 +43,10 @@ pub fn decode(bytes: &[u8]) -> Result<Image, String> {
         return Err(format!("unsupported PAM: {w}x{h}, depth {d}, maxval {maxval}"));
     }
     let data = bytes[end..].get(..w * h * d).ok_or("pixel data truncated")?.to_vec();
-    Ok(Image { width: w, height: h, channels: d, data })
+    Ok(Image {
+        width: w,
+        height: h,
+        channels: d,
+        data,
+    })
 }

@@ -9,12 +9,12 @@
 //!   computed and dropped when the result is compacted into `out` (with the residual and ReLU);
 //!   when `wq == ow` (e.g. 1x1 stride 2) the GEMM writes `out` directly.
 
-use super::gemm::{gemm_raw, kernel_mr, pack_b, packed_b_len, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix};
+use super::gemm::{gemm_raw, kernel_kc, kernel_mr, pack_b, packed_b_len, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix};
 use super::winograd::{self, WinogradWeights};
 use super::{check_len, Act, ConvShape, Ctx, Scratch};
 use alloc::vec::Vec;
 
-use crate::simd::{math, Isa, Simd, SimdOp};
+use crate::simd::{Isa, Simd, SimdOp};
 
 /// Convolution of `input` (`c_in x h x w`) with `weight` (`c_out x (c_in*kh*kw)`, PyTorch OIHW
 /// flattened) plus `bias` (`c_out`, or empty for none), then `+ residual` (`c_out x oh x ow`)
@@ -249,32 +249,24 @@ unsafe fn conv_gemm(
         return;
     }
 
-    let PhaseGrid { wq, buf_len } = build_phases(s, input, shape);
-    let n_grid = oh * wq;
+    let PhaseGrid { wq, buf_len } = build_phases(isa, s, input, shape);
     let phases = s.conv_in.get(buf_len);
-    let direct = wq == ow;
-    let tmp_ptr = if direct { out.as_mut_ptr() } else { s.conv_out.get(c_out * n_grid).as_mut_ptr() };
     let g = GemmArgs {
         m: c_out,
-        n: n_grid,
+        n: oh * ow,
         k,
         a,
-        b: BSrc::Rows { base: phases.as_ptr(), offs: s.offsets.as_ptr() },
-        c: tmp_ptr,
-        ldc: n_grid,
+        b: BSrc::Im2col { base: phases.as_ptr(), offs: s.offsets.as_ptr(), ow, wq },
+        c: out.as_mut_ptr(),
+        ldc: oh * ow,
         bias: bias_ptr,
-        res: if direct { residual.map_or(core::ptr::null(), |r| r.as_ptr()) } else { core::ptr::null() },
-        act: if direct { act } else { Act::None },
+        res: residual.map_or(core::ptr::null(), |r| r.as_ptr()),
+        act,
     };
-    // Safety: every B row offset plus `n_grid` is <= `buf_len` (by construction of `buf_len`),
-    // `k` offsets were pushed; the weight holds c_out x k; the output (or the staging buffer,
-    // sized c_out x n_grid) is exclusively borrowed; bias/residual lengths were checked.
+    // Safety: every B element read is at offs[p] + oy * wq + ox with oy < oh, ox < ow, inside
+    // `buf_len` (by construction in `build_phases`), and `k` offsets were pushed; A holds the
+    // c_out x k weights; `out` is exclusively borrowed; bias/residual lengths were checked.
     unsafe { gemm_raw(isa, threads, &mut s.pack, &g) };
-    if !direct {
-        let src = &s.conv_out.get(c_out * n_grid)[..];
-        let op = Compact { src, wq, ow, rows: c_out * oh, residual, relu, out };
-        with_kernel!(isa, |tok| tok.vectorize(op));
-    }
 }
 
 /// Geometry of the phase copy made by [`build_phases`].
@@ -287,7 +279,7 @@ struct PhaseGrid {
 
 /// Fills `s.conv_in` with the stride phases of the padded input and `s.offsets` with the
 /// phase-grid offset of each im2col row `(ci, ky, kx)`.
-fn build_phases(s: &mut Scratch, input: &[f32], shape: ConvShape) -> PhaseGrid {
+fn build_phases(isa: Isa, s: &mut Scratch, input: &[f32], shape: ConvShape) -> PhaseGrid {
     let ConvShape { c_in, h, w, kh, kw, stride: st, pad, .. } = shape;
     let (hp, wp) = (h + 2 * pad, w + 2 * pad);
     let (hq, wq) = (hp.div_ceil(st), wp.div_ceil(st));
@@ -311,7 +303,8 @@ fn build_phases(s: &mut Scratch, input: &[f32], shape: ConvShape) -> PhaseGrid {
     // Columns past `ow` of the last output row read a little past their plane; keep those reads
     // inside the buffer (they feed only dropped columns).
     let buf_len = (c_in * py_n * px_n * plane).max(max_off + n_grid);
-    fill_phases(input, shape, (py_n, px_n), (hq, wq), s.conv_in.get(buf_len));
+    let dst = s.conv_in.get(buf_len);
+    with_kernel!(isa, |tok| tok.vectorize(FillPhases { input, shape, py_n, px_n, hq, wq, dst }));
     PhaseGrid { wq, buf_len }
 }
 
@@ -341,12 +334,13 @@ unsafe fn conv_gemm_t(
     let (oh, ow) = (shape.out_h(), shape.out_w());
     let k = c_in * kh * kw;
     let n_sp = oh * ow;
-    let PhaseGrid { wq, buf_len } = build_phases(s, input, shape);
+    let PhaseGrid { wq, buf_len } = build_phases(isa, s, input, shape);
     let panels = n_sp.div_ceil(mr);
     let packed = s.conv_out.get(panels * mr * k + c_out * n_sp);
     let (apack, cbuf) = packed.split_at_mut(panels * mr * k);
     let phases = &s.conv_in.get(buf_len)[..];
-    with_kernel!(isa, |tok| tok.vectorize(PackIm2colT { phases, offs: &s.offsets, k, mr, n_sp, ow, wq, dst: apack }));
+    let kc = kernel_kc(isa, k);
+    with_kernel!(isa, |tok| tok.vectorize(PackIm2colT { phases, offs: &s.offsets, k, kc, mr, n_sp, ow, wq, dst: apack }));
     let g = GemmArgs {
         m: n_sp,
         n: c_out,
@@ -376,13 +370,14 @@ unsafe fn conv_gemm_t(
     }
 }
 
-/// Packs im2col^T (`n_sp x k`) into panels of `mr` spatial rows, `k x mr` each (k-major),
-/// zero rows past `n_sp`. Spatial row `j = oy * ow + ox` of tap `p` is
+/// Packs im2col^T (`n_sp x k`) in the [`ASrc::Packed`] layout (panels of `mr` spatial rows, K
+/// blocks of `kc`), zero rows past `n_sp`. Spatial row `j = oy * ow + ox` of tap `p` is
 /// `phases[offs[p] + oy * wq + ox]`.
 struct PackIm2colT<'a> {
     phases: &'a [f32],
     offs: &'a [usize],
     k: usize,
+    kc: usize,
     mr: usize,
     n_sp: usize,
     ow: usize,
@@ -395,9 +390,14 @@ impl SimdOp for PackIm2colT<'_> {
 
     #[inline(always)]
     fn eval<S: Simd>(self, s: S) {
-        let (k, mr) = (self.k, self.mr);
+        let (k, mr, kc) = (self.k, self.mr, self.kc);
+        let m_pad = self.n_sp.div_ceil(mr) * mr;
+        // Offset of row p of panel q.
+        let at = |q: usize, p: usize| {
+            let pc = p / kc * kc;
+            pc * m_pad + q * kc.min(k - pc) * mr + (p - pc) * mr
+        };
         for q in 0..self.n_sp.div_ceil(mr) {
-            let panel = &mut self.dst[q * k * mr..(q + 1) * k * mr];
             // Runs of consecutive rows that stay in one output row: (first row, grid offset, len).
             let mut runs = [(0usize, 0usize, 0usize); 16];
             let mut nruns = 0;
@@ -413,7 +413,8 @@ impl SimdOp for PackIm2colT<'_> {
             let tail = mr - (j1 - j0);
             for p in 0..k {
                 let src = &self.phases[self.offs[p]..];
-                let drow = &mut panel[p * mr..(p + 1) * mr];
+                let d0 = at(q, p);
+                let drow = &mut self.dst[d0..d0 + mr];
                 for &(r0, off, len) in &runs[..nruns] {
                     if len <= S::LANES {
                         // Safety: off + len is inside the phase plane (valid output positions
@@ -436,7 +437,7 @@ impl SimdOp for PackIm2colT<'_> {
                     let src = &self.phases[self.offs[p]..];
                     for jj in j..j1 {
                         let (oy, ox) = (jj / self.ow, jj % self.ow);
-                        panel[p * mr + jj - j0] = src[oy * self.wq + ox];
+                        self.dst[at(q, p) + jj - j0] = src[oy * self.wq + ox];
                     }
                 }
             }
@@ -445,13 +446,36 @@ impl SimdOp for PackIm2colT<'_> {
 }
 
 /// Copies the zero-padded input into its stride phases (`py_n x px_n` per channel).
-fn fill_phases(
+struct FillPhases<'a> {
+    input: &'a [f32],
+    shape: ConvShape,
+    py_n: usize,
+    px_n: usize,
+    hq: usize,
+    wq: usize,
+    dst: &'a mut [f32],
+}
+
+impl SimdOp for FillPhases<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let FillPhases { input, shape, py_n, px_n, hq, wq, dst } = self;
+        fill_phases(s, input, shape, (py_n, px_n), (hq, wq), dst);
+    }
+}
+
+#[inline(always)]
+fn fill_phases<S: Simd>(
+    s: S,
     input: &[f32],
     shape: ConvShape,
     (py_n, px_n): (usize, usize),
     (hq, wq): (usize, usize),
     dst: &mut [f32],
 ) {
+    let l = S::LANES;
     let ConvShape { c_in, h, w, stride: st, pad, .. } = shape;
     let plane = hq * wq;
     let used = c_in * py_n * px_n * plane;
@@ -479,56 +503,32 @@ fn fill_phases(
                         continue;
                     }
                     let ix0 = x_lo * st + px - pad;
+                    let cnt = x_hi - x_lo;
                     if st == 1 {
-                        drow[x_lo..x_hi].copy_from_slice(&srow[ix0..ix0 + (x_hi - x_lo)]);
+                        drow[x_lo..x_hi].copy_from_slice(&srow[ix0..ix0 + cnt]);
+                    } else if st == 2 {
+                        // dst[i] = src[2i]: two loads and a deinterleave per LANES outputs.
+                        let (sp, dp) = (&srow[ix0..ix0 + 2 * cnt - 1], &mut drow[x_lo..x_hi]);
+                        let mut i = 0;
+                        while i < cnt {
+                            let n = (cnt - i).min(l);
+                            let avail = 2 * n - 1;
+                            let (na, nb) = (avail.min(l), avail.saturating_sub(l));
+                            // Safety: 2i + avail <= 2 cnt - 1 = sp.len(), i + n <= cnt = dp.len().
+                            unsafe {
+                                let a = s.load_partial(sp.as_ptr().add(2 * i), na);
+                                let b = if nb > 0 { s.load_partial(sp.as_ptr().add(2 * i + l), nb) } else { s.zero() };
+                                let (ev, _) = s.deinterleave(a, b);
+                                s.store_partial(dp.as_mut_ptr().add(i), n, ev);
+                            }
+                            i += n;
+                        }
                     } else {
-                        for (d, s) in drow[x_lo..x_hi].iter_mut().zip(srow[ix0..].iter().step_by(st)) {
-                            *d = *s;
+                        for (d, v) in drow[x_lo..x_hi].iter_mut().zip(srow[ix0..].iter().step_by(st)) {
+                            *d = *v;
                         }
                     }
                 }
-            }
-        }
-    }
-}
-
-/// Drops the phase-grid columns past `ow`, adding the residual and applying ReLU.
-struct Compact<'a> {
-    src: &'a [f32],
-    wq: usize,
-    ow: usize,
-    rows: usize,
-    residual: Option<&'a [f32]>,
-    relu: bool,
-    out: &'a mut [f32],
-}
-
-impl SimdOp for Compact<'_> {
-    type Output = ();
-
-    #[inline(always)]
-    fn eval<S: Simd>(self, s: S) {
-        let l = S::LANES;
-        let ow = self.ow;
-        for row in 0..self.rows {
-            let src = &self.src[row * self.wq..row * self.wq + ow];
-            let dst = &mut self.out[row * ow..(row + 1) * ow];
-            let res = self.residual.map(|r| &r[row * ow..(row + 1) * ow]);
-            let mut j = 0;
-            while j < ow {
-                let n = (ow - j).min(l);
-                // Safety: j + n <= ow and every slice above has `ow` elements.
-                unsafe {
-                    let mut v = s.load_partial(src.as_ptr().add(j), n);
-                    if let Some(r) = res {
-                        v = s.add(v, s.load_partial(r.as_ptr().add(j), n));
-                    }
-                    if self.relu {
-                        v = math::relu(s, v);
-                    }
-                    s.store_partial(dst.as_mut_ptr().add(j), n, v);
-                }
-                j += n;
             }
         }
     }

@@ -83,6 +83,13 @@ pub(crate) fn kernel_name(isa: Isa) -> &'static str {
     }
 }
 
+/// The K block actually used for a depth of `k` with a nominal block of `kc`: equal blocks
+/// (a short last block would cost a full pass over C for little work). Packed operands are laid
+/// out block by block with this size, so packing and the driver must agree on it.
+pub(crate) fn k_block(kc: usize, k: usize) -> usize {
+    k.div_ceil(k.div_ceil(kc).max(1)).max(1)
+}
+
 /// Calls `f` with the [`Kernel`] token for `isa` (generic when `isa` is unavailable).
 macro_rules! with_kernel {
     ($isa:expr, |$s:ident| $body:expr) => {{
@@ -310,8 +317,10 @@ pub(crate) fn apply_act<S: Simd>(s: S, act: Act, v: S::F32) -> S::F32 {
 pub(crate) enum ASrc {
     /// Row-major, rows `lda` apart.
     Direct { ptr: *const f32, lda: usize },
-    /// Packed by [`pack_a`]: panels of `mr` rows (`mr <=` the kernel's MR), each `k x mr`
-    /// (k-major), rows past `m` zero.
+    /// Packed by [`pack_a`] (or an equivalent): K blocks of [`k_block`] rows one after the
+    /// other; inside a block starting at `pc` of `kc` rows, panel `q` of `mr` rows (`mr <=` the
+    /// kernel's MR) is `kc x mr` (k-major) at `pc * m_pad + q * kc * mr`, `m_pad` = `m` rounded
+    /// up to `mr`; rows past `m` are zero.
     Packed { ptr: *const f32, mr: usize },
 }
 
@@ -320,13 +329,19 @@ pub(crate) enum ASrc {
 pub(crate) enum BSrc {
     /// Row `p` at `ptr + p * ldb`.
     Dense { ptr: *const f32, ldb: usize },
-    /// Row `p` at `base + offs[p]` (implicit im2col).
-    Rows { base: *const f32, offs: *const usize },
-    /// Already packed by [`pack_b`] for the kernel that runs (no packing per call).
+    /// Implicit im2col on a phase grid: element `(p, j)` at `base + offs[p] + (j / ow) * wq +
+    /// j % ow` (`wq >= ow`).
+    Im2col { base: *const f32, offs: *const usize, ow: usize, wq: usize },
+    /// Already packed by [`pack_b`] for the kernel that runs (no packing per call): K blocks
+    /// one after the other; inside a block starting at `pc` of `kc` rows, panel `q` is `kc x w_q`
+    /// at `pc * n_pad + q * kc * NR` (`w_q` = NR but the last, rounded up to the lane count;
+    /// `n_pad` = the sum of the widths).
     Prepacked { ptr: *const f32 },
 }
 
 impl BSrc {
+    /// Start of row `p` (for `Im2col`: of its grid; add the grid position of a column).
+    ///
     /// # Safety
     /// `p < k` for the `k` the source was validated for; not for `Prepacked`.
     #[inline(always)]
@@ -335,7 +350,7 @@ impl BSrc {
         unsafe {
             match self {
                 BSrc::Dense { ptr, ldb } => ptr.add(p * ldb),
-                BSrc::Rows { base, offs } => base.add(*offs.add(p)),
+                BSrc::Im2col { base, offs, .. } => base.add(*offs.add(p)),
                 BSrc::Prepacked { .. } => unreachable!("prepacked B has no rows"),
             }
         }
@@ -366,12 +381,22 @@ impl SimdOp for PackB {
             let pw = w.div_ceil(l) * l;
             let full = w / l;
             let rem = w - full * l;
+            let j0 = self.j0 + q * self.nr;
+            if let BSrc::Im2col { ow, wq, .. } = self.src {
+                if ow != wq {
+                    // Safety: as below; every run stays inside one output row of the grid.
+                    unsafe { self.pack_runs(s, q, j0, w, pw, ow, wq) };
+                    q += 1;
+                    continue;
+                }
+            }
             // Safety: the driver sized `dst` for the whole block and validated B for rows
-            // p0..p0+kc and columns j0..j0+nc; reads stop at column j0 + nc.
+            // p0..p0+kc and columns j0..j0+nc; reads stop at column j0 + nc (for a grid with
+            // wq == ow the columns are contiguous).
             unsafe {
                 let mut d = self.dst.add(q * self.kc * self.nr);
                 for p in 0..self.kc {
-                    let src = self.src.row(self.p0 + p).add(self.j0 + q * self.nr);
+                    let src = self.src.row(self.p0 + p).add(j0);
                     for v in 0..full {
                         s.store(d.add(v * l), s.load(src.add(v * l)));
                     }
@@ -386,36 +411,89 @@ impl SimdOp for PackB {
     }
 }
 
-/// Floats [`pack_b`] writes for a `k x n` B with the kernel of `isa`.
-pub(crate) fn packed_b_len(isa: Isa, k: usize, n: usize) -> usize {
-    fn len<S: Kernel>(_: S, k: usize, n: usize) -> usize {
-        let (l, nr) = (S::LANES, S::NV * S::LANES);
-        k * ((n / nr) * nr + (n % nr).div_ceil(l) * l)
-    }
-    with_kernel!(isa, |s| len(s, k, n))
+/// Width of `n` columns in packed panels (NR each, the last rounded up to the lanes).
+fn padded_n(n: usize, nr: usize, l: usize) -> usize {
+    (n / nr) * nr + (n % nr).div_ceil(l) * l
 }
 
-/// Packs all of B (`k x n`, element `(p, j)` = `get(p, j)`) for the kernel of `isa`: panels of
-/// NR columns (the last rounded up to the lane count, zero-padded), each `k x width` k-major,
-/// panel `q` at `q * k * NR`. `dst` holds [`packed_b_len`] floats.
-pub(crate) fn pack_b(isa: Isa, k: usize, n: usize, get: impl Fn(usize, usize) -> f32, dst: &mut [f32]) {
-    let (l, nr) = with_kernel!(isa, |s| lanes_nr(s));
-    let mut q = 0;
-    while q * nr < n {
-        let w = (n - q * nr).min(nr);
-        let pw = w.div_ceil(l) * l;
-        let panel = &mut dst[q * k * nr..q * k * nr + k * pw];
-        for p in 0..k {
-            for c in 0..pw {
-                panel[p * pw + c] = if c < w { get(p, q * nr + c) } else { 0.0 };
+impl PackB {
+    /// Packs panel `q` (columns `j0..j0 + w`, width `pw`) of an im2col source whose columns
+    /// wrap every `ow` onto grid rows `wq` apart: one copy per (row, output-row run).
+    ///
+    /// # Safety
+    /// As for [`PackB::eval`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn pack_runs<S: Simd>(&self, s: S, q: usize, j0: usize, w: usize, pw: usize, ow: usize, wq: usize) {
+        let l = S::LANES;
+        // (first column in the panel, grid offset, length); at most 48 / 1 + 1 runs.
+        let mut runs = [(0usize, 0usize, 0usize); 64];
+        let mut nruns = 0;
+        let mut j = j0;
+        while j < j0 + w {
+            let (oy, ox) = (j / ow, j % ow);
+            let len = (ow - ox).min(j0 + w - j);
+            runs[nruns] = (j - j0, oy * wq + ox, len);
+            nruns += 1;
+            j += len;
+        }
+        // Safety: the caller's contract; runs cover columns j0..j0+w of the panel.
+        unsafe {
+            let mut d = self.dst.add(q * self.kc * self.nr);
+            for p in 0..self.kc {
+                let src = self.src.row(self.p0 + p);
+                if pw > w {
+                    s.store(d.add(pw - l), s.zero());
+                }
+                for &(c0, off, len) in &runs[..nruns] {
+                    let mut c = 0;
+                    while c < len {
+                        let n = (len - c).min(l);
+                        let v = s.load_partial(src.add(off + c), n);
+                        s.store_partial(d.add(c0 + c), n, v);
+                        c += n;
+                    }
+                }
+                d = d.add(pw);
             }
         }
-        q += 1;
     }
 }
 
-fn lanes_nr<S: Kernel>(_: S) -> (usize, usize) {
-    (S::LANES, S::NV * S::LANES)
+/// Floats [`pack_b`] writes for a `k x n` B with the kernel of `isa`.
+pub(crate) fn packed_b_len(isa: Isa, k: usize, n: usize) -> usize {
+    let (l, nr, _) = with_kernel!(isa, |s| lanes_nr(s));
+    k * padded_n(n, nr, l)
+}
+
+/// Packs all of B (`k x n`, element `(p, j)` = `get(p, j)`) for the kernel of `isa` in the
+/// [`BSrc::Prepacked`] layout. `dst` holds [`packed_b_len`] floats.
+pub(crate) fn pack_b(isa: Isa, k: usize, n: usize, get: impl Fn(usize, usize) -> f32, dst: &mut [f32]) {
+    let (l, nr, kc_nom) = with_kernel!(isa, |s| lanes_nr(s));
+    let npad = padded_n(n, nr, l);
+    let kc = k_block(kc_nom, k);
+    let mut pc = 0;
+    while pc < k {
+        let kcb = kc.min(k - pc);
+        let mut q = 0;
+        while q * nr < n {
+            let w = (n - q * nr).min(nr);
+            let pw = w.div_ceil(l) * l;
+            let base = pc * npad + q * kcb * nr;
+            let panel = &mut dst[base..base + kcb * pw];
+            for p in 0..kcb {
+                for c in 0..pw {
+                    panel[p * pw + c] = if c < w { get(pc + p, q * nr + c) } else { 0.0 };
+                }
+            }
+            q += 1;
+        }
+        pc += kcb;
+    }
+}
+
+fn lanes_nr<S: Kernel>(_: S) -> (usize, usize, usize) {
+    (S::LANES, S::NV * S::LANES, S::KC)
 }
 
 /// A raw pointer that may cross to a worker thread.
@@ -468,10 +546,11 @@ unsafe fn gemm_block<S: Kernel>(
     let l = S::LANES;
     let nr = S::NV * l;
     let mr = g.mr::<S>();
-    // Equal K blocks (a short last block would cost a full pass over C for little work).
-    let kc_max = g.k.div_ceil(g.k.div_ceil(S::KC).max(1)).max(1);
+    let kc_max = k_block(S::KC, g.k);
     let nc_max = S::NC.min((n1 - n0).div_ceil(nr) * nr);
     let prepacked = matches!(g.b, BSrc::Prepacked { .. });
+    let m_pad = g.m.div_ceil(mr) * mr;
+    let n_pad = padded_n(g.n, nr, l);
     let pack = if prepacked { core::ptr::null_mut() } else { buf.get(kc_max * nc_max).as_mut_ptr() };
     let mut jc = n0;
     while jc < n1 {
@@ -484,36 +563,38 @@ unsafe fn gemm_block<S: Kernel>(
             if !prepacked {
                 s.vectorize(PackB { src: g.b, p0: pc, kc, j0: jc, nc, nr, dst: pack });
             }
-            let mut ir = m0;
-            while ir < m1 {
-                let rows = mr.min(m1 - ir);
-                // Safety: ir < m and (ir, jc) lies inside C's layout, which the residual
-                // shares; the caller validated bias (m values) and residual (C's size).
-                let epi = last.then(|| unsafe {
-                    EpiRaw {
-                        bias: if g.bias.is_null() { g.bias } else { g.bias.add(ir) },
-                        res: if g.res.is_null() { g.res } else { g.res.add(ir * g.ldc + jc) },
-                        ldr: g.ldc,
-                        act: g.act,
-                    }
-                });
-                let mut q = 0;
-                while q * nr < nc {
+            // Weights in A (packed or not): each A panel stays in L1 while it meets every B
+            // panel of the block (ir outer). Weights prepacked in B: each B panel stays in L1
+            // while it meets every A panel (panel outer), so the weight stream is read once,
+            // evenly, in memory order.
+            let (n_ir, n_q) = ((m1 - m0).div_ceil(mr), nc.div_ceil(nr));
+            let (outer, inner) = if prepacked { (n_q, n_ir) } else { (n_ir, n_q) };
+            for o in 0..outer {
+                for i in 0..inner {
+                    let (iq, q) = if prepacked { (i, o) } else { (o, i) };
+                    let ir = m0 + iq * mr;
+                    let rows = mr.min(m1 - ir);
                     let j = q * nr;
                     let cols = nr.min(nc - j);
                     let nv = cols.div_ceil(l);
                     // Safety: all offsets stay inside the validated problem: rows ir..ir+rows
-                    // < m1, columns jc+j..jc+j+cols <= n1, k-range pc..pc+kc <= k; a
-                    // prepacked B holds every panel for all of K (panel (jc + j) / nr).
+                    // < m1, columns jc+j..jc+j+cols <= n1, k-range pc..pc+kc <= k; packed
+                    // operands hold every panel of every K block (see `ASrc` / `BSrc`).
                     unsafe {
                         let (a, a_rs, a_ks) = match g.a {
                             ASrc::Direct { ptr, lda } => (ptr.add(ir * lda + pc), lda, 1),
-                            ASrc::Packed { ptr, mr } => (ptr.add((ir / mr * g.k + pc) * mr), 1, mr),
+                            ASrc::Packed { ptr, mr } => (ptr.add(pc * m_pad + ir / mr * kc * mr), 1, mr),
                         };
                         let b = match g.b {
-                            BSrc::Prepacked { ptr } => ptr.add((jc + j) / nr * g.k * nr + pc * nv * l),
+                            BSrc::Prepacked { ptr } => ptr.add(pc * n_pad + (jc + j) / nr * kc * nr),
                             _ => pack.add(q * kc * nr),
                         };
+                        let epi = last.then(|| EpiRaw {
+                            bias: if g.bias.is_null() { g.bias } else { g.bias.add(ir) },
+                            res: if g.res.is_null() { g.res } else { g.res.add(ir * g.ldc + jc + j) },
+                            ldr: g.ldc,
+                            act: g.act,
+                        });
                         let t = Tile {
                             kc,
                             a,
@@ -525,16 +606,11 @@ unsafe fn gemm_block<S: Kernel>(
                             ldc: g.ldc,
                             cols,
                             load_c: !first,
-                            epi: epi.map(|e| EpiRaw {
-                                res: if e.res.is_null() { e.res } else { e.res.add(j) },
-                                ..e
-                            }),
+                            epi,
                         };
                         s.tile(nv, &t);
                     }
-                    q += 1;
                 }
-                ir += mr;
             }
             pc += kc;
             if pc >= g.k {
@@ -714,27 +790,37 @@ pub(crate) fn kernel_mr(isa: Isa) -> usize {
     with_kernel!(isa, |s| mr(s))
 }
 
-/// Packs row-major `a` (`m x k`, rows `lda` apart) into `ceil(m / mr)` panels of `k x mr`
-/// (k-major), zero-filling rows past `m`; `dst` holds `ceil(m / mr) * mr * k` floats.
-pub(crate) fn pack_a(mr: usize, m: usize, k: usize, a: &[f32], lda: usize, dst: &mut [f32]) {
-    if k == 0 {
-        return;
-    }
-    for q in 0..m.div_ceil(mr) {
-        let panel = &mut dst[q * k * mr..(q + 1) * k * mr];
-        for r in 0..mr {
-            let row = q * mr + r;
-            if row < m {
-                let src = &a[row * lda..row * lda + k];
-                for (p, &v) in src.iter().enumerate() {
-                    panel[p * mr + r] = v;
-                }
-            } else {
-                for p in 0..k {
-                    panel[p * mr + r] = 0.0;
+/// K block of the kernel of `isa` for depth `k` (see [`k_block`]).
+pub(crate) fn kernel_kc(isa: Isa, k: usize) -> usize {
+    k_block(with_kernel!(isa, |s| lanes_nr(s)).2, k)
+}
+
+/// Packs row-major `a` (`m x k`, rows `lda` apart) into the [`ASrc::Packed`] layout with panels
+/// of `mr` rows and K blocks of `kc` (from [`kernel_kc`]), zero-filling rows past `m`; `dst`
+/// holds `ceil(m / mr) * mr * k` floats.
+pub(crate) fn pack_a(mr: usize, kc: usize, m: usize, k: usize, a: &[f32], lda: usize, dst: &mut [f32]) {
+    let m_pad = m.div_ceil(mr) * mr;
+    let mut pc = 0;
+    while pc < k {
+        let kcb = kc.min(k - pc);
+        for q in 0..m.div_ceil(mr) {
+            let base = pc * m_pad + q * kcb * mr;
+            let panel = &mut dst[base..base + kcb * mr];
+            for r in 0..mr {
+                let row = q * mr + r;
+                if row < m {
+                    let src = &a[row * lda + pc..row * lda + pc + kcb];
+                    for (p, &v) in src.iter().enumerate() {
+                        panel[p * mr + r] = v;
+                    }
+                } else {
+                    for p in 0..kcb {
+                        panel[p * mr + r] = 0.0;
+                    }
                 }
             }
         }
+        pc += kcb;
     }
 }
 
@@ -760,7 +846,7 @@ impl PackedMatrix {
         }
         let mr = kernel_mr(isa);
         let mut data = alloc::vec![0.0; m.div_ceil(mr) * mr * k];
-        pack_a(mr, m, k, a, lda, &mut data);
+        pack_a(mr, kernel_kc(isa, k), m, k, a, lda, &mut data);
         PackedMatrix { isa, mr, m, k, data }
     }
 

@@ -180,9 +180,8 @@ pub struct Scratch {
     conv_out: AlignedBuf,
     /// Row offsets of the implicit im2col matrix.
     offsets: Vec<usize>,
-    /// Winograd transformed input and GEMM output.
-    wino_v: AlignedBuf,
-    wino_m: AlignedBuf,
+    /// Winograd buffers, one per worker thread.
+    wino: Vec<winograd::WinoBuf>,
 }
 
 impl Scratch {
@@ -197,8 +196,7 @@ impl Scratch {
         self.pack.iter().map(f).sum::<usize>()
             + f(&self.conv_in)
             + f(&self.conv_out)
-            + f(&self.wino_v)
-            + f(&self.wino_m)
+            + self.wino.iter().map(|w| w.capacity_bytes()).sum::<usize>()
             + self.offsets.capacity() * core::mem::size_of::<usize>()
     }
 }

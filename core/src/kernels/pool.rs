@@ -1,6 +1,7 @@
 //! Pooling.
 
 use super::{check_len, out_dim};
+use crate::simd::{self, Simd, SimdOp};
 
 /// Max pooling over `k x k` windows (PyTorch `MaxPool2d(k, stride, pad)`, `ceil_mode=False`):
 /// padding counts as `-inf`, output is `c x oh x ow` with `oh = (h + 2 pad - k) / stride + 1`.
@@ -13,28 +14,89 @@ pub fn max_pool2d(input: &[f32], c: usize, h: usize, w: usize, k: usize, stride:
     let (oh, ow) = (out_dim(h, k, stride, pad), out_dim(w, k, stride, pad));
     check_len("input", input.len(), c * h * w);
     check_len("out", out.len(), c * oh * ow);
-    // Separable: the max over window rows first (contiguous, vectorisable), then over columns.
-    let mut rowmax = alloc::vec![0.0f32; w];
-    for ch in 0..c {
-        let plane = &input[ch * h * w..(ch + 1) * h * w];
-        for oy in 0..oh {
-            let y0 = (oy * stride) as isize - pad as isize;
-            let ys = y0.max(0) as usize..((y0 + k as isize).min(h as isize)).max(0) as usize;
-            rowmax.fill(f32::NEG_INFINITY);
-            for y in ys {
-                for (m, &v) in rowmax.iter_mut().zip(&plane[y * w..(y + 1) * w]) {
-                    *m = if v > *m { v } else { *m };
+    let op = MaxPool { input, c, h, w, k, stride, pad, oh, ow, out };
+    simd::dispatch(simd::detect(), op);
+}
+
+struct MaxPool<'a> {
+    input: &'a [f32],
+    c: usize,
+    h: usize,
+    w: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+    oh: usize,
+    ow: usize,
+    out: &'a mut [f32],
+}
+
+impl SimdOp for MaxPool<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let MaxPool { input, c, h, w, k, stride, pad, oh, ow, out } = self;
+        let l = S::LANES;
+        let ninf = s.splat(f32::NEG_INFINITY);
+        // Separable: the max over the window's rows (contiguous), written into a row padded
+        // with -inf; then the max over `k` shifted loads of that row; then every `stride`-th.
+        let wp = w + 2 * pad;
+        let nwin = wp + 1 - k; // window starts on the padded row
+        let mut padded = alloc::vec![f32::NEG_INFINITY; wp + 2 * l];
+        let mut hmax = alloc::vec![f32::NEG_INFINITY; nwin.div_ceil(2 * l) * 2 * l + 2 * l];
+        for ch in 0..c {
+            let plane = &input[ch * h * w..(ch + 1) * h * w];
+            for oy in 0..oh {
+                let y0 = (oy * stride) as isize - pad as isize;
+                let ys = y0.max(0) as usize..((y0 + k as isize).min(h as isize)).max(0) as usize;
+                let row = &mut padded[pad..pad + w];
+                let mut x = 0;
+                while x < w {
+                    let n = (w - x).min(l);
+                    let mut m = ninf;
+                    for y in ys.clone() {
+                        // Safety: x + n <= w, inside row y of the plane.
+                        m = s.max(unsafe { s.load_partial(plane.as_ptr().add(y * w + x), n) }, m);
+                    }
+                    // Safety: x + n <= w = row.len().
+                    unsafe { s.store_partial(row.as_mut_ptr().add(x), n, m) };
+                    x += n;
                 }
-            }
-            let orow = &mut out[(ch * oh + oy) * ow..(ch * oh + oy + 1) * ow];
-            for (ox, o) in orow.iter_mut().enumerate() {
-                let x0 = (ox * stride) as isize - pad as isize;
-                let xs = x0.max(0) as usize..((x0 + k as isize).min(w as isize)).max(0) as usize;
-                let mut m = f32::NEG_INFINITY;
-                for &v in &rowmax[xs] {
-                    m = if v > m { v } else { m };
+                let mut x = 0;
+                while x < nwin {
+                    let mut m = ninf;
+                    for kx in 0..k {
+                        // Safety: x + kx + LANES <= nwin - 1 + k + LANES = wp + LANES <= padded.len().
+                        m = s.max(unsafe { s.load(padded.as_ptr().add(x + kx)) }, m);
+                    }
+                    // Safety: x + LANES <= hmax.len() (rounded up with slack).
+                    unsafe { s.store(hmax.as_mut_ptr().add(x), m) };
+                    x += l;
                 }
-                *o = m;
+                let orow = &mut out[(ch * oh + oy) * ow..(ch * oh + oy + 1) * ow];
+                match stride {
+                    1 => orow.copy_from_slice(&hmax[..ow]),
+                    2 => {
+                        let mut o = 0;
+                        while o < ow {
+                            let n = (ow - o).min(l);
+                            // Safety: 2 o + 2 LANES <= 2 ow + 2 LANES <= hmax.len().
+                            unsafe {
+                                let a = s.load(hmax.as_ptr().add(2 * o));
+                                let b = s.load(hmax.as_ptr().add(2 * o + l));
+                                let (ev, _) = s.deinterleave(a, b);
+                                s.store_partial(orow.as_mut_ptr().add(o), n, ev);
+                            }
+                            o += n;
+                        }
+                    }
+                    _ => {
+                        for (o, v) in orow.iter_mut().enumerate() {
+                            *v = hmax[o * stride];
+                        }
+                    }
+                }
             }
         }
     }

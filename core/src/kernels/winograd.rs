@@ -12,8 +12,8 @@
 
 use alloc::vec::Vec;
 
-use super::gemm::{gemm_raw, kernel_mr, pack_a, with_kernel, ASrc, BSrc, GemmArgs};
-use super::{Act, ConvShape, Ctx, Scratch};
+use super::gemm::{gemm_raw, kernel_kc, kernel_mr, pack_a, with_kernel, ASrc, BSrc, GemmArgs};
+use super::{Act, AlignedBuf, ConvShape, Ctx, Scratch};
 use crate::simd::{math, Isa, Simd, SimdOp};
 
 /// `U[xi] = G g G^T` for every (co, ci), each of the 16 `c_out x c_in` matrices packed for the
@@ -57,36 +57,73 @@ impl WinogradWeights {
         let stride = c_out.div_ceil(mr) * mr * c_in;
         let mut data = alloc::vec![0.0f32; 16 * stride];
         for xi in 0..16 {
-            pack_a(mr, c_out, c_in, &u[xi * plane..(xi + 1) * plane], c_in, &mut data[xi * stride..(xi + 1) * stride]);
+            let dst = &mut data[xi * stride..(xi + 1) * stride];
+            pack_a(mr, kernel_kc(isa, c_in), c_out, c_in, &u[xi * plane..(xi + 1) * plane], c_in, dst);
         }
         WinogradWeights { isa, mr, stride, data }
     }
 }
 
-/// Scratch sizes and tile geometry for one input size.
+/// Tile geometry for one input size, and the band of tile rows one worker handles.
 #[derive(Clone, Copy)]
 struct Geom {
     c_in: usize,
     c_out: usize,
     h: usize,
     w: usize,
-    /// Tile rows and columns.
-    th: usize,
+    /// Tile columns.
     tw: usize,
     /// Length of one parity row of `Q` (`tw + 1`).
     qw: usize,
-    /// Rows of `Q` per channel (`2 th + 2`).
-    qh: usize,
+    /// First tile row of the band and number of tile rows in it.
+    ty0: usize,
+    rows: usize,
 }
 
 impl Geom {
+    /// Tiles in the band.
     fn tiles(&self) -> usize {
-        self.th * self.tw
+        self.rows * self.tw
+    }
+    /// Rows of the band's `Q` per channel.
+    fn qh(&self) -> usize {
+        2 * self.rows + 2
     }
 }
 
+/// Per-worker buffers: the band's `Q`, `V`, `M` and a GEMM packing buffer.
+#[derive(Default, Debug)]
+pub(crate) struct WinoBuf {
+    pack: Vec<AlignedBuf>,
+    q: AlignedBuf,
+    v: AlignedBuf,
+    m: AlignedBuf,
+}
+
+impl WinoBuf {
+    pub(crate) fn capacity_bytes(&self) -> usize {
+        let f = |b: &AlignedBuf| b.data.capacity() * 4;
+        self.pack.iter().map(f).sum::<usize>() + f(&self.q) + f(&self.v) + f(&self.m)
+    }
+}
+
+/// Floats of `V` + `M` a band may use (about 2 MB, a typical L2).
+const BAND_FLOATS: usize = 512 * 1024;
+
+/// A raw output pointer handed to band workers (each writes disjoint output rows).
+#[derive(Clone, Copy)]
+struct OutPtr(*mut f32);
+// Safety: band workers write disjoint rows of the output (see `conv3x3`).
+unsafe impl Send for OutPtr {}
+// Safety: as above; the pointer is only copied.
+unsafe impl Sync for OutPtr {}
+
 /// 3x3 stride-1 pad-1 convolution via F(2x2, 3x3). The caller checked every length and that
 /// `shape` is 3x3/1/1 with the weights' channel counts.
+///
+/// The tile rows are cut into bands whose `V` and `M` fit in L2; each band is transformed,
+/// multiplied and transformed back on its own, so bands are spread over the threads with no
+/// synchronisation and every output element is computed the same way for any thread count.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn conv3x3(
     ctx: &Ctx,
@@ -101,16 +138,77 @@ pub(crate) fn conv3x3(
 ) {
     let (h, w) = (shape.h, shape.w);
     let (th, tw) = (h.div_ceil(2), w.div_ceil(2));
-    let g = Geom { c_in: shape.c_in, c_out: shape.c_out, h, w, th, tw, qw: tw + 1, qh: 2 * th + 2 };
-    let t = g.tiles();
-    let isa = ww.isa;
+    let (c_in, c_out) = (shape.c_in, shape.c_out);
+    let threads = ctx.thread_count().min(th).max(1);
+    let budget_rows = (BAND_FLOATS / (16 * (c_in + c_out) * tw).max(1)).max(1);
+    let band = budget_rows.min(th.div_ceil(threads));
+    let nbands = th.div_ceil(band);
+    let workers = threads.min(nbands);
+    if s.wino.len() < workers {
+        s.wino.resize_with(workers, WinoBuf::default);
+    }
+    let geom = |b: usize| {
+        let ty0 = b * band;
+        Geom { c_in, c_out, h, w, tw, qw: tw + 1, ty0, rows: band.min(th - ty0) }
+    };
+    let outp = OutPtr(out.as_mut_ptr());
+    let run = |buf: &mut WinoBuf, first: usize| {
+        let o = outp;
+        let mut b = first;
+        while b < nbands {
+            // Safety: band b writes output rows 2 ty0 .. 2 (ty0 + rows) (clipped to h) of every
+            // channel, disjoint from every other band; `out` holds c_out x h x w (checked).
+            unsafe { band_conv(ww, input, geom(b), bias, residual, relu, o.0, buf) };
+            b += workers;
+        }
+    };
+    if workers == 1 {
+        run(&mut s.wino[0], 0);
+        return;
+    }
+    #[cfg(feature = "std")]
+    std::thread::scope(|scope| {
+        let mut bufs = s.wino.iter_mut();
+        let first = bufs.next().expect("one buffer per worker");
+        for (i, buf) in bufs.take(workers - 1).enumerate() {
+            scope.spawn(move || run(buf, i + 1));
+        }
+        run(first, 0);
+    });
+    #[cfg(not(feature = "std"))]
+    for (i, buf) in s.wino.iter_mut().take(workers).enumerate() {
+        run(buf, i);
+    }
+}
 
-    let q = s.conv_in.get(g.c_in * g.qh * 2 * g.qw);
-    fill_q(input, &g, q);
-    let v = s.wino_v.get(16 * g.c_in * t);
+/// One band: fill `Q`, input transform, 16 GEMMs, output transform.
+///
+/// # Safety
+/// `out` must be valid for writing output rows `2 g.ty0 .. 2 (g.ty0 + g.rows)` (clipped to `h`)
+/// of each of the `c_out` channels (`c_out x h x w` layout), and no other thread may access them.
+#[allow(clippy::too_many_arguments)]
+unsafe fn band_conv(
+    ww: &WinogradWeights,
+    input: &[f32],
+    g: Geom,
+    bias: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
+    out: *mut f32,
+    buf: &mut WinoBuf,
+) {
+    let isa = ww.isa;
+    let t = g.tiles();
+    let q = buf.q.get(g.c_in * g.qh() * 2 * g.qw);
+    with_kernel!(isa, |tok| tok.vectorize(FillQ { input, g, q }));
+    let q = &buf.q.get(g.c_in * g.qh() * 2 * g.qw)[..];
+    let v = buf.v.get(16 * g.c_in * t);
     with_kernel!(isa, |tok| tok.vectorize(InputTransform { q, v, g }));
-    let m = s.wino_m.get(16 * g.c_out * t);
+    let m = buf.m.get(16 * g.c_out * t);
     let (v_ptr, m_ptr) = (v.as_ptr(), m.as_mut_ptr());
+    if buf.pack.is_empty() {
+        buf.pack.push(AlignedBuf::default());
+    }
     for xi in 0..16 {
         let args = GemmArgs {
             m: g.c_out,
@@ -127,35 +225,61 @@ pub(crate) fn conv3x3(
         };
         // Safety: A is a packed c_out x c_in matrix for `isa`'s kernel (mr matches), B is the
         // c_in x t block of V, C the c_out x t block of M (disjoint from V and A).
-        unsafe { gemm_raw(isa, ctx.thread_count(), &mut s.pack, &args) };
+        unsafe { gemm_raw(isa, 1, &mut buf.pack, &args) };
     }
-    let m = &s.wino_m.get(16 * g.c_out * t)[..];
+    let m = &buf.m.get(16 * g.c_out * t)[..];
     let op = OutputTransform { m, g, bias, residual, relu, out };
     with_kernel!(isa, |tok| tok.vectorize(op));
 }
 
-/// `Q[ci][row][parity][i] = Xpad[ci][row][2i + parity]`, `Xpad` the input with a zero border
-/// of one (and zeros past the bottom / right edge up to the tile grid).
-fn fill_q(input: &[f32], g: &Geom, q: &mut [f32]) {
-    let (h, w, qw, qh) = (g.h, g.w, g.qw, g.qh);
-    for ci in 0..g.c_in {
-        let plane = &input[ci * h * w..(ci + 1) * h * w];
-        for row in 0..qh {
-            let dst = &mut q[(ci * qh + row) * 2 * qw..(ci * qh + row + 1) * 2 * qw];
-            let (even, odd) = dst.split_at_mut(qw);
-            if row == 0 || row > h {
-                even.fill(0.0);
-                odd.fill(0.0);
-                continue;
-            }
-            let src = &plane[(row - 1) * w..row * w];
-            // even[i] = Xpad[2i] = x[2i - 1]; odd[i] = Xpad[2i + 1] = x[2i].
-            even[0] = 0.0;
-            for i in 1..qw {
-                even[i] = if 2 * i - 1 < w { src[2 * i - 1] } else { 0.0 };
-            }
-            for (i, o) in odd.iter_mut().enumerate() {
-                *o = if 2 * i < w { src[2 * i] } else { 0.0 };
+/// `Q[ci][r][parity][i] = Xpad[ci][2 ty0 + r][2i + parity]`, `Xpad` the input with a zero
+/// border of one (and zeros past the bottom / right edge up to the tile grid).
+struct FillQ<'a> {
+    input: &'a [f32],
+    g: Geom,
+    q: &'a mut [f32],
+}
+
+impl SimdOp for FillQ<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) {
+        let g = self.g;
+        let l = S::LANES;
+        let (h, w, qw, qh) = (g.h, g.w, g.qw, g.qh());
+        for ci in 0..g.c_in {
+            let plane = &self.input[ci * h * w..(ci + 1) * h * w];
+            for r in 0..qh {
+                let row = 2 * g.ty0 + r; // padded row
+                let dst = &mut self.q[(ci * qh + r) * 2 * qw..(ci * qh + r + 1) * 2 * qw];
+                let (even, odd) = dst.split_at_mut(qw);
+                if row == 0 || row > h {
+                    even.fill(0.0);
+                    odd.fill(0.0);
+                    continue;
+                }
+                let src = &plane[(row - 1) * w..row * w];
+                // odd[i] = Xpad[2i + 1] = x[2i]; even[i + 1] = Xpad[2i + 2] = x[2i + 1].
+                even[0] = 0.0;
+                let mut i = 0;
+                while i < qw {
+                    let avail = w.saturating_sub(2 * i);
+                    let (na, nb) = (avail.min(l), avail.saturating_sub(l).min(l));
+                    // Safety: the loads read `na` / `nb` elements from 2i / 2i + LANES, all
+                    // below w = src.len(); the stores write at most qw - i (odd) and
+                    // qw - 1 - i (even from i + 1) elements.
+                    unsafe {
+                        let a = s.load_partial(src.as_ptr().add(2 * i.min(w / 2)), na);
+                        let b = if nb > 0 { s.load_partial(src.as_ptr().add(2 * i + l), nb) } else { s.zero() };
+                        let (ev, od) = s.deinterleave(a, b);
+                        s.store_partial(odd.as_mut_ptr().add(i), (qw - i).min(l), ev);
+                        if i + 1 < qw {
+                            s.store_partial(even.as_mut_ptr().add(i + 1), (qw - 1 - i).min(l), od);
+                        }
+                    }
+                    i += l;
+                }
             }
         }
     }
@@ -175,18 +299,18 @@ impl SimdOp for InputTransform<'_> {
         let g = self.g;
         let l = S::LANES;
         let t_all = g.tiles();
-        let ci_stride = t_all;
         let xi_stride = g.c_in * t_all;
+        let qh = g.qh();
         let (q, v) = (self.q, self.v.as_mut_ptr());
         for ci in 0..g.c_in {
-            for ty in 0..g.th {
+            for ty in 0..g.rows {
                 let mut tx = 0;
                 while tx < g.tw {
                     let n = (g.tw - tx).min(l);
-                    // d[r][c] for the patch rows 2ty..2ty+4 and columns 2tx+c.
+                    // d[r][c] for the patch rows 2ty..2ty+4 (of the band) and columns 2tx+c.
                     let mut d = [[s.zero(); 4]; 4];
                     for (r, drow) in d.iter_mut().enumerate() {
-                        let base = ((ci * g.qh + 2 * ty + r) * 2) * g.qw;
+                        let base = ((ci * qh + 2 * ty + r) * 2) * g.qw;
                         let even = &q[base..base + g.qw];
                         let odd = &q[base + g.qw..base + 2 * g.qw];
                         // Safety: tx + n <= tw and tx + 1 + n <= tw + 1 = qw, so every partial
@@ -210,7 +334,7 @@ impl SimdOp for InputTransform<'_> {
                     for (i, r) in tt.iter().enumerate() {
                         let vals = [s.sub(r[0], r[2]), s.add(r[1], r[2]), s.sub(r[2], r[1]), s.sub(r[1], r[3])];
                         for (j, &val) in vals.iter().enumerate() {
-                            let off = (i * 4 + j) * xi_stride + ci * ci_stride + tile0;
+                            let off = (i * 4 + j) * xi_stride + ci * t_all + tile0;
                             // Safety: off + n <= 16 * c_in * tiles = len of v (tile0 + n <=
                             // (ty + 1) * tw <= tiles).
                             unsafe { s.store_partial(v.add(off), n, val) };
@@ -223,13 +347,14 @@ impl SimdOp for InputTransform<'_> {
     }
 }
 
+/// Only built by [`band_conv`], whose caller guarantees `out` covers the band's output rows.
 struct OutputTransform<'a> {
     m: &'a [f32],
     g: Geom,
     bias: &'a [f32],
     residual: Option<&'a [f32]>,
     relu: bool,
-    out: &'a mut [f32],
+    out: *mut f32,
 }
 
 impl SimdOp for OutputTransform<'_> {
@@ -243,11 +368,11 @@ impl SimdOp for OutputTransform<'_> {
         let xi_stride = g.c_out * t_all;
         let (h, w) = (g.h, g.w);
         let m = self.m;
-        let out = self.out.as_mut_ptr();
+        let out = self.out;
         for co in 0..g.c_out {
             let b = if self.bias.is_empty() { 0.0 } else { self.bias[co] };
             let bv = s.splat(b);
-            for ty in 0..g.th {
+            for ty in 0..g.rows {
                 let mut tx = 0;
                 while tx < g.tw {
                     let n = (g.tw - tx).min(l);
@@ -267,7 +392,7 @@ impl SimdOp for OutputTransform<'_> {
                         sr[1][c] = s.sub(s.sub(mm[1][c], mm[2][c]), mm[3][c]);
                     }
                     for (i, r) in sr.iter().enumerate() {
-                        let y = 2 * ty + i;
+                        let y = 2 * (g.ty0 + ty) + i;
                         if y >= h {
                             break;
                         }
@@ -286,7 +411,8 @@ impl SimdOp for OutputTransform<'_> {
                             }
                             let mut val = val;
                             // Safety: o + part + cnt <= (co * h + y) * w + w <= c_out * h * w,
-                            // the checked length of out and of the residual.
+                            // the checked length of out and of the residual; row y belongs to
+                            // this band (the `band_conv` contract).
                             unsafe {
                                 if let Some(res) = self.residual {
                                     val = s.add(val, s.load_partial(res.as_ptr().add(o + part), cnt));

@@ -152,4 +152,9 @@ unsafe impl Simd for Neon {
         // Safety: NEON available (token).
         unsafe { (vzip1q_f32(a, b), vzip2q_f32(a, b)) }
     }
+    #[inline(always)]
+    fn deinterleave(self, a: float32x4_t, b: float32x4_t) -> (float32x4_t, float32x4_t) {
+        // Safety: NEON available (token).
+        unsafe { (vuzp1q_f32(a, b), vuzp2q_f32(a, b)) }
+    }
 }

@@ -128,4 +128,8 @@ unsafe impl Simd for Generic {
     fn interleave(self, a: F32x4, b: F32x4) -> (F32x4, F32x4) {
         ([a[0], b[0], a[1], b[1]], [a[2], b[2], a[3], b[3]])
     }
+    #[inline(always)]
+    fn deinterleave(self, a: F32x4, b: F32x4) -> (F32x4, F32x4) {
+        ([a[0], a[2], b[0], b[2]], [a[1], a[3], b[1], b[3]])
+    }
 }

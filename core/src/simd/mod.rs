@@ -291,4 +291,7 @@ pub unsafe trait Simd: Copy + Send + Sync + core::fmt::Debug + 'static {
     /// Interleaves lanes: returns `[a0, b0, a1, b1, ...]` (the first `LANES` values) and the
     /// next `LANES` values `[a(L/2), b(L/2), ...]`.
     fn interleave(self, a: Self::F32, b: Self::F32) -> (Self::F32, Self::F32);
+    /// Splits the `2 * LANES` values `a ++ b` into the even-indexed and the odd-indexed ones
+    /// (the inverse of [`Simd::interleave`]).
+    fn deinterleave(self, a: Self::F32, b: Self::F32) -> (Self::F32, Self::F32);
 }

@@ -120,4 +120,8 @@ unsafe impl Simd for Simd128 {
     fn interleave(self, a: v128, b: v128) -> (v128, v128) {
         (i32x4_shuffle::<0, 4, 1, 5>(a, b), i32x4_shuffle::<2, 6, 3, 7>(a, b))
     }
+    #[inline(always)]
+    fn deinterleave(self, a: v128, b: v128) -> (v128, v128) {
+        (i32x4_shuffle::<0, 2, 4, 6>(a, b), i32x4_shuffle::<1, 3, 5, 7>(a, b))
+    }
 }

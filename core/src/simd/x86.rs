@@ -183,6 +183,16 @@ unsafe impl Simd for Avx2 {
             (_mm256_permute2f128_ps::<0x20>(lo, hi), _mm256_permute2f128_ps::<0x31>(lo, hi))
         }
     }
+    #[inline(always)]
+    fn deinterleave(self, a: __m256, b: __m256) -> (__m256, __m256) {
+        // Safety: AVX2 available (token).
+        unsafe {
+            let ev = _mm256_shuffle_ps::<0b10_00_10_00>(a, b); // a0 a2 b0 b2 | a4 a6 b4 b6
+            let od = _mm256_shuffle_ps::<0b11_01_11_01>(a, b); // a1 a3 b1 b3 | a5 a7 b5 b7
+            let fix = |v: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(v)));
+            (fix(ev), fix(od))
+        }
+    }
 }
 
 // Safety: `try_new` returns a token only when AVX-512F (and AVX2+FMA) are detected; every method
@@ -311,6 +321,15 @@ unsafe impl Simd for Avx512 {
             let lo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
             let hi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
             (_mm512_permutex2var_ps(a, lo, b), _mm512_permutex2var_ps(a, hi, b))
+        }
+    }
+    #[inline(always)]
+    fn deinterleave(self, a: __m512, b: __m512) -> (__m512, __m512) {
+        // Safety: AVX-512F available (token).
+        unsafe {
+            let ev = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+            let od = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+            (_mm512_permutex2var_ps(a, ev, b), _mm512_permutex2var_ps(a, od, b))
         }
     }
 }

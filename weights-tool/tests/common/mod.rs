@@ -76,6 +76,7 @@ impl P {
         }
         self.op(b't')
     }
+    #[allow(clippy::too_many_arguments)]
     /// `_rebuild_tensor_v2(persistent_id(('storage', torch.<ty>, key, 'cuda:0', numel)), offset, size, stride, False, OrderedDict())`.
     pub fn tensor(&mut self, ty: &str, key: &str, numel: usize, offset: usize, size: &[usize], stride: &[usize], legacy: bool) -> &mut Self {
         self.global("torch._utils", "_rebuild_tensor_v2").mark();
@@ -137,7 +138,7 @@ pub fn state_dict_pickle(ts: &[T], legacy: bool) -> Vec<u8> {
 pub fn legacy_file(ts: &[T]) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend(P::default().proto().raw(&[0x8a, 10]).raw(&0x1950a86a20f9469cfc6cu128.to_le_bytes()[..10]).stop());
-    out.extend(P::default().proto().raw(&[b'M']).raw(&1001u16.to_le_bytes()).stop());
+    out.extend(P::default().proto().raw(b"M").raw(&1001u16.to_le_bytes()).stop());
     out.extend(P::default().proto().op(b'}').s("little_endian").op(0x88).op(b's').stop());
     out.extend(state_dict_pickle(ts, true));
     let mut keys = P::default();
