@@ -48,10 +48,16 @@ gcc --version | head -n1
 valgrind --version
 
 # ---- build -------------------------------------------------------------------------------------
-step "cargo build --release -p tmnet-lite-capi (staticlib, cdylib, helper examples)"
-cargo build --release -p tmnet-lite-capi --lib --examples
+step "cargo build --release -p tmnet-lite-capi --lib (staticlib, cdylib)"
+cargo build --release -p tmnet-lite-capi --lib
 [ -f "$LIBDIR/libtmnet_lite_capi.a" ] || die "no $LIBDIR/libtmnet_lite_capi.a"
 [ -f "$LIBDIR/libtmnet_lite_capi.so" ] || die "no $LIBDIR/libtmnet_lite_capi.so"
+# The helper examples (test model, PNG -> PAM, reference OBJ) in the test profile: `cargo test
+# --workspace` (scripts/test.sh) has already built them there, with the dev-dependencies they share
+# with the tests, so this is usually a no-op (in release it would rebuild cbindgen and syn).
+step "cargo build --profile test -p tmnet-lite-capi --examples (helpers)"
+cargo build --profile test -p tmnet-lite-capi --examples
+EXDIR="$TARGET_DIR/debug/examples"
 
 rm -rf "$OUT"
 mkdir -p "$OUT"
@@ -62,14 +68,14 @@ SEED=7
 SAMPLES=1000
 
 step "inputs: test model, sample image, reference OBJ from the Rust engine (isa $ISA)"
-"$LIBDIR/examples/make_test_model" "$OUT/test.tmw"
+"$EXDIR/make_test_model" "$OUT/test.tmw"
 IMAGE=""
 for cand in "$SHARED/data/images/renders/p2m_chair_0.png" "$ROOT"/examples/images/*.png "$SHARED"/data/images/renders/*.png; do
   if [ -f "$cand" ]; then IMAGE=$cand; break; fi
 done
 [ -n "$IMAGE" ] || die "no sample PNG (set TMNET_SHARED, or add examples/images/*.png)"
-"$LIBDIR/examples/png_to_pam" "$IMAGE" "$OUT/input.pam"
-"$LIBDIR/examples/reference_obj" "$OUT/test.tmw" "$OUT/input.pam" "$OUT/reference.obj" "$SEED" "$SAMPLES" 1 "$ISA"
+"$EXDIR/png_to_pam" "$IMAGE" "$OUT/input.pam"
+"$EXDIR/reference_obj" "$OUT/test.tmw" "$OUT/input.pam" "$OUT/reference.obj" "$SEED" "$SAMPLES" 1 "$ISA"
 
 step "compile with gcc: plain, ASAN, shared library"
 ASAN_CFLAGS="-O1 -g -fsanitize=address -fno-omit-frame-pointer"

@@ -701,7 +701,7 @@ fn infer_compact_metadata(sd: &StateDict) -> Result<Metadata> {
 
 /// The canonical layers a compact configuration implies, with their compact names.
 pub(crate) fn compact_blocks(sd: &StateDict, config: &ModelConfig) -> Vec<Block> {
-    let shape0 = |k: &str, a: usize| sd.get(k).and_then(|t| t.shape.get(a).copied());
+    let shape0 = |k: &str, a: usize| sd.get(k).and_then(|t| t.shape.get(a).copied()).map(|d| d.min(1 << 24));
     let d = Dims {
         in_ch: shape0("encoder.conv1.weight", 1).unwrap_or(3),
         // The metadata's width (files written before `encoder_width` existed: the stem's channels).

@@ -167,8 +167,10 @@ pub struct Dims {
     pub point: [usize; 3],
 }
 
+/// A dimension of `key`, capped so that widths derived from it cannot overflow (a crafted shape with
+/// a zero dimension may declare huge others); a mismatch is then reported as a shape problem.
 fn dim(sd: &StateDict, key: &str, axis: usize) -> Option<usize> {
-    sd.get(key).and_then(|t| t.shape.get(axis).copied())
+    sd.get(key).and_then(|t| t.shape.get(axis).copied()).map(|d| d.min(1 << 24))
 }
 
 impl Dims {

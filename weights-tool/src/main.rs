@@ -250,7 +250,7 @@ fn inspect(input: &Path, sha: bool, as_json: bool) -> Result<ExitCode> {
     let sd = tw::read_checkpoint(&bytes).with_context(|| format!("reading {}", input.display()))?;
     let layout = tw::detect_layout(&sd);
     let total: usize = sd.tensors.iter().map(|(_, t)| t.data.len()).sum();
-    let elements: usize = sd.tensors.iter().map(|(_, t)| t.numel()).sum();
+    let elements: usize = sd.tensors.iter().fold(0usize, |a, (_, t)| a.saturating_add(t.numel()));
     let mut header_j = serde_json::Value::Null;
     let mut config_j = serde_json::Value::Null;
     let mut lines = Vec::new();
@@ -303,11 +303,22 @@ fn inspect(input: &Path, sha: bool, as_json: bool) -> Result<ExitCode> {
         lines.push(format!("note: {n}"));
     }
     let mut tj = Vec::new();
-    lines.push(format!("{:<48} {:>8} {:>16} {:>10}{}", "tensor", "dtype", "shape", "bytes", if sha { "  sha256" } else { "" }));
+    let compact = sd.format == tw::SourceFormat::Compact;
+    let dname = |t: &tw::Tensor| if compact { t.dtype.to_compact().map(|d| d.name()).unwrap_or("?") } else { t.dtype.name() };
+    let off_col = |name: &str| if compact { format!(" {:>10}", offsets.get(name).copied().unwrap_or(0)) } else { String::new() };
+    lines.push(format!(
+        "{:<48} {:>8} {:>16}{} {:>10}{}",
+        "tensor",
+        "dtype",
+        "shape",
+        if compact { format!(" {:>10}", "offset") } else { String::new() },
+        "bytes",
+        if sha { "  sha256" } else { "" }
+    ));
     for (name, t) in &sd.tensors {
         let h = if sha { tw::sha256_hex(&t.data) } else { String::new() };
-        lines.push(format!("{:<48} {:>8} {:>16} {:>10}{}{}", name, t.dtype.name(), t.shape_string(), t.data.len(), if sha { "  " } else { "" }, h));
-        let mut o = json!({"name": name, "dtype": t.dtype.name(), "shape": t.shape, "bytes": t.data.len()});
+        lines.push(format!("{:<48} {:>8} {:>16}{} {:>10}{}{}", name, dname(t), t.shape_string(), off_col(name), t.data.len(), if sha { "  " } else { "" }, h));
+        let mut o = json!({"name": name, "dtype": dname(t), "shape": t.shape, "bytes": t.data.len()});
         if let Some(off) = offsets.get(name) {
             o["offset"] = json!(off);
         }

@@ -125,7 +125,7 @@ pub fn write(tensors: &[(String, Tensor)], metadata: &[(String, String)]) -> Res
     }
     let mut off = 0usize;
     for (name, t) in tensors {
-        if t.data.len() != t.numel() * t.dtype.size() {
+        if Some(t.data.len()) != t.numel().checked_mul(t.dtype.size()) {
             ibail!(ShapeMismatch, "tensor '{}': {} bytes for shape {:?} of {}", name, t.data.len(), t.shape, t.dtype.name());
         }
         if map.contains_key(name) {

@@ -168,7 +168,9 @@ impl Tensor {
 
     /// Number of elements.
     pub fn numel(&self) -> usize {
-        self.shape.iter().product()
+        // Saturating, as the compact reader counts: a shape with a zero dimension has no elements
+        // however large the others are.
+        self.shape.iter().fold(1usize, |a, &d| a.saturating_mul(d))
     }
 
     /// The values as f64 (exact for every float dtype); `None` for integer dtypes.

@@ -372,3 +372,18 @@ fn pickle_opcodes_and_limits() {
     let e = read_checkpoint(&z).unwrap_err();
     assert_eq!(e.kind(), ImportErrorKind::LimitExceeded, "{e}");
 }
+
+#[test]
+fn zero_sized_tensors_with_huge_dimensions_do_not_overflow() {
+    // safetensors: a [2^40, 0] tensor is legal (no data) and must not overflow anything downstream.
+    for shape in ["[1099511627776,0]", "[0,1099511627776,1099511627776]"] {
+        let mut h = format!("{{\"encoder.conv1.weight\":{{\"dtype\":\"F32\",\"shape\":{shape},\"data_offsets\":[0,0]}},\"encoder.fc.weight\":{{\"dtype\":\"F32\",\"shape\":{shape},\"data_offsets\":[0,0]}}}}").into_bytes();
+        h.resize(h.len().div_ceil(8) * 8, b' ');
+        let mut st = (h.len() as u64).to_le_bytes().to_vec();
+        st.extend_from_slice(&h);
+        if let Ok(sd) = read_checkpoint(&st) {
+            let _ = tmnet_lite_weights::verify(&sd);
+            let _ = tmnet_lite_weights::convert(&sd, &Default::default());
+        }
+    }
+}

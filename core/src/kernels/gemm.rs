@@ -497,12 +497,15 @@ fn lanes_nr<S: Kernel>(_: S) -> (usize, usize, usize) {
 }
 
 /// A raw pointer that may cross to a worker thread.
+#[cfg(feature = "std")]
 #[derive(Clone, Copy)]
 struct SendPtr<T>(T);
 // Safety: used only to hand disjoint parts of C (and read-only inputs) to scoped worker threads;
 // the driver guarantees no two threads touch the same element.
+#[cfg(feature = "std")]
 unsafe impl<T> Send for SendPtr<T> {}
 // Safety: as above; shared references to the wrapper only copy the pointer.
+#[cfg(feature = "std")]
 unsafe impl<T> Sync for SendPtr<T> {}
 
 /// Everything the blocked driver needs, validated, as raw parts.

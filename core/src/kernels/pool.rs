@@ -1,7 +1,7 @@
 //! Pooling.
 
 use super::{check_len, out_dim};
-use crate::simd::{self, Simd, SimdOp};
+use crate::simd::{self, Isa, Simd, SimdOp};
 
 /// Max pooling over `k x k` windows (PyTorch `MaxPool2d(k, stride, pad)`, `ceil_mode=False`):
 /// padding counts as `-inf`, output is `c x oh x ow` with `oh = (h + 2 pad - k) / stride + 1`.
@@ -9,13 +9,19 @@ use crate::simd::{self, Simd, SimdOp};
 /// Panics when `stride == 0`, `k == 0`, the window does not fit, or a slice is too short.
 #[allow(clippy::too_many_arguments)]
 pub fn max_pool2d(input: &[f32], c: usize, h: usize, w: usize, k: usize, stride: usize, pad: usize, out: &mut [f32]) {
+    max_pool2d_isa(simd::detect(), input, c, h, w, k, stride, pad, out);
+}
+
+/// [`max_pool2d`] on a given ISA (tests run every one).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn max_pool2d_isa(isa: Isa, input: &[f32], c: usize, h: usize, w: usize, k: usize, stride: usize, pad: usize, out: &mut [f32]) {
     assert!(stride > 0 && k > 0, "tmnet-lite max_pool2d: k and stride must be > 0");
     assert!(h + 2 * pad >= k && w + 2 * pad >= k, "tmnet-lite max_pool2d: window larger than the padded input");
     let (oh, ow) = (out_dim(h, k, stride, pad), out_dim(w, k, stride, pad));
     check_len("input", input.len(), c * h * w);
     check_len("out", out.len(), c * oh * ow);
     let op = MaxPool { input, c, h, w, k, stride, pad, oh, ow, out };
-    simd::dispatch(simd::detect(), op);
+    simd::dispatch(super::effective(isa), op);
 }
 
 struct MaxPool<'a> {

@@ -510,13 +510,15 @@ fn gemv_matches_reference() {
 #[test]
 fn pools_match_reference() {
     let mut rng = Rng::new(9);
-    for &(c, h, w, k, s, p) in &[(4, 112, 112, 3, 2, 1), (3, 7, 9, 3, 2, 1), (2, 5, 5, 2, 2, 0), (2, 6, 7, 3, 1, 1), (1, 1, 1, 1, 1, 0), (2, 8, 8, 5, 3, 2)] {
-        let input = rng.vec(c * h * w);
-        let (oh, ow) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
-        let (mut got, mut want) = (vec![0.0; c * oh * ow], vec![1.0; c * oh * ow]);
-        max_pool2d(&input, c, h, w, k, s, p, &mut got);
-        reference::max_pool2d(&input, c, h, w, k, s, p, &mut want);
-        assert_eq!(got, want, "max_pool2d {c}x{h}x{w} k{k} s{s} p{p}");
+    for isa in simd::available() {
+        for &(c, h, w, k, s, p) in &[(4, 112, 112, 3, 2, 1), (3, 7, 9, 3, 2, 1), (2, 5, 5, 2, 2, 0), (2, 6, 7, 3, 1, 1), (1, 1, 1, 1, 1, 0), (2, 8, 8, 5, 3, 2), (2, 33, 35, 3, 2, 1), (1, 40, 41, 4, 3, 1)] {
+            let input = rng.vec(c * h * w);
+            let (oh, ow) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
+            let (mut got, mut want) = (vec![0.0; c * oh * ow], vec![1.0; c * oh * ow]);
+            pool::max_pool2d_isa(isa, &input, c, h, w, k, s, p, &mut got);
+            reference::max_pool2d(&input, c, h, w, k, s, p, &mut want);
+            assert_eq!(got, want, "{isa} max_pool2d {c}x{h}x{w} k{k} s{s} p{p}");
+        }
     }
     for &(c, h, w) in &[(512, 7, 7), (3, 1, 1), (5, 13, 3)] {
         let input = rng.vec(c * h * w);
