@@ -86,6 +86,8 @@ C_WARN="-std=c11 -Wall -Wextra -Werror -Icapi/include"
 SYS_LIBS="-lpthread -ldl -lm -lrt -lutil"
 gcc -O2 -g $C_WARN -o "$OUT/plain/misuse" capi/tests/c/misuse.c "$LIBDIR/libtmnet_lite_capi.a" $SYS_LIBS
 gcc $ASAN_CFLAGS $C_WARN -o "$OUT/asan/misuse" capi/tests/c/misuse.c "$LIBDIR/libtmnet_lite_capi.a" $SYS_LIBS
+gcc -O2 -g $C_WARN -o "$OUT/plain/leak_canary" capi/tests/c/leak_canary.c "$LIBDIR/libtmnet_lite_capi.a" $SYS_LIBS
+gcc $ASAN_CFLAGS $C_WARN -o "$OUT/asan/leak_canary" capi/tests/c/leak_canary.c "$LIBDIR/libtmnet_lite_capi.a" $SYS_LIBS
 # The header also compiles as C++ (cpp_compat) when a C++ compiler is present.
 if command -v g++ >/dev/null 2>&1; then
   echo '#include "tmnet_lite.h"
@@ -139,6 +141,16 @@ run_example() {
 }
 
 COMPARED=(--isa "$ISA" --threads 1 --seed "$SEED" --samples "$SAMPLES")
+
+# ---- the checkers are live ---------------------------------------------------------------------
+# A program that forgets its engine must be reported by both leak checkers: otherwise a clean run
+# below would prove nothing about the library's own allocations.
+step "leak canary: LeakSanitizer and valgrind must report a forgotten engine"
+if "$OUT/asan/leak_canary" "$OUT/test.tmw" 2> "$OUT/canary-asan.stderr"; then die "LeakSanitizer did not report the leaked engine"; fi
+grep -q 'ERROR: LeakSanitizer: detected memory leaks' "$OUT/canary-asan.stderr" || { cat "$OUT/canary-asan.stderr" >&2; die "leak canary (ASAN): no leak report"; }
+if "${VALGRIND[@]}" "$OUT/plain/leak_canary" "$OUT/test.tmw" 2> "$OUT/canary-valgrind.stderr"; then die "valgrind did not report the leaked engine"; fi
+grep -q 'definitely lost' "$OUT/canary-valgrind.stderr" || { cat "$OUT/canary-valgrind.stderr" >&2; die "leak canary (valgrind): no leak report"; }
+echo "both leak checkers report the forgotten engine"
 
 # ---- the example -------------------------------------------------------------------------------
 step "example, plain (static library)"

@@ -11,6 +11,10 @@
 //! while another thread is inside a call with the same handle is safe: the object is dropped when
 //! the last call using it returns.
 //!
+//! The table stores each address XOR-ed with a constant, not the address itself, so that leak
+//! checkers (valgrind, LeakSanitizer) do not count the table as a reference: a handle the program
+//! forgets to free is reported as leaked, as it would be without the table.
+//!
 //! What is not guarded: after a handle is freed, the allocator may give its address to a new object
 //! of the same kind; the stale pointer then names that new object. Pointers returned by accessors
 //! (e.g. `tmnet_mesh_positions`) point into the object and dangle once it is freed.
@@ -35,7 +39,13 @@ pub(crate) trait Handle: Send + Sync + 'static {
     const NAME: &'static str;
 }
 
+/// Keys are `address ^ HIDE` (see the module docs).
 static LIVE: Mutex<BTreeMap<usize, Kind>> = Mutex::new(BTreeMap::new());
+const HIDE: usize = 0xA5A5_A5A5_A5A5_A5A5_u64 as usize;
+
+fn key<T>(p: *const T) -> usize {
+    p as usize ^ HIDE
+}
 
 fn live() -> MutexGuard<'static, BTreeMap<usize, Kind>> {
     // Nothing panics while the lock is held; if something ever did, the table is still consistent
@@ -54,7 +64,7 @@ fn not_live<T: Handle>(arg: &str, found: Option<Kind>) -> Failure {
 /// Register `value` and return its handle.
 pub(crate) fn publish<T: Handle>(value: T) -> *mut T {
     let p = Arc::into_raw(Arc::new(value)).cast_mut();
-    live().insert(p as usize, T::KIND);
+    live().insert(key(p), T::KIND);
     p
 }
 
@@ -64,7 +74,7 @@ pub(crate) fn acquire<T: Handle>(p: *const T, arg: &str) -> FfiResult<Arc<T>> {
         return Err(null(arg));
     }
     let table = live();
-    match table.get(&(p as usize)).copied() {
+    match table.get(&key(p)).copied() {
         Some(k) if k == T::KIND => {
             // Safety: the address is registered with T's kind, so it came from `Arc::<T>::into_raw`
             // in `publish` and the table still owns that strong reference (only `release` gives it
@@ -85,9 +95,9 @@ pub(crate) fn release<T: Handle>(p: *mut T, arg: &str) -> FfiResult {
     }
     {
         let mut table = live();
-        match table.get(&(p as usize)).copied() {
+        match table.get(&key(p)).copied() {
             Some(k) if k == T::KIND => {
-                table.remove(&(p as usize));
+                table.remove(&key(p));
             }
             other => return Err(not_live::<T>(arg, other)),
         }
@@ -103,11 +113,13 @@ pub(crate) fn release<T: Handle>(p: *mut T, arg: &str) -> FfiResult {
 mod tests {
     use super::*;
 
-    struct A(#[allow(dead_code)] u64);
+    #[derive(Debug)]
+    struct A(u64);
     impl Handle for A {
         const KIND: Kind = Kind::Engine;
         const NAME: &'static str = "a";
     }
+    #[derive(Debug)]
     struct B;
     impl Handle for B {
         const KIND: Kind = Kind::Mesh;

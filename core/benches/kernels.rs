@@ -190,6 +190,7 @@ fn main() {
     println!("# GFLOP/s from the fastest wall-clock run; cpu-GF/s from on-CPU time (1 thread only)");
     println!("{:<8} {:>3} {:<28} {:>9} {:>9} {:>9} {:>9}", "isa", "thr", "shape", "GFLOP/s", "cpu-GF/s", "best ms", "med ms");
 
+    let mut summary = Vec::new();
     for &isa in &isas {
         for &threads in &thread_counts {
             let ctx = Ctx { isa, threads };
@@ -242,6 +243,7 @@ fn main() {
                 print_row(isa, threads, "maxpool 3x3/2 64@112", 0.0, &t);
             }
             if all_convs {
+                summary.push((isa, threads, encoder_ms));
                 let cpu = if threads == 1 && encoder_cpu_ms.is_finite() {
                     format!("{:.1}", encoder_flops / (encoder_cpu_ms * 1e-3) / 1e9)
                 } else {
@@ -259,6 +261,9 @@ fn main() {
                 );
             }
             for (name, m, n, k, act) in mlp_rows() {
+                if !keep(&name) && !keep(&format!("{name} [packed]")) && !(plain && keep(&format!("{name} [plain]"))) {
+                    continue;
+                }
                 let a = rand_vec(m * k, &mut seed);
                 let b = rand_vec(k * n, &mut seed);
                 let bias = rand_vec(m, &mut seed);
@@ -284,6 +289,11 @@ fn main() {
                     print_row(isa, threads, &name, flops, &t);
                 }
             }
+        }
+    }
+    for &(isa, threads, ms) in &summary {
+        if let Some(&(_, _, one)) = summary.iter().find(|&&(i, t, _)| i == isa && t == 1) {
+            println!("# {isa}: resnet18 convs+pool on {threads} thread(s): {ms:.2} ms (best runs), {:.2}x vs 1 thread", one / ms);
         }
     }
 }

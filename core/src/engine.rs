@@ -150,6 +150,11 @@ impl<'w> Engine<'w> {
             if h.stage() > cfg.stages {
                 continue;
             }
+            // A stage-1-only model converted from AtlasNet or the authors' point-cloud pretraining has
+            // no estimator: it deforms but cannot prune.
+            if h == Head::Estimate1 && cfg.stages == 1 && weights.get(&names::head_weight(h.name(), 1)).is_none() {
+                continue;
+            }
             let act = match h {
                 Head::Estimate1 | Head::Estimate2 => Act::Sigmoid,
                 _ => Act::Tanh,

@@ -188,7 +188,7 @@ pub(crate) fn run(engine: &Engine<'_>, z: &[f32], opts: &ReconstructOptions, enc
     keep(&mut kept, StageKind::Stage1, &pos, &alive)?;
 
     let sampling = Sampling { num_samples: n_samples, min_samples_per_face: opts.min_samples_per_face, seed: opts.seed };
-    if opts.prune {
+    if opts.prune && engine.has_head(Head::Estimate1) {
         let o = estimate_and_prune(engine, z, &pos, &mut alive, 1, tau[0], &sampling, &mut scratch)?;
         (stats.pruned1, face_errors[0]) = (o.pruned, o.face_errors);
         (t.sample1_ms, t.estimate1_ms, t.prune1_ms) = (o.sample_ms, o.estimate_ms, o.prune_ms);

@@ -14,7 +14,8 @@ PROFILE    ?= release
 BUILD      ?= .
 CC         ?= cc
 CFLAGS     ?= -O2 -g
-CFLAGS     += -std=c11 -Wall -Wextra -Wpedantic -Werror -I$(ROOT)/capi/include
+# Always added, also when CFLAGS is given on the command line.
+ALL_CFLAGS := -std=c11 -Wall -Wextra -Wpedantic -Werror -I$(ROOT)/capi/include
 LINK       ?= static
 
 LIBDIR     := $(TARGET_DIR)/$(PROFILE)
@@ -50,7 +51,7 @@ endif
 
 $(BUILD)/reconstruct: reconstruct.c $(ROOT)/capi/include/tmnet_lite.h $(LIB_DEP)
 	@mkdir -p $(BUILD)
-	$(CC) $(CFLAGS) -o $@ reconstruct.c $(LDFLAGS) $(LIB_LINK)
+	$(CC) $(ALL_CFLAGS) $(CFLAGS) -o $@ reconstruct.c $(LDFLAGS) $(LIB_LINK)
 
 run: $(BUILD)/reconstruct
 	$(BUILD)/reconstruct $(MODEL) $(IMAGE) $(OUT)

@@ -144,3 +144,40 @@ impl<const D: usize> Sigmoid for Tensor<D> {
         burn::tensor::activation::sigmoid(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::KdTree;
+
+    /// The gathered Chamfer (neighbours found outside the graph) has the same value and gradient
+    /// as the dense matmul form.
+    #[test]
+    fn gathered_chamfer_matches_dense_value_and_gradient() {
+        let dev = Device::flex().autodiff();
+        let a: Vec<[f32; 3]> = (0..37).map(|i| [(i as f32 * 0.37).sin(), (i as f32 * 0.21).cos(), (i as f32 * 0.05) - 0.9]).collect();
+        let b: Vec<[f32; 3]> = (0..29).map(|i| [(i as f32 * 0.53).cos(), (i as f32 * 0.17).sin(), 0.8 - (i as f32 * 0.06)]).collect();
+        // Gathered.
+        let ta = t_pts(&a, &dev).require_grad();
+        let tb = t_pts(&b, &dev);
+        let (kb, ka) = (KdTree::new(&b), KdTree::new(&a));
+        let ab: Vec<u32> = a.iter().map(|&p| kb.nearest(p).0).collect();
+        let ba: Vec<u32> = b.iter().map(|&p| ka.nearest(p).0).collect();
+        let g = nn_term(ta.clone(), tb.clone(), &ab, &dev) + nn_term(tb.clone(), ta.clone(), &ba, &dev);
+        let gg = ta.grad(&g.backward()).unwrap();
+        // Dense: full pairwise squared distances, min over each axis.
+        let ta2 = t_pts(&a, &dev).require_grad();
+        let d: Tensor<2> = {
+            let aa = ta2.clone().powi_scalar(2).sum_dim(1); // [Na,1]
+            let bb = tb.clone().powi_scalar(2).sum_dim(1).transpose(); // [1,Nb]
+            aa + bb - ta2.clone().matmul(tb.clone().transpose()).mul_scalar(2.0)
+        };
+        let dense = d.clone().min_dim(1).mean() + d.min_dim(0).mean();
+        let gd = ta2.grad(&dense.backward()).unwrap();
+        let (vg, vd) = (scalar(&g), scalar(&dense));
+        assert!((vg - vd).abs() < 1e-5, "value {vg} vs {vd}");
+        let (g1, g2) = (to_vec(gg), to_vec(gd));
+        let md = g1.iter().zip(&g2).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        assert!(md < 1e-5, "gradient differs by {md}");
+    }
+}

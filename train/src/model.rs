@@ -273,6 +273,61 @@ impl Head {
     }
 }
 
+/// A per-point dense layer (1x1 conv) with batch norm.
+#[derive(Module, Debug)]
+pub struct PointLayer {
+    /// `[in, out]`.
+    pub w: Param<Tensor<2>>,
+    /// `[out]`.
+    pub b: Param<Tensor<1>>,
+    /// BN over points.
+    pub bn: BatchNorm,
+}
+
+impl PointLayer {
+    fn new(i: usize, o: usize, init: &mut Init, dev: &Device) -> Self {
+        PointLayer { w: init.uniform([i, o], (6.0 / i as f32).sqrt(), dev), b: init.uniform([o], 1.0 / (i as f32).sqrt(), dev), bn: bn(o, dev) }
+    }
+    fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        self.bn.forward(x.matmul(self.w.val()) + self.b.val().unsqueeze::<2>())
+    }
+}
+
+/// PointNet encoder of the authors' autoencoder pretraining (`model.py:41-74,180-206`):
+/// 3 -> 64 -> 128 -> 1024 per point (BN; ReLU after the first two), max over points, then
+/// dense 1024 -> latent + BN + ReLU.
+#[derive(Module, Debug)]
+pub struct PointNet {
+    /// Per-point layers.
+    pub layers: Vec<PointLayer>,
+    /// Global layer.
+    pub fc: PointLayer,
+}
+
+impl PointNet {
+    fn new(latent: usize, init: &mut Init, dev: &Device) -> Self {
+        PointNet {
+            layers: vec![PointLayer::new(3, 64, init, dev), PointLayer::new(64, 128, init, dev), PointLayer::new(128, 1024, init, dev)],
+            fc: PointLayer::new(1024, latent, init, dev),
+        }
+    }
+
+    /// `[B, N, 3]` -> `[B, latent]`.
+    pub fn forward(&self, pts: Tensor<3>) -> Tensor<2> {
+        let [b, n, _] = pts.dims();
+        let mut x: Tensor<2> = pts.reshape([b * n, 3]);
+        for (i, l) in self.layers.iter().enumerate() {
+            x = l.forward(x);
+            if i < 2 {
+                x = relu(x);
+            }
+        }
+        let c = x.dims()[1];
+        let g: Tensor<2> = x.reshape([b, n, c]).max_dim(1).reshape([b, c]);
+        relu(self.fc.forward(g))
+    }
+}
+
 /// The whole network.
 #[derive(Module, Debug)]
 pub struct TmNet {
@@ -280,15 +335,24 @@ pub struct TmNet {
     pub encoder: Encoder,
     /// deform1, estimate1, deform2, estimate2, refine.
     pub heads: Vec<Head>,
+    /// Point-cloud encoder (only in runs with an autoencoder pretraining stage; not exported).
+    pub pointnet: Option<PointNet>,
 }
 
 impl TmNet {
     /// Fresh network with deterministic initialisation from `seed`.
     pub fn new(arch: &Arch, seed: u64, dev: &Device) -> Self {
+        Self::with_pointnet(arch, seed, false, dev)
+    }
+
+    /// As [`TmNet::new`], optionally with the autoencoder's PointNet (initialised last, so the
+    /// other parameters are the same either way).
+    pub fn with_pointnet(arch: &Arch, seed: u64, pointnet: bool, dev: &Device) -> Self {
         let mut init = Init::new(seed);
         let encoder = Encoder::new(arch, &mut init, dev);
         let heads = HEAD_OUT.iter().map(|&k| Head::new(arch.latent, &arch.head_widths, k, &mut init, dev)).collect();
-        TmNet { encoder, heads }
+        let pointnet = pointnet.then(|| PointNet::new(arch.latent, &mut init, dev));
+        TmNet { encoder, heads, pointnet }
     }
 
     /// A head.

@@ -446,11 +446,59 @@ pub fn subnet3(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     (total, metrics)
 }
 
+/// Autoencoder pretraining: PointNet(GT points) -> latent -> deform1 on random unit-sphere points,
+/// Chamfer against the GT points (the authors' `pretrain.py`, first phase).
+pub fn autoencoder(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device) -> (Tensor<1>, Metrics) {
+    use rand::Rng;
+    let pn = model.pointnet.as_ref().expect("a run with an `ae` stage has a PointNet");
+    let bsz = batch.items.len();
+    let m = cfg.gt_points;
+    let mut inputs = Vec::with_capacity(bsz);
+    let mut sphere = Vec::with_capacity(bsz);
+    for b in 0..bsz {
+        let mut rng = rng_for(cfg.seed, batch.step, b, 6);
+        let sub = geom::subset(batch.shapes[b].points.len(), m, &mut rng);
+        inputs.push(sub.iter().map(|&i| batch.shapes[b].points[i as usize]).collect::<Vec<_>>());
+        let pts: Vec<[f32; 3]> = (0..m)
+            .map(|_| loop {
+                let p = [rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0];
+                let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                if l > 1e-3 && l <= 1.0 {
+                    break [p[0] / l, p[1] / l, p[2] / l];
+                }
+            })
+            .collect();
+        sphere.push(pts);
+    }
+    let z = pn.forward(stack_pts(&inputs, dev));
+    let d1 = model.head(HeadId::Deform1);
+    let out = d1.forward(stack_pts(&sphere, dev), d1.latent_term(z)).tanh();
+    let outc = to_pts(out.clone().detach());
+    let idx: Vec<(Vec<[f32; 3]>, ChamferIdx)> = (0..bsz)
+        .into_par_iter()
+        .map(|b| {
+            let mut rng = rng_for(cfg.seed, batch.step, b, 7);
+            let (gp, _, idx) = chamfer_item(&outc[b * m..(b + 1) * m], &batch.shapes[b], m, &mut rng, (b * m) as u32, (b * m) as u32);
+            (gp, idx)
+        })
+        .collect();
+    let gp: Vec<[f32; 3]> = idx.iter().flat_map(|i| i.0.iter().copied()).collect();
+    let gt_t = t_pts(&gp, dev);
+    let p2g: Vec<u32> = idx.iter().flat_map(|i| i.1.pred_to_gt.iter().copied()).collect();
+    let g2p: Vec<u32> = idx.iter().flat_map(|i| i.1.gt_to_pred.iter().copied()).collect();
+    let cd = nn_term(out.clone(), gt_t.clone(), &p2g, dev) + nn_term(gt_t, out, &g2p, dev);
+    let v = scalar(&cd);
+    (cd, vec![("loss", v), ("cd", v)])
+}
+
 /// Which heads a stage trains (indices into `TmNet::heads`) and whether the encoder trains.
 pub fn trainable(kind: crate::config::StageKind) -> (bool, Vec<usize>) {
     use crate::config::StageKind::*;
     match kind {
-        Ae | Pretrain => (true, vec![0]),
+        // The autoencoder trains the PointNet (handled in `configure`) and deform1; SVR
+        // pretraining trains the image encoder against the frozen deform1, as the authors do.
+        Ae => (false, vec![0]),
+        Pretrain => (true, vec![]),
         Subnet1 => (true, vec![0, 1]),
         Subnet2 => (false, vec![2, 3]),
         Subnet3 => (false, vec![4]),
@@ -463,5 +511,7 @@ pub fn configure(model: TmNet, kind: crate::config::StageKind) -> TmNet {
     let (enc, heads) = trainable(kind);
     let encoder = if enc { model.encoder.unfreeze() } else { model.encoder.freeze() };
     let heads = model.heads.into_iter().enumerate().map(|(i, h)| if heads.contains(&i) { h.unfreeze() } else { h.freeze() }).collect();
-    TmNet { encoder, heads }
+    let ae = kind == crate::config::StageKind::Ae;
+    let pointnet = model.pointnet.map(|p| if ae { p.unfreeze() } else { p.freeze() });
+    TmNet { encoder, heads, pointnet }
 }

@@ -100,7 +100,8 @@ impl RunDir {
 
 /// Load the network of the latest checkpoint (or a fresh one) and its state.
 pub fn load_model(run: &RunDir, cfg: &RunConfig, dev: &Device) -> Result<(TmNet, State, Option<PathBuf>)> {
-    let model = TmNet::new(&cfg.arch, cfg.seed, dev);
+    let ae = cfg.schedule.iter().any(|s| s.kind == StageKind::Ae);
+    let model = TmNet::with_pointnet(&cfg.arch, cfg.seed, ae, dev);
     match run.latest_ckpt() {
         Some(d) => {
             let state: State = serde_json::from_str(&fs::read_to_string(d.join("state.json"))?)?;
@@ -220,7 +221,8 @@ pub struct Session {
 /// Which stage count a stage kind completes.
 fn stage_level(kind: StageKind) -> usize {
     match kind {
-        StageKind::Ae | StageKind::Pretrain | StageKind::Subnet1 => 1,
+        StageKind::Ae => 0,
+        StageKind::Pretrain | StageKind::Subnet1 => 1,
         StageKind::Subnet2 => 2,
         StageKind::Subnet3 | StageKind::Finetune => 3,
     }
@@ -340,7 +342,7 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
         let frozen = model.valid();
         let mut cache = FrozenCache::new();
         let plan = Plan { seed: data::mix(cfg.seed ^ (si as u64 + 1) * 0x1000_0001), n: train_src.len(), views: views.clone(), max_views: cfg.max_views };
-        let rx = data::spawn_loader(shapes.clone(), plan, cfg.batch, cfg.arch.input_size, state.step, st.steps, true);
+        let rx = data::spawn_loader(shapes.clone(), plan, cfg.batch, cfg.arch.input_size, state.step, st.steps, st.kind != StageKind::Ae);
         let pb = ProgressBar::with_draw_target(Some(st.steps as u64), ProgressDrawTarget::stderr_with_hz(2));
         pb.set_style(
             ProgressStyle::with_template("{prefix} {wide_bar} {pos}/{len} [{elapsed_precise} < {eta_precise}] {per_sec} {msg}")
@@ -358,7 +360,8 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
             let lr = st.lr_at(state.step);
             let (loss, metrics) = match st.kind {
                 StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &cfg, &geo, &dev, true),
-                StageKind::Pretrain | StageKind::Ae => steps::subnet1(&model, &batch, &cfg, &geo, &dev, false),
+                StageKind::Pretrain => steps::subnet1(&model, &batch, &cfg, &geo, &dev, false),
+                StageKind::Ae => steps::autoencoder(&model, &batch, &cfg, &dev),
                 StageKind::Subnet2 | StageKind::Subnet3 => {
                     let need_v2 = st.kind == StageKind::Subnet3;
                     steps::fill_frozen(&mut cache, &frozen, &batch, &geo, cfg.arch.input_size, need_v2, &plain);
@@ -418,7 +421,7 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                 );
             }
             let at_end = state.step == st.steps;
-            if state.step % val_every == 0 || at_end {
+            if st.kind != StageKind::Ae && (state.step % val_every == 0 || at_end) {
                 let (c1, cf, nv) = validate(&model, &val, &cfg, &geo, stage_level(st.kind).min(state.stages_trained), &plain)?;
                 let line = format!("{},{},{},{:.6e},{:.6e},{}", state.global_step, st.kind.name(), state.step, c1, cf, nv);
                 append(&run.val(), "global_step,stage,step,val_cd_stage1,val_cd_final,n", &line)?;

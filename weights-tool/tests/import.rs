@@ -387,3 +387,23 @@ fn zero_sized_tensors_with_huge_dimensions_do_not_overflow() {
         }
     }
 }
+
+#[test]
+fn damaged_compact_and_exported_files_are_errors_not_panics() {
+    let sd = read_checkpoint(&read_fixture("svr_tiny_legacy.pth")).unwrap();
+    let (compact, _) = tmnet_lite_weights::convert(&sd, &Default::default()).unwrap();
+    let st = tmnet_lite_weights::export_safetensors(&tmnet_lite::Weights::from_bytes(&compact).unwrap()).unwrap();
+    for bytes in [compact, st] {
+        for cut in (0..bytes.len()).step_by((bytes.len() / 150).max(1)) {
+            assert!(read_checkpoint(&bytes[..cut]).is_err(), "cut at {cut}");
+        }
+        for i in (0..bytes.len()).step_by((bytes.len() / 150).max(1)) {
+            let mut b = bytes.clone();
+            b[i] ^= 0x10;
+            if let Ok(sd) = read_checkpoint(&b) {
+                let _ = tmnet_lite_weights::verify(&sd);
+                let _ = tmnet_lite_weights::convert(&sd, &Default::default());
+            }
+        }
+    }
+}

@@ -1,13 +1,18 @@
 //! 2-D convolution (NCHW, batch 1) on top of the blocked GEMM.
 //!
 //! * 1x1, stride 1, no padding: `out = W * X` with X the `c_in x (h*w)` input as is.
-//! * Everything else: the zero-padded input is copied once into `stride x stride` phase planes
-//!   (`P[ci][py][px][y][x] = Xpad[ci][y*s + py][x*s + px]`, each `hq x wq`). On the phase grid
-//!   (`wq` columns per output row) the im2col row of tap `(ci, ky, kx)` is the contiguous run of
-//!   plane `(ci, ky % s, kx % s)` starting at `(ky / s) * wq + kx / s`, so GEMM packs B with
-//!   plain vector copies from a table of row offsets. Columns `ow..wq` of each output row are
-//!   computed and dropped when the result is compacted into `out` (with the residual and ReLU);
-//!   when `wq == ow` (e.g. 1x1 stride 2) the GEMM writes `out` directly.
+//! * Otherwise the zero-padded input is first copied into `stride x stride` phase planes
+//!   (`P[ci][py][px][y][x] = Xpad[ci][y*s + py][x*s + px]`, each `hq x wq`, stride-2 gathers
+//!   vectorised). Tap `(ci, ky, kx)` of output pixel `(oy, ox)` is then
+//!   `P[plane(ci, ky % s, kx % s)][oy + ky / s][ox + kx / s]`: each im2col row is `oh` runs of
+//!   `ow` contiguous floats, so B panels are packed with vector copies, never materialising
+//!   im2col ([`conv2d`], and [`ConvAlgo::Gemm`]).
+//! * Prepared weights ([`ConvWeights`]) are packed once for the micro-kernel and pick one of
+//!   three algorithms by shape: the packed GEMM above; for small outputs (`oh*ow <= 256`, i.e.
+//!   ResNet layers 3-4) the transposed GEMM `C^T = im2col^T * W^T` ([`ConvAlgo::GemmT`]), which
+//!   puts the output channels on the vector lanes and streams the weights once in memory order;
+//!   and Winograd F(2x2, 3x3) for 3x3 stride-1 pad-1 ([`ConvAlgo::Winograd`], see
+//!   `winograd.rs`), which needs 2.25x fewer multiplies.
 
 use super::gemm::{gemm_raw, kernel_kc, kernel_mr, pack_b, packed_b_len, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix};
 use super::winograd::{self, WinogradWeights};
@@ -365,7 +370,7 @@ unsafe fn conv_gemm_t(
             if let Some(r) = residual {
                 v += r[co * n_sp + j];
             }
-            *o = if relu && !(v > 0.0) { 0.0 } else { v };
+            *o = if relu { super::reference::act(v, Act::Relu) } else { v };
         }
     }
 }

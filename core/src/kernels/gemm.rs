@@ -1,19 +1,22 @@
-//! Blocked GEMM with packed B panels, in-place A and a fused epilogue.
+//! Blocked GEMM with packed B panels, in-place or pre-packed A and a fused epilogue.
 //!
 //! Loop nest (per thread, over its share of the output):
 //!
 //! ```text
-//! for jc in N step NC            // B block columns
-//!   for pc in K step KC          // K block; C accumulates across blocks, epilogue on the last
-//!     pack B[pc.., jc..] into panels of NR = NV * LANES columns (last one LANES-rounded)
-//!     for ir in M step MR        // A micro-panel (MR rows x KC) stays in L1
-//!       for each B panel         // packed B block (KC x NC) stays in L2
+//! for jc in N step NC            // B block columns (NC narrowed so rows x NC of C fit in L2)
+//!   for pc in K step kc          // equal K blocks; C accumulates across blocks, epilogue last
+//!     pack B[pc.., jc..] into panels of NR = NV * LANES columns (last one LANES-rounded),
+//!       unless B was pre-packed (weights on the B side, transposed convolution)
+//!     for ir in M step MR        // A micro-panel (MR rows x kc) stays in L1 ...
+//!       for each B panel         // ... while it meets the B block (kc x NC, in L2);
+//!                                // panel-outer instead when B is pre-packed weights
 //!         micro-kernel: MR x NR accumulators, one broadcast of A and NV loads of B per k
 //! ```
 //!
-//! A is read where it lies (rows `lda` apart); rows past `m` in the last micro-panel re-read the
-//! last valid row and are not stored. Columns past `n` in the last panel are zero in the packed
-//! panel, computed and not stored (masked stores).
+//! Edge tiles run the instantiation for their exact row count (1..=MR) and panel width
+//! (1..=NV vectors); columns past `n` in the last panel are zero in the packed panel, computed
+//! and not stored (masked stores). Pre-packed operands are laid out K block by K block, so the
+//! weights are read as one sequential stream.
 
 use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
 use alloc::vec::Vec;
@@ -533,6 +536,9 @@ impl GemmArgs {
     }
 }
 
+/// Floats of C one N block may cover when K takes several blocks (1 MB, half a typical L2).
+const C_BLOCK_FLOATS: usize = 256 * 1024;
+
 /// Runs the blocked loop nest on rows `m0..m1` (`m0` a multiple of the panel height) and
 /// columns `n0..n1` (`n0` a multiple of NR).
 ///
@@ -550,7 +556,10 @@ unsafe fn gemm_block<S: Kernel>(
     let nr = S::NV * l;
     let mr = g.mr::<S>();
     let kc_max = k_block(S::KC, g.k);
-    let nc_max = S::NC.min((n1 - n0).div_ceil(nr) * nr);
+    // Narrow the N block when there are many rows, so that the C block (rows x NC) stays in L2
+    // between K blocks instead of going out to memory and back once per K block.
+    let nc_fit = (C_BLOCK_FLOATS / (m1 - m0).max(1)) / nr * nr;
+    let nc_max = S::NC.min(nc_fit.max(nr)).min((n1 - n0).div_ceil(nr) * nr);
     let prepacked = matches!(g.b, BSrc::Prepacked { .. });
     let m_pad = g.m.div_ceil(mr) * mr;
     let n_pad = padded_n(g.n, nr, l);

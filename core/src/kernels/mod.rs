@@ -1,20 +1,22 @@
 //! Numeric kernels for the encoder and the MLP heads, written once over [`crate::simd::Simd`]
 //! and dispatched on [`Ctx::isa`].
 //!
-//! * [`gemm`]: `C = A * B` with a fused epilogue (bias per row, residual, activation). Cache
-//!   blocked (KC x NC panels of B packed into [`Scratch`], A read in place), with an
-//!   `MR x (NV * LANES)` register-blocked micro-kernel per ISA (see [`kernel_name`]); tails are
-//!   handled by narrower instantiations and masked loads/stores, never by reading out of bounds.
-//! * [`conv2d`]: NCHW convolution. 1x1 stride-1 unpadded convolutions are a GEMM on the input;
-//!   every other shape copies the zero-padded input once into stride phases (space-to-depth), after
-//!   which each (channel, ky, kx) row of the implicit im2col matrix is a contiguous run, so B
-//!   panels are packed with plain vector copies.
+//! * [`gemm`] / [`gemm_packed`]: `C = A * B` with a fused epilogue (bias per row, residual,
+//!   activation). Cache blocked: K in equal blocks of about `KC`, N in blocks of `NC` (narrowed so
+//!   the C block stays in L2), B packed into [`Scratch`] per block, A read in place or pre-packed
+//!   once ([`PackedMatrix`]). Register-blocked `MR x (NV * LANES)` micro-kernels per ISA (see
+//!   [`kernel_name`]); every smaller row count and panel width has its own instantiation, and
+//!   the last columns use masked loads/stores, so edges never read out of bounds and do no
+//!   wasted work beyond lane rounding.
+//! * [`conv2d`] / [`conv2d_prepared`] with [`ConvWeights`]: implicit-im2col GEMM, transposed
+//!   GEMM for small outputs, Winograd F(2x2,3x3) for 3x3 stride 1 (see `conv.rs`).
 //! * [`gemv`], [`max_pool2d`], [`global_avg_pool`], [`act_inplace`].
 //! * [`reference`]: plain scalar twins used by the tests.
 //!
-//! Multi-threading (`std` only): [`Ctx::threads`] > 1 splits the output of [`gemm`] (and so of
-//! [`conv2d`]) along N or M; every element is computed by the same sequence of operations
-//! whatever the thread count, so results are bit-identical to a single thread.
+//! Multi-threading (`std` only): [`Ctx::threads`] > 1 splits a GEMM's output along N or M
+//! (whichever balances better) and a Winograd convolution by bands of output rows, with
+//! `std::thread::scope`. Every element is computed by the same sequence of operations whatever
+//! the thread count, so results are bit-identical to a single thread.
 //!
 //! The functions panic (with a message naming the argument) when a slice is shorter than the
 //! shapes require; that is a caller bug, never undefined behaviour.

@@ -374,6 +374,7 @@ fn conv_case(rng: &mut Rng, shape: ConvShape, threads: usize, scratch: &mut Scra
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cs(c_in: usize, h: usize, w: usize, c_out: usize, kh: usize, kw: usize, stride: usize, pad: usize) -> ConvShape {
     ConvShape { c_in, h, w, c_out, kh, kw, stride, pad }
 }
@@ -423,7 +424,7 @@ fn conv2d_prepared_panics_on_other_shape() {
     let shape = cs(2, 5, 5, 3, 3, 3, 1, 1);
     let w = ConvWeights::new(Isa::Generic, shape, &vec![0.0; 3 * 18]);
     let mut out = vec![0.0; 75];
-    conv2d_prepared(&Ctx::new(), &mut Scratch::new(), &vec![0.0; 50], cs(2, 5, 5, 3, 3, 3, 2, 1), &w, &[], None, false, &mut out);
+    conv2d_prepared(&Ctx::new(), &mut Scratch::new(), &[0.0; 50], cs(2, 5, 5, 3, 3, 3, 2, 1), &w, &[], None, false, &mut out);
 }
 
 #[test]

@@ -141,7 +141,9 @@ pub(crate) fn conv3x3(
     let (c_in, c_out) = (shape.c_in, shape.c_out);
     let threads = ctx.thread_count().min(th).max(1);
     let budget_rows = (BAND_FLOATS / (16 * (c_in + c_out) * tw).max(1)).max(1);
-    let band = budget_rows.min(th.div_ceil(threads));
+    // Enough bands for the L2 budget, a multiple of the thread count, as equal as possible.
+    let nbands = th.div_ceil(budget_rows).div_ceil(threads) * threads;
+    let band = th.div_ceil(nbands.min(th));
     let nbands = th.div_ceil(band);
     let workers = threads.min(nbands);
     if s.wino.len() < workers {
@@ -210,14 +212,16 @@ unsafe fn band_conv(
         buf.pack.push(AlignedBuf::default());
     }
     for xi in 0..16 {
+        // Safety: xi < 16 and each buffer holds 16 such blocks.
+        let (a_xi, v_xi, m_xi) =
+            unsafe { (ww.data.as_ptr().add(xi * ww.stride), v_ptr.add(xi * g.c_in * t), m_ptr.add(xi * g.c_out * t)) };
         let args = GemmArgs {
             m: g.c_out,
             n: t,
             k: g.c_in,
-            // Safety (the three offsets): xi < 16 and each buffer holds 16 such blocks.
-            a: ASrc::Packed { ptr: unsafe { ww.data.as_ptr().add(xi * ww.stride) }, mr: ww.mr },
-            b: BSrc::Dense { ptr: unsafe { v_ptr.add(xi * g.c_in * t) }, ldb: t },
-            c: unsafe { m_ptr.add(xi * g.c_out * t) },
+            a: ASrc::Packed { ptr: a_xi, mr: ww.mr },
+            b: BSrc::Dense { ptr: v_xi, ldb: t },
+            c: m_xi,
             ldc: t,
             bias: core::ptr::null(),
             res: core::ptr::null(),
