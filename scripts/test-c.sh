@@ -190,10 +190,13 @@ timeout 600 "${VALGRIND[@]}" "$OUT/plain/misuse" "$OUT/test.tmw" "$OUT/misuse-va
 # ---- the real model, when it exists ------------------------------------------------------------
 DEFAULT_MODEL="$ROOT/models/tmnet-lite-default.tmw"
 if [ -f "$DEFAULT_MODEL" ]; then
+  # Plain (compared with the engine) and ASAN; not under valgrind, which takes about a minute on
+  # the full-size network.
   step "default model ($DEFAULT_MODEL): plain and ASAN"
+  "$EXDIR/reference_obj" "$DEFAULT_MODEL" "$OUT/input.pam" "$OUT/reference-default.obj" - - 1 "$ISA"
   d="$OUT/run-default"
-  run_example default env -- "$OUT/plain/reconstruct" "$DEFAULT_MODEL" "$OUT/input.pam" "$d.obj" --ply "$d.ply"
-  check_mesh default "$d/stdout" "$d.obj" "$d.ply"
+  run_example default env -- "$OUT/plain/reconstruct" "$DEFAULT_MODEL" "$OUT/input.pam" "$d.obj" --ply "$d.ply" --isa "$ISA" --threads 1
+  check_mesh default "$d/stdout" "$d.obj" "$d.ply" "$OUT/reference-default.obj"
   d="$OUT/run-default-asan"
   run_example default-asan env -- "$OUT/asan/reconstruct" "$DEFAULT_MODEL" "$OUT/input.pam" "$d.obj" --samples 2000
   check_mesh default-asan "$d/stdout" "$d.obj"

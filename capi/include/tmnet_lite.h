@@ -341,11 +341,6 @@ typedef uint32_t tmnet_mesh_format;
  */
 #define TMNET_MESH_FORMAT_PLY_ASCII 2
 
-/**
- * Every code, in numeric order.
- */
-#define tmnet_result_ALL { tmnet_result_Ok, tmnet_result_NullArgument, tmnet_result_InvalidArgument, tmnet_result_InvalidHandle, tmnet_result_BufferTooSmall, tmnet_result_Io, tmnet_result_Panic, tmnet_result_Format, tmnet_result_UnsupportedVersion, tmnet_result_Checksum, tmnet_result_MissingTensor, tmnet_result_ShapeMismatch, tmnet_result_Config, tmnet_result_InvalidImage, tmnet_result_InvalidOptions, tmnet_result_InvalidPoints, tmnet_result_DegenerateMesh, tmnet_result_LimitExceeded, tmnet_result_Other, }
-
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus

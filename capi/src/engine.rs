@@ -195,8 +195,7 @@ unsafe fn engine_options(p: *const tmnet_engine_options) -> FfiResult<EngineOpti
     })
 }
 
-fn new_engine(weights: Weights<'static>, opts: EngineOptions, out: *mut *mut tmnet_engine) -> FfiResult {
-    let engine = Engine::new(weights, opts)?;
+fn publish_engine(engine: Engine<'static>, out: *mut *mut tmnet_engine) -> FfiResult {
     let h = handle::publish(tmnet_engine { engine });
     // Safety: `out` was checked non-NULL and aligned before any work; the caller guarantees it is
     // writable.
@@ -232,7 +231,7 @@ pub unsafe extern "C" fn tmnet_engine_new_from_memory(
         let out = ffi::out_ptr(out_engine, "out_engine")?;
         // Safety: `options` is NULL or a valid options struct (the caller's contract).
         let opts = unsafe { engine_options(options)? };
-        new_engine(Weights::from_vec(bytes.to_vec())?, opts, out)
+        publish_engine(Engine::new(Weights::from_vec(bytes.to_vec())?, opts)?, out)
     })
 }
 
@@ -260,11 +259,11 @@ pub unsafe extern "C" fn tmnet_engine_new_from_path(
         // Safety: `options` is NULL or a valid options struct (the caller's contract).
         let opts = unsafe { engine_options(options)? };
         let bytes = std::fs::read(path).map_err(|e| Failure::new(tmnet_result::Io, format!("cannot read '{}': {e}", path.display())))?;
-        new_engine(
-            Weights::from_vec(bytes).map_err(|e| Failure::from(e.context(path.display())))?,
-            opts,
-            out,
-        )
+        // Errors name the file: "model.tmw: missing-tensor error: tensor '...' is missing".
+        let engine = Weights::from_vec(bytes)
+            .and_then(|w| Engine::new(w, opts))
+            .map_err(|e| e.context(path.display()))?;
+        publish_engine(engine, out)
     })
 }
 

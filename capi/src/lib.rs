@@ -38,6 +38,10 @@ use std::os::raw::c_char;
 /// Thread safety: may be called from any thread at any time.
 #[no_mangle]
 pub extern "C" fn tmnet_version() -> *const c_char {
-    const V: &str = concat!(env!("CARGO_PKG_VERSION"), "\0");
-    V.as_ptr().cast()
+    const V: &std::ffi::CStr = match std::ffi::CStr::from_bytes_with_nul(concat!(env!("CARGO_PKG_VERSION"), "\0").as_bytes()) {
+        Ok(v) => v,
+        Err(_) => panic!("the version has no NUL byte"),
+    };
+    // The panic boundary, for uniformity: nothing here can panic.
+    ffi::guard_value(V.as_ptr(), || V.as_ptr())
 }

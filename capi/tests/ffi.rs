@@ -237,7 +237,8 @@ fn options_map_to_the_engine() {
         },
     )
     .unwrap();
-    let cases: Vec<(Box<dyn Fn(&mut tmnet_reconstruct_options)>, ReconstructOptions)> = vec![
+    type Set = Box<dyn Fn(&mut tmnet_reconstruct_options)>;
+    let cases: Vec<(Set, ReconstructOptions)> = vec![
         (
             Box::new(|o| o.stages = 1),
             ReconstructOptions {
@@ -344,18 +345,14 @@ fn every_weights_error_has_its_code() {
     let cp = CString::new(p.to_str().unwrap()).unwrap();
     let mut e = ptr::null_mut();
     // Safety: valid string and output.
-    assert_eq!(
-        unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) },
-        tmnet_result::MissingTensor
-    );
+    let r = unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) };
+    assert_eq!(r, tmnet_result::MissingTensor);
     assert!(e.is_null());
     assert!(last_error().contains("bad.tmw"), "the message names the file: {}", last_error());
     std::fs::write(&p, model()).unwrap();
     // Safety: as above.
-    assert_eq!(
-        unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) },
-        tmnet_result::Ok
-    );
+    let r = unsafe { tmnet_engine_new_from_path(cp.as_ptr(), ptr::null(), &mut e) };
+    assert_eq!(r, tmnet_result::Ok);
     assert_eq!(last_error(), "");
     // Safety: live engine.
     assert_eq!(unsafe { tmnet_engine_free(e) }, tmnet_result::Ok);
@@ -411,15 +408,11 @@ fn result_codes_are_stable() {
         assert!(!msg.is_empty() && msg != "unknown result code", "{r:?}");
     }
     // Safety: as above.
-    assert_eq!(
-        unsafe { CStr::from_ptr(tmnet_result_message(57)) }.to_str().unwrap(),
-        "unknown result code"
-    );
+    let unknown = unsafe { CStr::from_ptr(tmnet_result_message(57)) };
+    assert_eq!(unknown.to_str().unwrap(), "unknown result code");
     // Safety: static string.
-    assert_eq!(
-        unsafe { CStr::from_ptr(tmnet_version()) }.to_str().unwrap(),
-        env!("CARGO_PKG_VERSION")
-    );
+    let version = unsafe { CStr::from_ptr(tmnet_version()) };
+    assert_eq!(version.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
 }
 
 #[test]
@@ -508,10 +501,8 @@ fn failures_leave_outputs_untouched() {
 #[test]
 fn last_errors_are_per_thread() {
     // Safety: NULL is refused.
-    assert_eq!(
-        unsafe { tmnet_mesh_vertex_count(ptr::null(), ptr::null_mut()) },
-        tmnet_result::NullArgument
-    );
+    let r = unsafe { tmnet_mesh_vertex_count(ptr::null(), ptr::null_mut()) };
+    assert_eq!(r, tmnet_result::NullArgument);
     let here = last_error();
     assert!(here.starts_with("tmnet_mesh_vertex_count: argument 'mesh' is NULL"), "{here}");
     std::thread::spawn(|| {

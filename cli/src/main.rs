@@ -17,7 +17,6 @@ mod ui;
 use clap::Parser;
 
 use crate::args::{Cli, Command};
-use crate::exit::Code;
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
@@ -42,7 +41,8 @@ fn main() -> std::process::ExitCode {
     std::process::ExitCode::from(code as u8)
 }
 
-/// A PNG signature and IHDR chunk (with a correct CRC) of `w x h` RGBA, and nothing else.
+/// A PNG of `w x h` RGBA (signature, IHDR, one small IDAT, IEND; correct CRCs) whose pixel data
+/// is far too short: enough for the header, not for decoding.
 #[cfg(test)]
 pub(crate) fn test_png_header(w: u32, h: u32) -> Vec<u8> {
     fn crc32(data: &[u8]) -> u32 {
@@ -56,13 +56,21 @@ pub(crate) fn test_png_header(w: u32, h: u32) -> Vec<u8> {
         !c
     }
     let mut v = b"\x89PNG\r\n\x1a\n".to_vec();
-    let mut chunk = b"IHDR".to_vec();
-    chunk.extend_from_slice(&w.to_be_bytes());
-    chunk.extend_from_slice(&h.to_be_bytes());
-    chunk.extend_from_slice(&[8, 6, 0, 0, 0]);
-    v.extend_from_slice(&13u32.to_be_bytes());
-    v.extend_from_slice(&chunk);
-    v.extend_from_slice(&crc32(&chunk).to_be_bytes());
+    let mut push = |kind: &[u8], data: &[u8]| {
+        let mut chunk = kind.to_vec();
+        chunk.extend_from_slice(data);
+        v.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        v.extend_from_slice(&chunk);
+        v.extend_from_slice(&crc32(&chunk).to_be_bytes());
+    };
+    let mut ihdr = Vec::new();
+    ihdr.extend_from_slice(&w.to_be_bytes());
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 6, 0, 0, 0]);
+    push(b"IHDR", &ihdr);
+    // zlib stream of a few zero bytes.
+    push(b"IDAT", &[0x78, 0x9c, 0x63, 0x60, 0x00, 0x00, 0x00, 0x02, 0x00, 0x01]);
+    push(b"IEND", &[]);
     v
 }
 
@@ -72,6 +80,6 @@ mod tests {
     fn cli_is_well_formed() {
         use clap::CommandFactory;
         super::Cli::command().debug_assert();
-        let _ = super::Code::Ok;
+        let _ = crate::exit::Code::Ok;
     }
 }

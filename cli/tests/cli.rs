@@ -190,10 +190,7 @@ fn input_errors_have_codes_and_leave_no_file() {
         p.display().to_string()
     };
     // Corrupt PNG: a valid header, then garbage instead of image data.
-    let mut corrupt = png_header(64, 64);
-    corrupt.extend_from_slice(&[0, 0, 0, 20]);
-    corrupt.extend_from_slice(b"IDATgarbage-garbage-garbage");
-    let corrupt = png("corrupt.png", &corrupt);
+    let corrupt = png("corrupt.png", &png_with_idat(64, 64, b"garbage, not a zlib stream at all"));
     let j = expect_failure(&["reconstruct", &corrupt, "-o", out.to_str().unwrap(), "--model", &m, "--json"], 3, "corrupt.png");
     assert_eq!(j["ok"], false);
     assert_eq!(j["error"]["code"], 3);

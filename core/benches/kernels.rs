@@ -182,13 +182,22 @@ fn main() {
     // Rows for the unprepared entry points (conv2d / gemm on raw weights) too.
     let plain = std::env::var("TMNET_BENCH_PLAIN").map_or(true, |v| v != "0");
 
-    println!("# tmnet-lite kernel bench ({} logical CPUs)", std::thread::available_parallelism().map_or(0, |n| n.get()));
+    println!(
+        "# tmnet-lite kernel bench ({} logical CPUs)",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
     for &isa in &isas {
         let (wall, cpu) = peak_gflops(isa, budget);
-        println!("# {isa}: kernel {}, FMA peak per thread: {wall:.1} GFLOP/s (best wall), {cpu:.1} GFLOP/s (on-CPU)", kernels::kernel_name(isa));
+        println!(
+            "# {isa}: kernel {}, FMA peak per thread: {wall:.1} GFLOP/s (best wall), {cpu:.1} GFLOP/s (on-CPU)",
+            kernels::kernel_name(isa)
+        );
     }
     println!("# GFLOP/s from the fastest wall-clock run; cpu-GF/s from on-CPU time (1 thread only)");
-    println!("{:<8} {:>3} {:<28} {:>9} {:>9} {:>9} {:>9}", "isa", "thr", "shape", "GFLOP/s", "cpu-GF/s", "best ms", "med ms");
+    println!(
+        "{:<8} {:>3} {:<28} {:>9} {:>9} {:>9} {:>9}",
+        "isa", "thr", "shape", "GFLOP/s", "cpu-GF/s", "best ms", "med ms"
+    );
 
     let mut summary = Vec::new();
     for &isa in &isas {
@@ -212,7 +221,17 @@ fn main() {
                 let name = format!("{} [{}]", row.name, prepared.algorithm());
                 if keep(&name) {
                     let t = time_it(budget, || {
-                        kernels::conv2d_prepared(&ctx, &mut scratch, &input, s, &prepared, &bias, residual.as_deref(), true, &mut out);
+                        kernels::conv2d_prepared(
+                            &ctx,
+                            &mut scratch,
+                            &input,
+                            s,
+                            &prepared,
+                            &bias,
+                            residual.as_deref(),
+                            true,
+                            &mut out,
+                        );
                         black_box(&out);
                     });
                     encoder_ms += t.best * 1e3 * row.count as f64;
@@ -225,7 +244,17 @@ fn main() {
                 let name = format!("{} [plain]", row.name);
                 if plain && keep(&name) {
                     let t = time_it(budget, || {
-                        kernels::conv2d(&ctx, &mut scratch, &input, s, &weight, &bias, residual.as_deref(), true, &mut out);
+                        kernels::conv2d(
+                            &ctx,
+                            &mut scratch,
+                            &input,
+                            s,
+                            &weight,
+                            &bias,
+                            residual.as_deref(),
+                            true,
+                            &mut out,
+                        );
                         black_box(&out);
                     });
                     print_row(isa, threads, &name, flops, &t);
@@ -261,7 +290,8 @@ fn main() {
                 );
             }
             for (name, m, n, k, act) in mlp_rows() {
-                if !keep(&name) && !keep(&format!("{name} [packed]")) && !(plain && keep(&format!("{name} [plain]"))) {
+                let wanted = keep(&format!("{name} [packed]")) || (plain && keep(&format!("{name} [plain]")));
+                if !wanted {
                     continue;
                 }
                 let a = rand_vec(m * k, &mut seed);
@@ -293,7 +323,10 @@ fn main() {
     }
     for &(isa, threads, ms) in &summary {
         if let Some(&(_, _, one)) = summary.iter().find(|&&(i, t, _)| i == isa && t == 1) {
-            println!("# {isa}: resnet18 convs+pool on {threads} thread(s): {ms:.2} ms (best runs), {:.2}x vs 1 thread", one / ms);
+            println!(
+                "# {isa}: resnet18 convs+pool on {threads} thread(s): {ms:.2} ms (best runs), {:.2}x vs 1 thread",
+                one / ms
+            );
         }
     }
 }

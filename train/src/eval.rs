@@ -23,11 +23,70 @@ pub struct CategoryResult {
     pub cd_full: f64,
     /// Relative reduction `1 - full / deform`.
     pub reduction: f64,
+    /// Stage-1 vertex Chamfer (2562 vertices vs as many GT points; the subnet-1 training loss).
+    pub cd_vertex: f64,
+}
+
+fn select(src: &dyn crate::data::Source, per_category: usize) -> Vec<usize> {
+    let mut count: BTreeMap<String, usize> = BTreeMap::new();
+    let mut sel = Vec::new();
+    for i in 0..src.len() {
+        let k = count.entry(src.category(i)).or_insert(0);
+        if per_category == 0 || *k < per_category {
+            *k += 1;
+            sel.push(i);
+        }
+    }
+    sel
+}
+
+fn finish(res: &mut BTreeMap<String, CategoryResult>) {
+    for e in res.values_mut() {
+        e.cd_deform /= e.n.max(1) as f64;
+        e.cd_full /= e.n.max(1) as f64;
+        e.reduction = 1.0 - e.cd_full / e.cd_deform;
+        e.cd_vertex /= e.n.max(1) as f64;
+    }
+}
+
+/// Evaluate an exported weights file with the core engine (what ships): deform-only
+/// (`prune: false`) vs the full pipeline, view 0 of every selected shape.
+pub fn evaluate_core(run: &RunDir, weights: &std::path::Path, split: &str, per_category: usize, points: usize, tau: Option<[f32; 2]>) -> Result<BTreeMap<String, CategoryResult>> {
+    let cfg = run.read_config()?;
+    let bytes = std::fs::read(weights)?;
+    let w = tmnet_lite::Weights::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let engine = tmnet_lite::engine::Engine::new(w, tmnet_lite::engine::EngineOptions::default()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let src = open_source(&cfg, split)?;
+    let shapes = Shapes::new(src.clone());
+    let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
+    for i in select(src.as_ref(), per_category) {
+        let img = src.load_view(i, 0)?;
+        let view = tmnet_lite::preprocess::ImageView::rgba(&img.data, img.width, img.height);
+        let base = tmnet_lite::pipeline::ReconstructOptions { prune: false, tau, ..Default::default() };
+        let full = tmnet_lite::pipeline::ReconstructOptions { tau, ..Default::default() };
+        let a = engine.reconstruct(&view, &base).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let b = engine.reconstruct(&view, &full).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let gt = shapes.get(i)?;
+        let seed = 0xc0ffee ^ i as u64;
+        let d = crate::infer::mesh_chamfer(&a.mesh.positions, &a.mesh.faces, &gt, points, seed) as f64;
+        let f = crate::infer::mesh_chamfer(&b.mesh.positions, &b.mesh.faces, &gt, points, seed) as f64;
+        for key in [src.category(i), "all".to_string()] {
+            let e = res.entry(key).or_default();
+            e.n += 1;
+            e.cd_deform += d;
+            e.cd_full += f;
+        }
+    }
+    finish(&mut res);
+    Ok(res)
 }
 
 /// Evaluate `split`; returns per-category results (and an `all` entry).
-pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize) -> Result<(BTreeMap<String, CategoryResult>, usize, usize)> {
-    let cfg = run.read_config()?;
+pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, tau: Option<[f32; 2]>) -> Result<(BTreeMap<String, CategoryResult>, usize, usize)> {
+    let mut cfg = run.read_config()?;
+    if let Some(t) = tau {
+        cfg.tau = t;
+    }
     let dev = burn::tensor::Device::flex();
     let (model, state, _) = load_model(run, &cfg, &dev)?;
     let model = burn::module::Module::valid(&model);
@@ -35,16 +94,7 @@ pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize) -
     let shapes = Shapes::new(src.clone());
     let geo = Geo::sphere();
     let stages = state.stages_trained.max(1);
-    let mut count: BTreeMap<String, usize> = BTreeMap::new();
-    let mut sel = Vec::new();
-    for i in 0..src.len() {
-        let c = src.category(i);
-        let k = count.entry(c).or_insert(0);
-        if per_category == 0 || *k < per_category {
-            *k += 1;
-            sel.push(i);
-        }
-    }
+    let sel = select(src.as_ref(), per_category);
     let s = cfg.arch.input_size;
     let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
     for chunk in sel.chunks(8) {
@@ -63,30 +113,42 @@ pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize) -
                 _ => (&r.v3, &r.f2),
             };
             let full = crate::infer::mesh_chamfer(v, f, &gt, points, seed) as f64;
+            let sub = crate::geom::subset(gt.points.len(), r.v1.len(), &mut <rand::rngs::SmallRng as rand::SeedableRng>::seed_from_u64(seed));
+            let g: Vec<[f32; 3]> = sub.iter().map(|&k| gt.points[k as usize]).collect();
+            let cv = crate::geom::chamfer(&r.v1, &g) as f64;
             for key in [src.category(i), "all".to_string()] {
                 let e = res.entry(key).or_default();
                 e.n += 1;
                 e.cd_deform += d;
                 e.cd_full += full;
+                e.cd_vertex += cv;
             }
         }
     }
-    for e in res.values_mut() {
-        e.cd_deform /= e.n.max(1) as f64;
-        e.cd_full /= e.n.max(1) as f64;
-        e.reduction = 1.0 - e.cd_full / e.cd_deform;
-    }
+    finish(&mut res);
     Ok((res, stages, state.global_step))
 }
 
 /// `train eval`.
 pub fn run_eval(a: &EvalArgs) -> Result<()> {
     let run = RunDir(a.run_dir.clone());
-    let (res, stages, steps) = evaluate(&run, &a.split, a.per_category, a.points)?;
+    let tau = match a.tau.as_slice() {
+        [] => None,
+        [x, y] => Some([*x, *y]),
+        _ => anyhow::bail!("--tau needs two values"),
+    };
+    let (res, stages, steps) = match &a.weights {
+        Some(w) => {
+            let r = evaluate_core(&run, w, &a.split, a.per_category, a.points, tau)?;
+            println!("core engine on {}", w.display());
+            (r, 0, 0)
+        }
+        None => evaluate(&run, &a.split, a.per_category, a.points, tau)?,
+    };
     println!("split {} | checkpoint step {} | stages {} | Chamfer (squared, mean+mean, {} pts) x1000", a.split, steps, stages, a.points);
-    println!("{:<12} {:>5} {:>12} {:>12} {:>10}", "category", "n", "deform-only", "full", "reduction");
+    println!("{:<12} {:>5} {:>12} {:>12} {:>10} {:>12}", "category", "n", "deform-only", "full", "reduction", "vertex-CD");
     for (k, e) in &res {
-        println!("{:<12} {:>5} {:>12.4} {:>12.4} {:>9.1}%", k, e.n, e.cd_deform * 1000.0, e.cd_full * 1000.0, e.reduction * 100.0);
+        println!("{:<12} {:>5} {:>12.4} {:>12.4} {:>9.1}% {:>12.4}", k, e.n, e.cd_deform * 1000.0, e.cd_full * 1000.0, e.reduction * 100.0, e.cd_vertex * 1000.0);
     }
     if let Some(p) = &a.json {
         #[derive(Serialize)]

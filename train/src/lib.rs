@@ -197,6 +197,12 @@ pub struct EvalArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Evaluate this exported weights file with the core engine instead of the checkpoint.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Override the pruning thresholds (two values).
+    #[arg(long, value_delimiter = ',')]
+    pub tau: Vec<f32>,
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,

@@ -354,6 +354,7 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
         let tty = !pb.is_hidden();
         let mut t_step = Instant::now();
         let mut stopped = false;
+        let mut ema_dt: Option<f64> = None;
         while state.step < st.steps {
             let batch = rx.recv().context("loader thread stopped")??;
             debug_assert_eq!(batch.step, state.step);
@@ -405,11 +406,14 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
             }
             append(&run.log(), &header, &row)?;
             let msg = metrics.iter().take(4).map(|(k, v)| format!("{k}={v:.4e}")).collect::<Vec<_>>().join(" ");
+            let e = ema_dt.map_or(dt, |e| 0.9 * e + 0.1 * dt);
+            ema_dt = Some(e);
+            let eta_s = e * (st.steps - state.step) as f64;
             pb.set_message(format!("{msg} {dt:.2}s/step"));
             pb.set_position(state.step as u64);
             if !tty && (state.step % cfg.log_every.max(1) == 0 || state.step == 1) {
                 println!(
-                    "[{}] {} step {}/{} global {} {} {:.2}s/step elapsed {:.0}s",
+                    "[{}] {} step {}/{} global {} {} {:.2}s/step ({:.2} img/s) elapsed {:.0}s stage eta {:.0}m",
                     si + 1,
                     st.kind.name(),
                     state.step,
@@ -417,7 +421,9 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                     state.global_step,
                     msg,
                     dt,
-                    state.elapsed_s
+                    cfg.batch as f64 / e,
+                    state.elapsed_s,
+                    eta_s / 60.0
                 );
             }
             let at_end = state.step == st.steps;

@@ -275,7 +275,7 @@ fn closed_mesh(mesh: &Mesh, a: &ReconstructArgs, seed: u64) -> CliResult<(Mesh, 
     if mesh.faces.is_empty() {
         return Err(CliError::msg(Code::Failure, "--closed: the reconstructed mesh is empty, there is nothing to sample"));
     }
-    let opts = closed::ClosedOptions { samples: a.closed_samples as usize, depth: a.closed_depth as usize, screening: 0.5, seed };
+    let opts = closed::ClosedOptions { samples: a.closed_samples as usize, depth: a.closed_depth as usize, seed };
     let (m, report) = closed::reconstruct(mesh, &opts).map_err(|e| CliError::new(Code::Failure, e.context("surface reconstruction (--closed)")))?;
     let open = closed::open_edges(&m);
     let j = ClosedJson {

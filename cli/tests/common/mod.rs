@@ -214,27 +214,41 @@ pub fn model() -> &'static Path {
     })
 }
 
-/// A PNG signature + IHDR (correct CRC) of `w x h` RGBA and nothing else.
-pub fn png_header(w: u32, h: u32) -> Vec<u8> {
-    fn crc32(data: &[u8]) -> u32 {
-        let mut c = 0xFFFF_FFFFu32;
-        for &b in data {
-            c ^= b as u32;
-            for _ in 0..8 {
-                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-            }
+fn crc32(data: &[u8]) -> u32 {
+    let mut c = 0xFFFF_FFFFu32;
+    for &b in data {
+        c ^= b as u32;
+        for _ in 0..8 {
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
         }
-        !c
     }
+    !c
+}
+
+/// A PNG of `w x h` RGBA: signature, IHDR, one IDAT holding `idat`, IEND (correct CRCs).
+pub fn png_with_idat(w: u32, h: u32, idat: &[u8]) -> Vec<u8> {
     let mut v = b"\x89PNG\r\n\x1a\n".to_vec();
-    let mut chunk = b"IHDR".to_vec();
-    chunk.extend_from_slice(&w.to_be_bytes());
-    chunk.extend_from_slice(&h.to_be_bytes());
-    chunk.extend_from_slice(&[8, 6, 0, 0, 0]);
-    v.extend_from_slice(&13u32.to_be_bytes());
-    v.extend_from_slice(&chunk);
-    v.extend_from_slice(&crc32(&chunk).to_be_bytes());
+    let mut push = |kind: &[u8], data: &[u8]| {
+        let mut chunk = kind.to_vec();
+        chunk.extend_from_slice(data);
+        v.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        v.extend_from_slice(&chunk);
+        v.extend_from_slice(&crc32(&chunk).to_be_bytes());
+    };
+    let mut ihdr = Vec::new();
+    ihdr.extend_from_slice(&w.to_be_bytes());
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 6, 0, 0, 0]);
+    push(b"IHDR", &ihdr);
+    push(b"IDAT", idat);
+    push(b"IEND", &[]);
     v
+}
+
+/// A well-formed PNG header claiming `w x h` whose pixel data is a few bytes (a valid zlib
+/// stream, far too short for the image).
+pub fn png_header(w: u32, h: u32) -> Vec<u8> {
+    png_with_idat(w, h, &[0x78, 0x9c, 0x63, 0x60, 0x00, 0x00, 0x00, 0x02, 0x00, 0x01])
 }
 
 /// Undirected edges used by other than exactly two faces.

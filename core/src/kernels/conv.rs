@@ -14,7 +14,9 @@
 //!   and Winograd F(2x2, 3x3) for 3x3 stride-1 pad-1 ([`ConvAlgo::Winograd`], see
 //!   `winograd.rs`), which needs 2.25x fewer multiplies.
 
-use super::gemm::{gemm_raw, kernel_kc, kernel_mr, pack_b, packed_b_len, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix};
+use super::gemm::{
+    gemm_raw, kernel_kc, kernel_mr, pack_b, packed_b_len, with_kernel, ASrc, BSrc, GemmArgs, PackedMatrix,
+};
 use super::winograd::{self, WinogradWeights};
 use super::{check_len, Act, ConvShape, Ctx, Scratch};
 use alloc::vec::Vec;
@@ -79,7 +81,10 @@ enum WeightsKind {
     Winograd(WinogradWeights),
     Gemm(PackedMatrix),
     /// W^T packed as B for the transposed GEMM ([`conv_gemm_t`]).
-    GemmT { isa: Isa, wt: Vec<f32> },
+    GemmT {
+        isa: Isa,
+        wt: Vec<f32>,
+    },
 }
 
 /// Outputs at or below this many pixels use the transposed GEMM (spatial on the kernel rows).
@@ -345,7 +350,17 @@ unsafe fn conv_gemm_t(
     let (apack, cbuf) = packed.split_at_mut(panels * mr * k);
     let phases = &s.conv_in.get(buf_len)[..];
     let kc = kernel_kc(isa, k);
-    with_kernel!(isa, |tok| tok.vectorize(PackIm2colT { phases, offs: &s.offsets, k, kc, mr, n_sp, ow, wq, dst: apack }));
+    with_kernel!(isa, |tok| tok.vectorize(PackIm2colT {
+        phases,
+        offs: &s.offsets,
+        k,
+        kc,
+        mr,
+        n_sp,
+        ow,
+        wq,
+        dst: apack
+    }));
     let g = GemmArgs {
         m: n_sp,
         n: c_out,

@@ -209,6 +209,10 @@ impl<const MR: usize, const NV: usize> SimdOp for TileOp<'_, MR, NV> {
     }
 }
 
+/// How far ahead (in floats of the B stream; A scaled to the same number of k steps) the
+/// micro-kernel prefetches.
+const PREFETCH_FLOATS: usize = 1280;
+
 /// Largest accumulator tile in floats (MR <= 8, NV <= 3, LANES <= 16).
 const ACC_MAX: usize = 8 * 3 * 16;
 
@@ -224,7 +228,13 @@ unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile
     }
     let mut a = t.a;
     let mut b = t.b;
+    // Software prefetch a little over a page ahead in both operand streams: pre-packed weights
+    // come from memory in one sequential stream, and the hardware prefetcher stops at page
+    // boundaries. (A hint only; the addresses may run past the operands.)
+    let (pf_a, pf_b) = (PREFETCH_FLOATS / MR.max(1) * t.a_ks, PREFETCH_FLOATS);
     for _ in 0..t.kc {
+        s.prefetch(b.wrapping_add(pf_b));
+        s.prefetch(a.wrapping_add(pf_a));
         // Safety: `b` walks the packed panel (kc rows of NV * LANES floats) and `a + off` the
         // rows of A (`p < kc`), both readable by the contract.
         unsafe {
@@ -252,6 +262,42 @@ unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile
             // Safety: (r * NV + j) * l + l <= MR * NV * l <= ACC_MAX.
             unsafe { s.store(bp.add((r * NV + j) * l), *v) };
         }
+    }
+    // Full tiles with no transcendental activation (the bulk of the work): a lean unrolled
+    // store with the same operations, in the same order, as `store_tile`.
+    let simple_act = t.epi.is_none_or(|e| matches!(e.act, Act::None | Act::Relu));
+    if t.cols == NV * l && simple_act {
+        for r in 0..MR {
+            // Safety: full tile: rows r < MR = t.rows and columns < NV * l = t.cols are in C,
+            // the residual and the bias (contract); the spill buffer holds MR x NV vectors.
+            unsafe {
+                let crow = t.c.add(r * t.ldc);
+                let bias = match t.epi {
+                    Some(e) if !e.bias.is_null() => Some(s.splat(*e.bias.add(r))),
+                    _ => None,
+                };
+                for j in 0..NV {
+                    let p = crow.add(j * l);
+                    let mut v = s.load(bp.add((r * NV + j) * l));
+                    if t.load_c {
+                        v = s.add(s.load(p), v);
+                    }
+                    if let Some(e) = t.epi {
+                        if let Some(bv) = bias {
+                            v = s.add(v, bv);
+                        }
+                        if !e.res.is_null() {
+                            v = s.add(v, s.load(e.res.add(r * e.ldr + j * l)));
+                        }
+                        if e.act == Act::Relu {
+                            v = math::relu(s, v);
+                        }
+                    }
+                    s.store(p, v);
+                }
+            }
+        }
+        return;
     }
     // Safety: the MR x (NV * l) values were written just above; stores stay inside rows <
     // t.rows, columns < t.cols (contract).
@@ -662,8 +708,7 @@ fn plan_split(m: usize, n: usize, k: usize, mr: usize, nr: usize, lanes: usize, 
     let n_ranges: alloc::vec::Vec<_> = chunks(np, t).collect();
     let m_ranges: alloc::vec::Vec<_> = chunks(mp, t).collect();
     let nc = n_cost(&n_ranges);
-    let m_cost = m_ranges.iter().map(|&(a, b)| (b - a) * mr).max().unwrap_or(0)
-        * (0..np).map(panel_w).sum::<usize>();
+    let m_cost = m_ranges.iter().map(|&(a, b)| (b - a) * mr).max().unwrap_or(0) * (0..np).map(panel_w).sum::<usize>();
     if nc <= m_cost && n_ranges.len() > 1 {
         Split::N(n_ranges.into_iter().map(|(a, b)| (a * nr, (b * nr).min(n))).collect())
     } else if m_ranges.len() > 1 {

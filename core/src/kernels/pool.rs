@@ -14,7 +14,17 @@ pub fn max_pool2d(input: &[f32], c: usize, h: usize, w: usize, k: usize, stride:
 
 /// [`max_pool2d`] on a given ISA (tests run every one).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn max_pool2d_isa(isa: Isa, input: &[f32], c: usize, h: usize, w: usize, k: usize, stride: usize, pad: usize, out: &mut [f32]) {
+pub(crate) fn max_pool2d_isa(
+    isa: Isa,
+    input: &[f32],
+    c: usize,
+    h: usize,
+    w: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+    out: &mut [f32],
+) {
     assert!(stride > 0 && k > 0, "tmnet-lite max_pool2d: k and stride must be > 0");
     assert!(h + 2 * pad >= k && w + 2 * pad >= k, "tmnet-lite max_pool2d: window larger than the padded input");
     let (oh, ow) = (out_dim(h, k, stride, pad), out_dim(w, k, stride, pad));

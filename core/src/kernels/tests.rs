@@ -254,10 +254,7 @@ fn check_sampled(isa: Isa, threads: usize, m: usize, n: usize, k: usize, rng: &m
         want = (want as f32 + bias[i]) as f64;
         scale += bias[i].abs() as f64;
         let got = c[i * n + j] as f64;
-        assert!(
-            (got - want).abs() <= RTOL * scale,
-            "{isa} {m}x{n}x{k} ({i},{j}): got {got} want {want}"
-        );
+        assert!((got - want).abs() <= RTOL * scale, "{isa} {m}x{n}x{k} ({i},{j}): got {got} want {want}");
     }
 }
 
@@ -348,10 +345,7 @@ fn conv_case(rng: &mut Rng, shape: ConvShape, threads: usize, scratch: &mut Scra
         let other = if threads == 1 { 2 } else { 1 };
         let mut again = vec![0.0; got.len()];
         conv2d(&ctx(isa, other), scratch, &input, shape, &weight, &bias, residual.as_deref(), relu, &mut again);
-        assert!(
-            got.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
-            "{what}: {other} threads differ"
-        );
+        assert!(got.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()), "{what}: {other} threads differ");
         // Prepared weights, every algorithm that applies.
         let wino = shape.kh == 3 && shape.kw == 3 && shape.stride == 1 && shape.pad == 1;
         for algo in [ConvAlgo::Auto, ConvAlgo::Gemm, ConvAlgo::GemmT, ConvAlgo::Winograd] {
@@ -362,10 +356,30 @@ fn conv_case(rng: &mut Rng, shape: ConvShape, threads: usize, scratch: &mut Scra
             assert!(prepared.fits(&shape));
             assert_eq!(prepared.isa(), isa);
             let mut pgot = vec![f32::NAN; want.len()];
-            conv2d_prepared(&ctx(isa, threads), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut pgot);
+            conv2d_prepared(
+                &ctx(isa, threads),
+                scratch,
+                &input,
+                shape,
+                &prepared,
+                &bias,
+                residual.as_deref(),
+                relu,
+                &mut pgot,
+            );
             let pwhat = alloc::format!("{what} prepared {algo:?} ({})", prepared.algorithm());
             assert_close(&pwhat, &pgot, &want, &scale);
-            conv2d_prepared(&ctx(isa, other), scratch, &input, shape, &prepared, &bias, residual.as_deref(), relu, &mut again);
+            conv2d_prepared(
+                &ctx(isa, other),
+                scratch,
+                &input,
+                shape,
+                &prepared,
+                &bias,
+                residual.as_deref(),
+                relu,
+                &mut again,
+            );
             assert!(
                 pgot.iter().zip(&again).all(|(x, y)| x.to_bits() == y.to_bits()),
                 "{pwhat}: {other} threads differ"
@@ -405,7 +419,9 @@ fn conv2d_winograd_shapes() {
     // 3x3 stride-1 pad-1 at odd and even sizes, thin and wide channel counts.
     let mut rng = Rng::new(13);
     let mut scratch = Scratch::new();
-    for &(c_in, h, w, c_out) in &[(1, 1, 1, 1), (3, 2, 3, 5), (5, 7, 7, 9), (16, 14, 14, 24), (9, 13, 30, 17), (8, 33, 5, 8), (32, 20, 20, 32)] {
+    for &(c_in, h, w, c_out) in
+        &[(1, 1, 1, 1), (3, 2, 3, 5), (5, 7, 7, 9), (16, 14, 14, 24), (9, 13, 30, 17), (8, 33, 5, 8), (32, 20, 20, 32)]
+    {
         conv_case(&mut rng, cs(c_in, h, w, c_out, 3, 3, 1, 1), 1, &mut scratch);
     }
     let w = vec![0.0; 64 * 64 * 9];
@@ -424,7 +440,17 @@ fn conv2d_prepared_panics_on_other_shape() {
     let shape = cs(2, 5, 5, 3, 3, 3, 1, 1);
     let w = ConvWeights::new(Isa::Generic, shape, &vec![0.0; 3 * 18]);
     let mut out = vec![0.0; 75];
-    conv2d_prepared(&Ctx::new(), &mut Scratch::new(), &[0.0; 50], cs(2, 5, 5, 3, 3, 3, 2, 1), &w, &[], None, false, &mut out);
+    conv2d_prepared(
+        &Ctx::new(),
+        &mut Scratch::new(),
+        &[0.0; 50],
+        cs(2, 5, 5, 3, 3, 3, 2, 1),
+        &w,
+        &[],
+        None,
+        false,
+        &mut out,
+    );
 }
 
 #[test]
@@ -512,7 +538,16 @@ fn gemv_matches_reference() {
 fn pools_match_reference() {
     let mut rng = Rng::new(9);
     for isa in simd::available() {
-        for &(c, h, w, k, s, p) in &[(4, 112, 112, 3, 2, 1), (3, 7, 9, 3, 2, 1), (2, 5, 5, 2, 2, 0), (2, 6, 7, 3, 1, 1), (1, 1, 1, 1, 1, 0), (2, 8, 8, 5, 3, 2), (2, 33, 35, 3, 2, 1), (1, 40, 41, 4, 3, 1)] {
+        for &(c, h, w, k, s, p) in &[
+            (4, 112, 112, 3, 2, 1),
+            (3, 7, 9, 3, 2, 1),
+            (2, 5, 5, 2, 2, 0),
+            (2, 6, 7, 3, 1, 1),
+            (1, 1, 1, 1, 1, 0),
+            (2, 8, 8, 5, 3, 2),
+            (2, 33, 35, 3, 2, 1),
+            (1, 40, 41, 4, 3, 1),
+        ] {
             let input = rng.vec(c * h * w);
             let (oh, ow) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
             let (mut got, mut want) = (vec![0.0; c * oh * ow], vec![1.0; c * oh * ow]);
@@ -551,7 +586,9 @@ fn act_inputs() -> Vec<f32> {
     let mut rng = Rng::new(10);
     xs.extend((0..100_000).map(|_| rng.f32() * 100.0));
     xs.extend((0..100_000).map(|_| rng.f32() * 1e-3));
-    xs.extend([0.0, -0.0, 1e-30, -1e-30, 1e-8, 0.5492, 0.5493, 0.5494, 9.0, 9.2, 44.0, 87.0, -87.0, 88.5, -88.5, 1e30, -1e30]);
+    xs.extend([
+        0.0, -0.0, 1e-30, -1e-30, 1e-8, 0.5492, 0.5493, 0.5494, 9.0, 9.2, 44.0, 87.0, -87.0, 88.5, -88.5, 1e30, -1e30,
+    ]);
     xs.extend([f32::INFINITY, f32::NEG_INFINITY, f32::MAX, f32::MIN, f32::MIN_POSITIVE]);
     xs
 }

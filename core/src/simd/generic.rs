@@ -103,9 +103,7 @@ unsafe impl Simd for Generic {
     }
     #[inline(always)]
     fn copysign(self, mag: F32x4, sign: F32x4) -> F32x4 {
-        map2(mag, sign, |m, s| {
-            f32::from_bits((m.to_bits() & 0x7fff_ffff) | (s.to_bits() & 0x8000_0000))
-        })
+        map2(mag, sign, |m, s| f32::from_bits((m.to_bits() & 0x7fff_ffff) | (s.to_bits() & 0x8000_0000)))
     }
     #[inline(always)]
     fn select_lt(self, a: F32x4, b: F32x4, t: F32x4, f: F32x4) -> F32x4 {

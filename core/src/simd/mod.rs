@@ -15,22 +15,22 @@
 //! wasm `simd128` is compile-time only (a `+simd128` build or not); NEON is always present on
 //! aarch64.
 
-mod generic;
-pub mod math;
-#[cfg(target_arch = "x86_64")]
-mod x86;
 #[cfg(target_arch = "aarch64")]
 mod aarch64;
+mod generic;
+pub mod math;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod wasm32;
-
-pub use generic::Generic;
 #[cfg(target_arch = "x86_64")]
-pub use x86::{Avx2, Avx512};
+mod x86;
+
 #[cfg(target_arch = "aarch64")]
 pub use aarch64::Neon;
+pub use generic::Generic;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub use wasm32::Simd128;
+#[cfg(target_arch = "x86_64")]
+pub use x86::{Avx2, Avx512};
 
 use alloc::vec::Vec;
 
@@ -291,6 +291,13 @@ pub unsafe trait Simd: Copy + Send + Sync + core::fmt::Debug + 'static {
     /// Interleaves lanes: returns `[a0, b0, a1, b1, ...]` (the first `LANES` values) and the
     /// next `LANES` values `[a(L/2), b(L/2), ...]`.
     fn interleave(self, a: Self::F32, b: Self::F32) -> (Self::F32, Self::F32);
+    /// Hints that the cache line holding `p` will be read soon. Never faults and never reads
+    /// memory as far as the program can tell, so `p` may point anywhere (build it with
+    /// `wrapping_add`). A no-op where the ISA has no prefetch instruction.
+    #[inline(always)]
+    fn prefetch(self, p: *const f32) {
+        let _ = p;
+    }
     /// Splits the `2 * LANES` values `a ++ b` into the even-indexed and the odd-indexed ones
     /// (the inverse of [`Simd::interleave`]).
     fn deinterleave(self, a: Self::F32, b: Self::F32) -> (Self::F32, Self::F32);

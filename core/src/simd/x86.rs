@@ -79,6 +79,12 @@ unsafe impl Simd for Avx2 {
         unsafe { _mm256_set1_ps(x) }
     }
     #[inline(always)]
+    fn prefetch(self, p: *const f32) {
+        // Safety: PREFETCHT0 is an SSE hint (every x86-64 CPU); it never faults or reads
+        // memory observably, whatever the address.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p as *const i8) }
+    }
+    #[inline(always)]
     unsafe fn load(self, p: *const f32) -> __m256 {
         // Safety: the caller guarantees 8 readable f32s; AVX available.
         unsafe { _mm256_loadu_ps(p) }
@@ -223,6 +229,12 @@ unsafe impl Simd for Avx512 {
     fn splat(self, x: f32) -> __m512 {
         // Safety: the token proves AVX-512F is available.
         unsafe { _mm512_set1_ps(x) }
+    }
+    #[inline(always)]
+    fn prefetch(self, p: *const f32) {
+        // Safety: PREFETCHT0 is an SSE hint (every x86-64 CPU); it never faults or reads
+        // memory observably, whatever the address.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p as *const i8) }
     }
     #[inline(always)]
     unsafe fn load(self, p: *const f32) -> __m512 {
