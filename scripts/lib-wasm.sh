@@ -110,23 +110,29 @@ build_flavour() {
   rm -rf "$out"
   mkdir -p "$out"
   wasm-bindgen "$wasm" --target web --weak-refs --out-dir "$out" --out-name tmnet_lite_wasm
-  if command -v wasm-opt >/dev/null; then
-    opt_flags=(-O3 --enable-bulk-memory --enable-mutable-globals --enable-nontrapping-float-to-int
-      --enable-sign-ext --enable-reference-types --enable-multivalue)
-    [ "$flavour" = simd ] && opt_flags+=(--enable-simd)
-    if wasm-opt "${opt_flags[@]}" "$out/tmnet_lite_wasm_bg.wasm" -o "$out/opt.wasm" 2>"$out/wasm-opt.log"; then
-      mv "$out/opt.wasm" "$out/tmnet_lite_wasm_bg.wasm"
-      rm -f "$out/wasm-opt.log"
-      echo "wasm-opt $(wasm-opt --version | awk '{print $3}')" >"$out/.built-from"
-    else
-      log "wasm-opt failed (see web/pkg/$flavour/wasm-opt.log); keeping the unoptimised module"
-      rm -f "$out/opt.wasm"
-      echo "no wasm-opt (failed)" >"$out/.built-from"
-    fi
-  else
+  if ! command -v wasm-opt >/dev/null; then
     log "wasm-opt not found (Debian: binaryen): module not optimised further"
     echo "no wasm-opt" >"$out/.built-from"
+    return
   fi
+  opt_flags=(-O3 --enable-bulk-memory --enable-mutable-globals --enable-nontrapping-float-to-int
+    --enable-sign-ext --enable-reference-types --enable-multivalue)
+  [ "$flavour" = simd ] && opt_flags+=(--enable-simd)
+  local ref="$tdir/pkg-unoptimised" bg="$out/tmnet_lite_wasm_bg.wasm" model="$PKG/models/test-model.tmw"
+  rm -rf "$ref"
+  cp -r "$out" "$ref"
+  if wasm-opt "${opt_flags[@]}" "$bg" -o "$bg.opt" 2>"$tdir/wasm-opt.log" && mv "$bg.opt" "$bg" &&
+    node "$ROOT/scripts/wasm-tool.mjs" fix-table-exports "$bg" >/dev/null &&
+    node "$ROOT/scripts/wasm-tool.mjs" check "$ref" "$out" "$([ -f "$model" ] && echo "$model")"; then
+    echo "wasm-opt $(wasm-opt --version | awk '{print $3}')" >"$out/.built-from"
+  else
+    # Keep the module wasm-bindgen wrote: an optimiser bug must not ship a broken module.
+    log "wasm-opt output failed its check (see above and $tdir/wasm-opt.log): keeping the unoptimised module"
+    rm -rf "$out"
+    cp -r "$ref" "$out"
+    echo "no wasm-opt (its output failed the check)" >"$out/.built-from"
+  fi
+  rm -rf "$ref"
 }
 
 # Prints and records raw/gzip sizes; fails when a module is over the gzip budget.
@@ -147,14 +153,20 @@ size_report() {
   [ "$over" = 0 ] || die "a module is over the ${GZIP_BUDGET}-byte gzip budget"
 }
 
+# Test model, samples and manifest (with the native engine's face count for every sample).
+demo_assets() {
+  log "demo assets (native): test model, samples, manifest"
+  cargo run -q --profile test -p tmnet-lite-wasm --example demo_assets -- "$PKG"
+}
+
 # Both flavours, the demo assets (test model, samples, manifest with native face counts), sizes.
 build_demo() {
   ensure_wasm_target
   ensure_wasm_bindgen_cli
   command -v wasm-opt >/dev/null || apt_ensure wasm-opt binaryen || true
+  # Assets first: the test model also checks each wasm-opt'd module against the unoptimised one.
+  demo_assets
   build_flavour simd
   build_flavour nosimd
-  log "demo assets (native): test model, samples, manifest"
-  cargo run -q --profile test -p tmnet-lite-wasm --example demo_assets -- "$PKG"
   size_report
 }

@@ -22,13 +22,14 @@ TMNET_NATIVE_MESH="$NATIVE_MESH" cargo test -q -p tmnet-lite-wasm --test native 
 run_wasm_tests() {
   local flavour="$1" flags="$2"
   log "wasm32 ($flavour): cargo test -p tmnet-lite-wasm --target $WASM_TARGET under Node"
-  # No debuginfo in the test profile: faster to link and to post-process.
+  # No debuginfo in the test profile: faster to link and to post-process. Same target dir as the
+  # release build of this flavour (scripts/lib-wasm.sh), so build scripts and proc macros are shared.
   TMNET_NATIVE_MESH="$NATIVE_MESH" \
   CARGO_PROFILE_TEST_DEBUG=false \
   CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
   WASM_BINDGEN_TEST_TIMEOUT=300 \
   RUSTFLAGS="$flags" \
-    cargo test -p tmnet-lite-wasm --target "$WASM_TARGET" --tests --target-dir "$WASM_BASE/wasm-test-$flavour"
+    cargo test -p tmnet-lite-wasm --target "$WASM_TARGET" --tests --target-dir "$WASM_BASE/wasm-$flavour"
 }
 
 run_wasm_tests simd "-C target-feature=+simd128"
@@ -36,8 +37,7 @@ if [ "${QUICK:-0}" != 1 ]; then
   run_wasm_tests nosimd ""
 fi
 
-# The shipped module: both flavours, sizes against the budget.
-build_flavour simd
-build_flavour nosimd
-size_report
+# The shipped module: both flavours (each wasm-opt'd module checked against the unoptimised one),
+# sizes against the budget.
+build_demo
 log "wasm suite passed"

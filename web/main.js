@@ -35,6 +35,7 @@ const app = {
   nextId: 1,
   pending: new Map(),
   busySince: 0,
+  runs: 0, // reconstructions finished (successfully or not)
 };
 window.tmnet = app; // for the headless test and for poking around in the console
 
@@ -168,6 +169,7 @@ async function run(bytes, name) {
     return null; // already shown by onWorkerMessage
   } finally {
     clearInterval(ticker);
+    app.runs++;
   }
 }
 
@@ -319,9 +321,10 @@ async function main() {
   buildGallery(manifest.samples || []);
   const useTest = params.get("model") === "test";
   const model = useTest ? manifest.testModel : manifest.model;
-  if (model.note || useTest) {
+  const note = useTest && !manifest.model.test ? "Using the random-weights test model (?model=test): the meshes show the pipeline, not a real reconstruction." : model.note;
+  if (note) {
     $("model-note").hidden = false;
-    $("model-note").textContent = model.note || "Using the random-weights test model (?model=test).";
+    $("model-note").textContent = note;
   }
   app.model = model;
   if ("serviceWorker" in navigator && !params.has("nosw")) {

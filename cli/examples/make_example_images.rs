@@ -12,13 +12,14 @@ use tmnet_lite_data::camera::{Camera, R2N2_DISTANCE_SCALE, R2N2_FOV_DEG};
 use tmnet_lite_data::dataset::procedural_shape;
 use tmnet_lite_data::render::{render_mesh, RenderMesh, RenderOptions};
 
-/// (file stem, category, shape index, azimuth deg, elevation deg, distance factor)
-const EXAMPLES: [(&str, &str, usize, f32, f32, f32); 5] = [
-    ("chair", "chair", 0, 45.0, 27.5, 0.8),
-    ("table", "table", 0, 30.0, 28.0, 0.8),
-    ("plane", "plane", 0, 135.0, 26.0, 0.8),
-    ("bench", "bench", 0, 60.0, 27.0, 0.8),
-    ("mug", "mug", 0, 20.0, 29.0, 0.75),
+/// (file stem, category, a style tag the shape must have, azimuth deg, elevation deg, distance factor).
+/// The first procedural shape (index 0, 1, ...) of the category with that tag is used.
+const EXAMPLES: [(&str, &str, &str, f32, f32, f32); 5] = [
+    ("chair", "chair", "back:vslats", 45.0, 27.5, 0.8),
+    ("table", "table", "base:four-legs", 30.0, 28.0, 0.8),
+    ("plane", "plane", "type:", 135.0, 26.0, 0.7),
+    ("bench", "bench", "seat:slats", 60.0, 27.0, 0.8),
+    ("mug", "mug", "handle:ring", 20.0, 29.0, 0.75),
 ];
 
 const SEED: u64 = 2019;
@@ -26,8 +27,12 @@ const SEED: u64 = 2019;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/images"));
     std::fs::create_dir_all(&out)?;
-    for (stem, category, index, az, el, d) in EXAMPLES {
-        let g = procedural_shape(category, index, SEED)?;
+    for (stem, category, tag, az, el, d) in EXAMPLES {
+        let (index, g) = (0..200)
+            .map(|i| (i, procedural_shape(category, i, SEED)))
+            .find(|(_, g)| g.as_ref().is_ok_and(|g| g.style.iter().any(|s| s.starts_with(tag))))
+            .ok_or_else(|| format!("no {category} with style {tag} in the first 200 shapes"))?;
+        let g = g?;
         let (mesh, face_materials, _) = g.shape.mesh();
         let rm = RenderMesh::new(&mesh, &face_materials, &g.shape.materials);
         let cam = Camera::new(az, el, d * R2N2_DISTANCE_SCALE, R2N2_FOV_DEG);

@@ -68,6 +68,10 @@ pub struct PipelineArgs {
     /// Surface samples per error estimate (default: the model's, normally 10000).
     #[arg(long, value_name = "N")]
     pub samples: Option<usize>,
+    /// Samples every live face gets before the area-weighted ones (0 = the authors' scheme, where
+    /// small faces may get none).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub min_samples_per_face: usize,
 }
 
 /// Options of how images are read and framed.

@@ -218,7 +218,7 @@ pub fn reconstruct(mesh: &Mesh, opts: &ClosedOptions) -> anyhow::Result<(Mesh, C
 
     let iso = pts.iter().map(|p| g.trilinear(&chi, *p)).sum::<f64>() / pts.len() as f64;
     let max_abs = chi.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    if !(iso.abs() > 1e-9 * max_abs) || !iso.is_finite() {
+    if !iso.is_finite() || iso.abs() <= 1e-9 * max_abs {
         anyhow::bail!("the Poisson solution is flat at the samples: the normals do not bound a volume");
     }
     // f > 0 outside (the boundary, chi = 0, is outside), f < 0 inside.

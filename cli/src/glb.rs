@@ -62,7 +62,7 @@ pub fn write(mesh: &Mesh) -> anyhow::Result<Vec<u8>> {
         }
     }
     let index_len = bin.len() - index_off;
-    while bin.len() % 4 != 0 {
+    while bin.len() & 3 != 0 {
         bin.push(0);
     }
 

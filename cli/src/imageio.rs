@@ -432,4 +432,27 @@ mod tests {
         assert_eq!(e.code, Code::Limit, "{e}");
         assert!(e.to_string().contains("30000x30000"));
     }
+
+    #[test]
+    fn exif_orientation_is_applied() {
+        // A 40x20 JPEG, left half red, with an EXIF APP1 segment "orientation 6" (rotate 90 CW).
+        let img = RgbImage::from_fn(40, 20, |x, _| if x < 20 { image::Rgb([255, 0, 0]) } else { image::Rgb([0, 0, 255]) });
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95).encode_image(&img).unwrap();
+        let tiff: &[u8] = &[b'I', b'I', 0x2A, 0, 8, 0, 0, 0, 1, 0, 0x12, 0x01, 3, 0, 1, 0, 0, 0, 6, 0, 0, 0, 0, 0, 0, 0];
+        let mut app1 = b"Exif\0\0".to_vec();
+        app1.extend_from_slice(tiff);
+        let mut with_exif = jpeg[..2].to_vec();
+        with_exif.extend_from_slice(&[0xFF, 0xE1]);
+        with_exif.extend_from_slice(&((app1.len() + 2) as u16).to_be_bytes());
+        with_exif.extend_from_slice(&app1);
+        with_exif.extend_from_slice(&jpeg[2..]);
+        assert_eq!(decode(&jpeg, u64::MAX).unwrap().rgba.dimensions(), (40, 20));
+        let d = decode(&with_exif, u64::MAX).unwrap();
+        assert_eq!(d.rgba.dimensions(), (20, 40), "EXIF orientation 6 rotates to portrait");
+        // Rotated 90 degrees clockwise: the left (red) half is now the top.
+        let top = d.rgba.get_pixel(10, 5);
+        assert!(top[0] > 200 && top[2] < 60, "{top:?}");
+        assert!(!d.has_alpha);
+    }
 }

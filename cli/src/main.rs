@@ -2,6 +2,13 @@
 //! reads images, frames them, calls [`tmnet_lite::engine::Engine`], and writes meshes. See
 //! `docs/cli.md` for every command, flag and exit code.
 
+/// `println!` that ends the process quietly when stdout is closed (`tmnet-lite inspect | head`).
+macro_rules! outln {
+    ($($t:tt)*) => {
+        $crate::ui::out(&format!($($t)*))
+    };
+}
+
 mod args;
 #[cfg(feature = "closed")]
 mod closed;

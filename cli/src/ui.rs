@@ -60,6 +60,7 @@ impl Ui {
     }
 
     /// A note for people on stderr (when stdout carries a report).
+    #[cfg_attr(not(feature = "eval"), allow(dead_code))]
     pub fn note(&self, line: &str) {
         if !self.quiet {
             self.print_err(line);
@@ -79,9 +80,19 @@ impl Ui {
 
     /// One line on stdout (JSON).
     pub fn stdout(&self, line: &str) {
-        let out = std::io::stdout();
-        let mut l = out.lock();
-        let _ = writeln!(l, "{line}");
-        let _ = l.flush();
+        out(line);
+    }
+}
+
+/// One line on stdout; a closed stdout (a pipe whose reader quit) ends the process with status 0.
+pub fn out(line: &str) {
+    let stdout = std::io::stdout();
+    let mut l = stdout.lock();
+    if let Err(e) = writeln!(l, "{line}").and_then(|_| l.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: cannot write to stdout: {e}");
+        std::process::exit(crate::exit::Code::Output as i32);
     }
 }

@@ -27,7 +27,7 @@ fn dir_names(d: &Path) -> Vec<String> {
 fn render_to_obj_with_json() {
     let d = tempdir("obj");
     let out = d.join("chair.obj");
-    let o = run(&["reconstruct", render("p2m_chair_0.png").to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", &model_arg(), "--json"]);
+    let o = run(&["reconstruct", render("p2m_chair_0.png").to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", &model_arg(), "--json", "--min-samples-per-face", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = &json_lines(&stdout(&o))[0];
     assert_eq!(j["ok"], true);
@@ -139,10 +139,13 @@ fn baseline_stages_and_determinism() {
     assert_eq!(base["faces"], 5120);
     assert_eq!(base["boundary_loops"], 0);
     assert_eq!(base["euler_characteristic"], 2);
-    let s1 = go("s1.obj", &["--stages", "1"]);
+    let s1 = go("s1.obj", &["--stages", "1", "--min-samples-per-face", "3"]);
     assert_eq!(s1["stages"], 1);
     assert_eq!(s1["boundary_loops"], 1);
     assert_eq!(s1["timings_ms"]["deform2"], 0.0);
+    // Without extra samples some small faces get none and survive inside the cap: more loops.
+    let ragged = go("ragged.obj", &["--stages", "1"]);
+    assert!(ragged["boundary_loops"].as_u64().unwrap() >= 1);
     let a = go("a.obj", &["--seed", "7"]);
     let b = go("b.obj", &["--seed", "7", "--threads", "1"]);
     assert_eq!(a["faces"], b["faces"]);
@@ -245,6 +248,8 @@ fn model_errors() {
     std::fs::write(&junk, b"TMNW not really a model").unwrap();
     expect_failure(&["reconstruct", img.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", junk.to_str().unwrap()], 5, "junk.tmw");
     expect_failure(&["inspect", junk.to_str().unwrap()], 5, "junk.tmw");
+    let j = expect_failure(&["reconstruct", img.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", junk.to_str().unwrap(), "--json"], 5, "junk.tmw");
+    assert_eq!((j["ok"].as_bool(), j["error"]["code"].as_i64()), (Some(false), Some(5)));
     assert_eq!(dir_names(&d), vec!["junk.tmw"]);
 }
 
@@ -283,6 +288,7 @@ fn bench_reports_best_timings_and_gflops() {
     assert!(j["isa"].is_string());
 }
 
+#[cfg(feature = "closed")]
 #[test]
 fn closed_output_is_watertight_on_the_examples() {
     let ex = examples();
@@ -307,6 +313,7 @@ fn closed_output_is_watertight_on_the_examples() {
     }
 }
 
+#[cfg(feature = "closed")]
 #[test]
 fn closed_glb_reads_back() {
     let d = tempdir("closed-glb");
@@ -334,4 +341,27 @@ fn default_model_on_an_example() {
     let (_, faces) = read_obj(&out);
     assert!(!faces.is_empty());
     assert_eq!(j["faces"].as_u64().unwrap() as usize, faces.len());
+}
+
+#[cfg(all(feature = "data", feature = "eval"))]
+#[test]
+fn data_build_then_eval() {
+    let d = tempdir("eval");
+    let ds = d.join("ds");
+    let o = run(&["data", "build", "--out", ds.to_str().unwrap(), "--procedural-per-category", "2", "--views", "1", "--categories", "chair,table", "--points", "1000", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(ds.join("manifest.json").is_file());
+    let report = d.join("report.md");
+    let o = run(&[
+        "eval", ds.to_str().unwrap(), "--model", &model_arg(), "--split", "train", "--max-shapes", "2", "--protocol", "readme", "--no-emd", "--json", "-q", "-o",
+        report.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let cols: Vec<&str> = j["columns"].as_array().unwrap().iter().map(|c| c["column"].as_str().unwrap()).collect();
+    assert_eq!(cols, ["baseline (deform only)", "+ topology modification"]);
+    assert!(j["columns"][0]["class_mean"]["cd"].as_f64().unwrap() > 0.0);
+    assert!(std::fs::read_to_string(&report).unwrap().contains("| category |"));
+    // A folder that is not a dataset.
+    expect_failure(&["eval", d.to_str().unwrap(), "--model", &model_arg()], 3, "manifest.json");
 }

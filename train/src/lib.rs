@@ -177,6 +177,13 @@ pub struct ExportArgs {
     /// Stages to declare (default: what the checkpoint has trained).
     #[arg(long)]
     pub stages: Option<usize>,
+    /// Recompute batch-norm statistics over this many training batches before folding
+    /// (precise BN, encoder then heads in inference order; 0: keep the training EMA).
+    #[arg(long, default_value_t = 50)]
+    pub recalibrate: usize,
+    /// Worker threads (for the recalibration).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
 }
 
 /// `train eval`.
@@ -294,10 +301,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
             let rd = train::RunDir(a.run_dir.clone());
             let cfg = rd.read_config()?;
             let dev = burn::tensor::Device::flex();
-            let (model, state, ck) = train::load_model(&rd, &cfg, &dev)?;
+            init_threads(a.threads);
+            let (model, state, ck) = train::load_model(&rd, &cfg, &burn::tensor::Device::flex().autodiff())?;
             if ck.is_none() {
                 bail!("{} has no checkpoint", a.run_dir.display());
             }
+            let model = if a.recalibrate > 0 { train::recalibrate(model, &cfg, a.recalibrate)? } else { model };
+            let _ = &dev;
             let stages = a.stages.unwrap_or(state.stages_trained.max(1));
             let dtype = match a.dtype {
                 ExportDType::F32 => tmnet_lite::DType::F32,

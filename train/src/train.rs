@@ -470,3 +470,81 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
     }
     Ok(state)
 }
+
+fn set_momentum_enc(e: &mut crate::model::Encoder, m: f64) {
+    e.bn1.momentum = m;
+    for l in &mut e.layers {
+        for b in l {
+            b.bn1.momentum = m;
+            b.bn2.momentum = m;
+            if let Some(d) = &mut b.down_bn {
+                d.momentum = m;
+            }
+        }
+    }
+}
+
+fn set_momentum_head(h: &mut Head, m: f64) {
+    h.bn1.momentum = m;
+    for l in &mut h.hidden {
+        l.bn.momentum = m;
+    }
+}
+
+/// Precise batch-norm statistics: recompute every running mean/variance as the plain average
+/// over `batches` training batches (instead of the training EMA), the encoder first, then the
+/// heads on the latents of the recalibrated eval-mode encoder (and the frozen stage-1 vertices
+/// for deform2/estimate2/refine inputs), so inference sees statistics of what it actually feeds
+/// each layer. No parameter changes.
+pub fn recalibrate(model: TmNet, cfg: &RunConfig, batches: usize) -> Result<TmNet> {
+    let dev = Device::flex().autodiff();
+    let plain = Device::flex();
+    let src = open_source(cfg, "train")?;
+    let shapes = Shapes::new(src.clone());
+    let views: Arc<Vec<usize>> = Arc::new((0..src.len()).map(|i| src.views(i)).collect());
+    let plan = Plan { seed: data::mix(cfg.seed ^ 0xca11b), n: src.len(), views, max_views: cfg.max_views };
+    let s = cfg.arch.input_size;
+    let geo = Geo::sphere();
+    let mut model = model;
+    // 1. Encoder.
+    let rx = data::spawn_loader(shapes.clone(), plan.clone(), cfg.batch, s, 0, batches, true);
+    for k in 0..batches {
+        let b = rx.recv()??;
+        set_momentum_enc(&mut model.encoder, 1.0 / (k as f64 + 1.0));
+        let x: burn::tensor::Tensor<4> = crate::loss::t2(b.images, cfg.batch, 3 * s * s, &dev).reshape([cfg.batch, 3, s, s]);
+        let _ = crate::loss::to_vec(model.encoder.forward(x).detach());
+    }
+    set_momentum_enc(&mut model.encoder, 0.1);
+    // 2. Heads, fed as at inference.
+    let eval_enc = model.encoder.valid();
+    let rx = data::spawn_loader(shapes, plan, cfg.batch, s, 0, batches, true);
+    let n = geo.n();
+    for k in 0..batches {
+        let b = rx.recv()??;
+        let m = 1.0 / (k as f64 + 1.0);
+        for h in &mut model.heads {
+            set_momentum_head(h, m);
+        }
+        let x: burn::tensor::Tensor<4> = crate::loss::t2(b.images, cfg.batch, 3 * s * s, &plain).reshape([cfg.batch, 3, s, s]);
+        let z = crate::loss::t2(crate::loss::to_vec(eval_enc.forward(x)), cfg.batch, cfg.arch.latent, &dev);
+        let mut rep = Vec::with_capacity(cfg.batch * n * 3);
+        for _ in 0..cfg.batch {
+            rep.extend(geo.v.iter().flatten());
+        }
+        let v0: burn::tensor::Tensor<3> = crate::loss::t2(rep, cfg.batch * n, 3, &dev).reshape([cfg.batch, n, 3]);
+        // deform1 statistics, then every other head on the eval-mode stage-1 vertices (a stand-in
+        // for their inference inputs: surface samples / V1 / boundary vertices lie on that mesh).
+        let d1 = &model.heads[0];
+        let _ = crate::loss::to_vec(d1.forward(v0.clone(), d1.latent_term(z.clone())).detach());
+        let d1e = model.heads[0].valid();
+        let v1 = d1e.forward(v0.clone().without_autodiff(), d1e.latent_term(z.clone().without_autodiff())).tanh();
+        let v1: burn::tensor::Tensor<3> = crate::loss::t2(crate::loss::to_vec(v1), cfg.batch * n, 3, &dev).reshape([cfg.batch, n, 3]);
+        for h in model.heads.iter().skip(1) {
+            let _ = crate::loss::to_vec(h.forward(v1.clone(), h.latent_term(z.clone())).detach());
+        }
+    }
+    for h in &mut model.heads {
+        set_momentum_head(h, 0.1);
+    }
+    Ok(model)
+}

@@ -168,7 +168,7 @@ fn bad_input_raises_js_errors() {
 
 #[wasm_bindgen_test]
 fn same_mesh_as_native() {
-    let path = env_var("TMNET_NATIVE_MESH").unwrap_or_else(|| common::default_native_mesh_path().to_string());
+    let path = env_var("TMNET_NATIVE_MESH").unwrap_or_else(common::default_native_mesh_path);
     let buf = read_file_sync(&path)
         .unwrap_or_else(|e| panic!("cannot read {path} ({e:?}): run `cargo test -p tmnet-lite-wasm --test native` natively first"));
     let native = MeshFile::from_bytes(&Uint8Array::new(&buf).to_vec()).unwrap();

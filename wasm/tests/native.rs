@@ -28,7 +28,7 @@ fn native_mesh_for_the_wasm_comparison() {
     assert!(rec.stats.refined_vertices > 10, "{:?}", rec.stats);
     assert!(f.faces.len() > 1000, "{} faces", f.faces.len());
 
-    let path = std::env::var("TMNET_NATIVE_MESH").unwrap_or_else(|_| common::default_native_mesh_path().to_string());
+    let path = std::env::var("TMNET_NATIVE_MESH").unwrap_or_else(|_| common::default_native_mesh_path());
     if let Some(dir) = std::path::Path::new(&path).parent() {
         std::fs::create_dir_all(dir).unwrap();
     }

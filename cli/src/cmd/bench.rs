@@ -83,16 +83,16 @@ pub fn run(a: &BenchArgs) -> CliResult<Code> {
             "best_ms": obj(&best),
             "median_ms": obj(&median),
         });
-        println!("{o}");
+        outln!("{o}");
     } else {
-        println!("model {} ({}), image {image_name}", model.name, model.path.as_deref().unwrap_or("bundled"));
-        println!("isa {}, {} thread(s), {} run(s) after {} warm-up, {} stage(s), prune {}", engine.isa().name(), engine.threads(), a.runs, a.warmup, last.stats.stages, opts.prune);
-        println!("{:<10} {:>10} {:>10}", "stage", "best ms", "median ms");
+        outln!("model {} ({}), image {image_name}", model.name, model.path.as_deref().unwrap_or("bundled"));
+        outln!("isa {}, {} thread(s), {} run(s) after {} warm-up, {} stage(s), prune {}", engine.isa().name(), engine.threads(), a.runs, a.warmup, last.stats.stages, opts.prune);
+        outln!("{:<10} {:>10} {:>10}", "stage", "best ms", "median ms");
         for (i, k) in FIELDS.iter().enumerate() {
-            println!("{k:<10} {:>10.2} {:>10.2}", best[i], median[i]);
+            outln!("{k:<10} {:>10.2} {:>10.2}", best[i], median[i]);
         }
-        println!("encoder: {:.3} GMAC per image, {gflops:.1} GFLOP/s (best run)", macs as f64 / 1e9);
-        println!("mesh: {} vertices, {} faces", last.mesh.positions.len(), last.mesh.faces.len());
+        outln!("encoder: {:.3} GMAC per image, {gflops:.1} GFLOP/s (best run)", macs as f64 / 1e9);
+        outln!("mesh: {} vertices, {} faces", last.mesh.positions.len(), last.mesh.faces.len());
     }
     Ok(Code::Ok)
 }

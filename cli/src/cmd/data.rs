@@ -72,7 +72,7 @@ pub fn run(a: &DataArgs) -> CliResult<Code> {
             p.real_meshes = b.real_meshes.clone();
             p.max_real = b.max_real;
             let s = dataset::build(&p, &b.out, b.overwrite, !b.quiet).map_err(|e| CliError::msg(Code::Failure, e))?;
-            println!("{}: {} shapes, {} views in {:.1} s", b.out.display(), s.shapes, s.views, s.seconds);
+            outln!("{}: {} shapes, {} views in {:.1} s", b.out.display(), s.shapes, s.views, s.seconds);
             Ok(Code::Ok)
         }
     }

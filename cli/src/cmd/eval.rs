@@ -103,7 +103,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     let mut shapes: Vec<_> = ds
         .shapes(split)
         .into_iter()
-        .filter(|s| a.categories.as_ref().is_none_or(|c| c.iter().any(|c| *c == s.category)))
+        .filter(|s| a.categories.as_ref().is_none_or(|c| c.contains(&s.category)))
         .collect();
     if let Some(m) = a.max_shapes {
         if m > 0 && shapes.len() > m {
@@ -170,7 +170,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     let ev = Evaluator::new(ec);
     let report = ev.evaluate(&items, &gt, &|_| {});
     let text = if a.json { report.to_json() } else { report.to_markdown() };
-    println!("{text}");
+    outln!("{text}");
     if let Some(p) = &a.output {
         let body = if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) { report.to_json() } else { report.to_markdown() };
         output::write_atomic(p, body.as_bytes())?;

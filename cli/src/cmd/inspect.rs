@@ -86,43 +86,43 @@ pub fn run(a: &InspectArgs) -> CliResult<Code> {
             "dtypes": by_dtype.iter().map(|(k, v)| (k.to_string(), json!({"tensors": v.0, "parameters": v.1}))).collect::<serde_json::Map<_, _>>(),
             "tensors": tensors,
         });
-        println!("{obj}");
+        outln!("{obj}");
     } else {
-        println!("model:     {}", source.describe());
-        println!("format:    TMNW v{major}.{minor}, {} bytes", bytes.len());
-        println!(
+        outln!("model:     {}", source.describe());
+        outln!("format:    TMNW v{major}.{minor}, {} bytes", bytes.len());
+        outln!(
             "checksum:  {:016x} ({})",
             w.checksum(),
             if computed == w.checksum() { "verified" } else { "MISMATCH" }
         );
         match &config {
             Ok(c) => {
-                println!("config:    {} ({:?} encoder, input {}x{}, latent {}, heads {:?}, {} stage(s))", c.name, c.encoder, c.input_size, c.input_size, c.latent, c.head_widths, c.stages);
-                println!(
+                outln!("config:    {} ({:?} encoder, input {}x{}, latent {}, heads {:?}, {} stage(s))", c.name, c.encoder, c.input_size, c.input_size, c.latent, c.head_widths, c.stages);
+                outln!(
                     "           tau {:?}, {} samples, background {:?}, template {:?}",
                     c.tau, c.num_samples, c.background, c.template
                 );
             }
-            Err(e) => println!("config:    INVALID: {e}"),
+            Err(e) => outln!("config:    INVALID: {e}"),
         }
         match &engine {
-            Ok(()) => println!("loadable:  yes"),
-            Err(e) => println!("loadable:  NO: {e}"),
+            Ok(()) => outln!("loadable:  yes"),
+            Err(e) => outln!("loadable:  NO: {e}"),
         }
-        println!("metadata:");
+        outln!("metadata:");
         for (k, v) in w.metadata().entries() {
             let s = meta_json(v).to_string();
             let s = if s.len() > 100 { format!("{}...", &s[..97]) } else { s };
-            println!("  {k:<14} {s}");
+            outln!("  {k:<14} {s}");
         }
         let dt: Vec<String> = by_dtype.iter().map(|(k, v)| format!("{k}: {} tensors / {} values", v.0, v.1)).collect();
-        println!("tensors:   {} ({} parameters; {})", tensors.len(), params, dt.join(", "));
+        outln!("tensors:   {} ({} parameters; {})", tensors.len(), params, dt.join(", "));
         if a.tensors {
             for t in &tensors {
-                println!("  {:<40} {:<5} {:<20} @{:<10} {} B", t.name, t.dtype, format!("{:?}", t.shape), t.offset, t.bytes);
+                outln!("  {:<40} {:<5} {:<20} @{:<10} {} B", t.name, t.dtype, format!("{:?}", t.shape), t.offset, t.bytes);
             }
         } else {
-            println!("           (--tensors lists them)");
+            outln!("           (--tensors lists them)");
         }
     }
     Ok(if computed == w.checksum() && engine.is_ok() { Code::Ok } else { Code::Model })

@@ -71,7 +71,7 @@ pub fn reconstruct_options(p: &PipelineArgs, keep_stages: bool) -> CliResult<Rec
         prune: !p.no_prune,
         tau,
         num_samples: p.samples,
-        min_samples_per_face: 0,
+        min_samples_per_face: p.min_samples_per_face,
         seed: p.seed.unwrap_or(DEFAULT_SEED),
         keep_stages,
     })

@@ -90,10 +90,25 @@ struct Ctx<'a> {
     model: ModelJson,
     model_ms: f64,
     ui: Ui,
+    plan: Vec<(PathBuf, Format)>,
 }
 
-/// Run the command; returns the exit code (the first failing input's, or 0).
+/// Run the command; returns the exit code (the first failing input's, or 0). With `--json`, an
+/// error before any input is processed (usage, model) is also reported as one JSON object.
 pub fn run(args: &ReconstructArgs) -> CliResult<Code> {
+    match setup(args) {
+        Ok(ctx) => Ok(process(&ctx)),
+        Err(e) => {
+            if args.json {
+                let obj = serde_json::json!({"ok": false, "output": args.output.display().to_string(), "error": ErrorJson::from(&e)});
+                crate::ui::out(&obj.to_string());
+            }
+            Err(e)
+        }
+    }
+}
+
+fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
     if !args.image.mask.is_empty() && args.image.mask.len() != args.images.len() {
         return Err(CliError::msg(
             Code::Usage,
@@ -112,13 +127,17 @@ pub fn run(args: &ReconstructArgs) -> CliResult<Code> {
     let (engine, model) = crate::cmd::load_engine(&args.engine)?;
     let model_ms = t0.elapsed().as_secs_f64() * 1e3;
     let opts = crate::cmd::reconstruct_options(&args.pipeline, args.keep_intermediate)?;
-    let ctx = Ctx { args, engine, opts, model, model_ms, ui };
+    Ok(Ctx { args, engine, opts, model, model_ms, ui, plan })
+}
 
+fn process(ctx: &Ctx<'_>) -> Code {
+    let args = ctx.args;
+    let plan = &ctx.plan;
     let mut first_failure = Code::Ok;
-    for (i, (input, (out, fmt))) in args.images.iter().zip(&plan).enumerate() {
+    for (i, (input, (out, fmt))) in args.images.iter().zip(plan.iter()).enumerate() {
         ctx.ui.start(input);
         let mask = args.image.mask.get(i).map(PathBuf::as_path);
-        match one(&ctx, i, input, mask, out, *fmt) {
+        match one(ctx, i, input, mask, out, *fmt) {
             Ok(rep) => {
                 if args.json {
                     ctx.ui.stdout(&serde_json::to_string(&rep).expect("serializable"));
@@ -154,7 +173,7 @@ pub fn run(args: &ReconstructArgs) -> CliResult<Code> {
         ctx.ui.done();
     }
     ctx.ui.finish();
-    Ok(first_failure)
+    first_failure
 }
 
 fn expand(template: &Path, input: &Path, index: usize) -> PathBuf {

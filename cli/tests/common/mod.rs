@@ -150,7 +150,8 @@ fn conv(w: &mut WeightsWriter, rng: &mut Rng, name: &str, o: usize, i: usize, k:
 
 /// A small model whose meshes are predictable: stage 1 maps the template sphere to
 /// `tanh(0.9 v)` plus a small image-dependent wobble; stage 1 prunes a cap around +y, stage 2 one
-/// around +x (two boundary loops after stage 2); stage-2 offsets and refinement are zero.
+/// around -y (two boundary loops after stage 2, with `--min-samples-per-face`); stage-2 offsets and
+/// refinement are zero.
 pub fn synthetic_model_bytes() -> Vec<u8> {
     let mut rng = Rng(0x7E57_0001);
     let mut w = WeightsWriter::new();
@@ -193,11 +194,11 @@ pub fn synthetic_model_bytes() -> Vec<u8> {
         (m, vec![-12.0])
     });
     head(&mut w, &mut rng, "deform2", 3, |_| (vec![0.0; 3 * k], vec![0.0; 3]));
-    // estimate2: logit 20 (x - 0.75): prunes a second cap around +x.
+    // estimate2: logit 20 (-y - 0.75): prunes a second cap around -y.
     head(&mut w, &mut rng, "estimate2", 1, |_| {
         let mut m = vec![0.0; k];
-        m[0] = 20.0;
-        m[3] = -20.0;
+        m[4] = 20.0;
+        m[1] = -20.0;
         (m, vec![-15.0])
     });
     head(&mut w, &mut rng, "refine", 2, |_| (vec![0.0; 2 * k], vec![0.0; 2]));
@@ -278,7 +279,9 @@ pub fn read_obj(p: &Path) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
 }
 
 /// A GLB read back with gltf: (positions, normals, faces).
-pub fn read_glb(p: &Path) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>) {
+pub type GlbMesh = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>);
+
+pub fn read_glb(p: &Path) -> GlbMesh {
     let bytes = std::fs::read(p).unwrap();
     let g = gltf::Gltf::from_slice(&bytes).expect("gltf parses and validates the GLB");
     let blob = g.blob.clone();

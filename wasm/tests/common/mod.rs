@@ -273,7 +273,8 @@ impl MeshFile {
     }
 }
 
-/// Where the native test writes its mesh: `$TMNET_NATIVE_MESH` if set, else under the target dir.
-pub fn default_native_mesh_path() -> &'static str {
-    concat!(env!("CARGO_TARGET_TMPDIR"), "/tmnet-wasm-native-mesh.bin")
+/// Where the native test writes its mesh when `$TMNET_NATIVE_MESH` is not set: the target's tmp dir
+/// (`CARGO_TARGET_TMPDIR`, set for integration tests only).
+pub fn default_native_mesh_path() -> String {
+    format!("{}/tmnet-wasm-native-mesh.bin", option_env!("CARGO_TARGET_TMPDIR").unwrap_or("target/tmp"))
 }

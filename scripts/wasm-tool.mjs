@@ -1,0 +1,184 @@
+#!/usr/bin/env node
+// Helpers of scripts/lib-wasm.sh around wasm-opt (Node built-ins only).
+//
+//   node scripts/wasm-tool.mjs fix-table-exports FILE.wasm
+//       binaryen 108 (Debian bookworm) writes the export of wasm-bindgen's externref table
+//       (`__wbindgen_externrefs`) pointing at the funcref table; the module then fails to
+//       instantiate ("WebAssembly.Table.set(): Argument 1 is invalid for table"). Points such an
+//       export back at the module's externref table. Does nothing to a correct module.
+//
+//   node scripts/wasm-tool.mjs check REFERENCE_PKG_DIR CANDIDATE_PKG_DIR [MODEL.tmw]
+//       Instantiates both wasm-bindgen `--target web` packages in Node and, given a model,
+//       reconstructs the same synthetic image with each: the meshes must be bit-identical.
+//       Exit 0 when the candidate is good.
+
+import { readFileSync, writeFileSync } from "node:fs";
+import path from "node:path";
+import { pathToFileURL } from "node:url";
+
+const EXTERNREF = 0x6f;
+const EXPORTS_NAME = "__wbindgen_externrefs";
+
+function readLeb(b, p) {
+  let r = 0, s = 0, x;
+  do {
+    x = b[p++];
+    r |= (x & 0x7f) << s;
+    s += 7;
+  } while (x & 0x80);
+  return [r >>> 0, p];
+}
+
+function leb(n) {
+  const out = [];
+  do {
+    let x = n & 0x7f;
+    n >>>= 7;
+    if (n) x |= 0x80;
+    out.push(x);
+  } while (n);
+  return Buffer.from(out);
+}
+
+function sections(b) {
+  if (b.readUInt32LE(0) !== 0x6d736100) throw new Error("not a wasm module");
+  const list = [];
+  let p = 8;
+  while (p < b.length) {
+    const id = b[p];
+    const [size, body] = readLeb(b, p + 1);
+    list.push({ id, start: p, body, end: body + size });
+    p = body + size;
+  }
+  return list;
+}
+
+/** Element types of every table, imported ones first (module index order). */
+function tableTypes(b, secs) {
+  const types = [];
+  const imp = secs.find((s) => s.id === 2);
+  if (imp) {
+    let [n, p] = readLeb(b, imp.body);
+    for (let i = 0; i < n; i++) {
+      let len;
+      [len, p] = readLeb(b, p);
+      p += len; // module
+      [len, p] = readLeb(b, p);
+      p += len; // field
+      const kind = b[p++];
+      if (kind === 0) [, p] = readLeb(b, p);
+      else if (kind === 1) {
+        types.push(b[p++]);
+        const flags = b[p++];
+        [, p] = readLeb(b, p);
+        if (flags & 1) [, p] = readLeb(b, p);
+      } else if (kind === 2) {
+        const flags = b[p++];
+        [, p] = readLeb(b, p);
+        if (flags & 1) [, p] = readLeb(b, p);
+      } else if (kind === 3) p += 2;
+      else throw new Error(`unsupported import kind ${kind}`);
+    }
+  }
+  const tab = secs.find((s) => s.id === 4);
+  if (tab) {
+    let [n, p] = readLeb(b, tab.body);
+    for (let i = 0; i < n; i++) {
+      if (b[p] === 0x40) throw new Error("tables with initialisers are not supported");
+      types.push(b[p++]);
+      const flags = b[p++];
+      [, p] = readLeb(b, p);
+      if (flags & 1) [, p] = readLeb(b, p);
+    }
+  }
+  return types;
+}
+
+function fixTableExports(file) {
+  const b = readFileSync(file);
+  const secs = sections(b);
+  const types = tableTypes(b, secs);
+  const ext = secs.find((s) => s.id === 7);
+  if (!ext) return console.log("fix-table-exports: no export section");
+  const externTables = types.map((t, i) => (t === EXTERNREF ? i : -1)).filter((i) => i >= 0);
+  let [n, p] = readLeb(b, ext.body);
+  const entries = [];
+  let fixed = 0;
+  for (let i = 0; i < n; i++) {
+    let len;
+    [len, p] = readLeb(b, p);
+    const name = b.subarray(p, p + len);
+    p += len;
+    const kind = b[p++];
+    let index;
+    [index, p] = readLeb(b, p);
+    if (kind === 1 && name.toString() === EXPORTS_NAME && types[index] !== EXTERNREF && externTables.length === 1) {
+      index = externTables[0];
+      fixed++;
+    }
+    entries.push(Buffer.concat([leb(name.length), name, Buffer.from([kind]), leb(index)]));
+  }
+  if (!fixed) return console.log("fix-table-exports: table exports are consistent");
+  const body = Buffer.concat([leb(n), ...entries]);
+  const out = Buffer.concat([b.subarray(0, ext.start), Buffer.from([7]), leb(body.length), body, b.subarray(ext.end)]);
+  writeFileSync(file, out);
+  console.log(`fix-table-exports: pointed ${EXPORTS_NAME} at the externref table (binaryen bug)`);
+}
+
+/** A 80x80 RGBA test image: a shaded disc on a transparent background. */
+function testImage() {
+  const n = 80, px = new Uint8Array(n * n * 4);
+  for (let y = 0; y < n; y++) {
+    for (let x = 0; x < n; x++) {
+      const dx = x - 40, dy = y - 44, i = (y * n + x) * 4;
+      const inside = dx * dx * 4 + dy * dy * 9 < 30 * 30 * 4 || (Math.abs(dx) < 4 && y < 44);
+      px[i] = 60 + x * 2;
+      px[i + 1] = 200 - y;
+      px[i + 2] = (x * y) % 251;
+      px[i + 3] = inside ? 255 : 0;
+    }
+  }
+  return px;
+}
+
+async function load(dir) {
+  const m = await import(pathToFileURL(path.resolve(dir, "tmnet_lite_wasm.js")).href + `?${Math.random()}`);
+  m.initSync({ module: readFileSync(path.resolve(dir, "tmnet_lite_wasm_bg.wasm")) });
+  return m;
+}
+
+async function check(refDir, candDir, modelPath) {
+  const ref = await load(refDir);
+  const cand = await load(candDir);
+  if (ref.version() !== cand.version() || ref.isSimdBuild() !== cand.isSimdBuild()) throw new Error("version or build flavour differs");
+  try {
+    new cand.Reconstructor(new Uint8Array([1, 2, 3]));
+    throw new Error("bad weights did not throw");
+  } catch (e) {
+    if (e.name !== "TmnetError" || e.kind !== "format") throw new Error(`bad weights: unexpected error ${e}`);
+  }
+  if (!modelPath) return "instantiates";
+  const model = readFileSync(modelPath);
+  const img = testImage();
+  const run = (m) => {
+    const r = new m.Reconstructor(new Uint8Array(model));
+    const res = r.reconstruct(img, 80, 80, { seed: 7n });
+    const out = { pos: Buffer.from(res.positions().buffer), idx: Buffer.from(res.indices().buffer), faces: res.faceCount };
+    res.free();
+    r.free();
+    return out;
+  };
+  const a = run(ref), b = run(cand);
+  if (!a.pos.equals(b.pos) || !a.idx.equals(b.idx)) throw new Error(`meshes differ (${a.faces} vs ${b.faces} faces)`);
+  return `instantiates and reconstructs bit-identically (${b.faces} faces)`;
+}
+
+const [cmd, ...rest] = process.argv.slice(2);
+try {
+  if (cmd === "fix-table-exports") fixTableExports(rest[0]);
+  else if (cmd === "check") console.log(`check: ${await check(rest[0], rest[1], rest[2])}`);
+  else throw new Error("usage: wasm-tool.mjs fix-table-exports FILE | check REF_DIR CAND_DIR [MODEL]");
+} catch (e) {
+  console.error(`wasm-tool ${cmd}: ${e.message}`);
+  process.exit(1);
+}
