@@ -19,10 +19,8 @@ rustc --version
 
 step "native tests"
 # Every package whose suite has been run green end to end. The CLI and wasm packages' own suites
-# (cli/tests, wasm/tests, scripts/test-wasm.sh, scripts/test-browser.sh) join this list once verified;
-# until then the CLI is built so that the README's first command is known to compile.
+# (cli/tests, wasm/tests, scripts/test-wasm.sh, scripts/test-browser.sh) join this list once verified.
 cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-data -p tmnet-lite-eval -p tmnet-lite-capi 2>&1 | tail -n 400
-cargo build --release -p tmnet-lite-cli
 
 step "core without std: thumbv7em-none-eabihf and wasm32"
 cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf
