@@ -166,7 +166,15 @@ build_demo() {
   command -v wasm-opt >/dev/null || apt_ensure wasm-opt binaryen || true
   # Assets first: the test model also checks each wasm-opt'd module against the unoptimised one.
   demo_assets
-  build_flavour simd
-  build_flavour nosimd
+  # The two flavours in parallel: a release build with fat LTO and one codegen unit is mostly one
+  # thread, and the flavours have separate target dirs.
+  local p1 p2 failed=0
+  (build_flavour simd) &
+  p1=$!
+  (build_flavour nosimd) &
+  p2=$!
+  wait "$p1" || failed=1
+  wait "$p2" || failed=1
+  [ "$failed" = 0 ] || die "building the wasm module failed"
   size_report
 }

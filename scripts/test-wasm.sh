@@ -1,9 +1,14 @@
 #!/usr/bin/env bash
-# wasm suite: the core (a representative subset of its tests) and the bindings on wasm32 under Node
-# via wasm-bindgen-test, for the +simd128 build and the baseline build; native-vs-wasm mesh
-# equality; and the size of the shipped module (budget: 400 KB gzipped, without weights).
+# wasm suite, on wasm32 under Node:
+#  1. natively: a subset of the core's tests and the native mesh of the seeded test model + image;
+#  2. wasm-bindgen-test (+simd128 build): the same core subset (kernels vs scalar references on
+#     every ISA of the build, weights format, sampling, reconstruction), the bindings (JS errors for
+#     bad input, no traps) and native-vs-wasm mesh equality;
+#  3. the shipped modules (simd and baseline, wasm-opt'd and checked against the unoptimised ones):
+#     each reconstructs the native mesh (same faces, vertices within 1e-4), and sizes stay within
+#     the budget (400 KB gzipped, without weights).
 # Installs the wasm32 target and wasm-bindgen-cli (exactly the Cargo.lock version) when missing.
-# QUICK=1 skips the baseline (non-SIMD) test run.
+# TMNET_WASM_FULL=1 also runs step 2 for the baseline (non-SIMD) build.
 set -euo pipefail
 source "$(dirname "$0")/lib-wasm.sh"
 cd "$ROOT"
@@ -13,10 +18,9 @@ ensure_wasm_target
 ensure_wasm_bindgen_cli
 command -v node >/dev/null || die "node is needed to run the wasm tests (Debian: apt-get install nodejs)"
 
-# Native half of the comparison: writes the mesh the wasm tests compare with.
 NATIVE_MESH="$WASM_BASE/tmnet-wasm-native-mesh.bin"
 mkdir -p "$WASM_BASE"
-log "native: cargo test -p tmnet-lite-wasm (writes $NATIVE_MESH)"
+log "native: cargo test -p tmnet-lite-wasm --test native --test core (writes $NATIVE_MESH)"
 TMNET_NATIVE_MESH="$NATIVE_MESH" cargo test -q -p tmnet-lite-wasm --test native --test core
 
 run_wasm_tests() {
@@ -29,15 +33,16 @@ run_wasm_tests() {
   CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
   WASM_BINDGEN_TEST_TIMEOUT=300 \
   RUSTFLAGS="$flags" \
-    cargo test -p tmnet-lite-wasm --target "$WASM_TARGET" --tests --target-dir "$WASM_BASE/wasm-$flavour"
+    cargo test -p tmnet-lite-wasm --target "$WASM_TARGET" --tests --target-dir "$WASM_BASE/wasm-$flavour" -- --nocapture
 }
 
 run_wasm_tests simd "-C target-feature=+simd128"
-if [ "${QUICK:-0}" != 1 ]; then
+if [ "${TMNET_WASM_FULL:-0}" = 1 ]; then
   run_wasm_tests nosimd ""
 fi
 
-# The shipped module: both flavours (each wasm-opt'd module checked against the unoptimised one),
-# sizes against the budget.
 build_demo
+for flavour in simd nosimd; do
+  node "$ROOT/scripts/wasm-tool.mjs" compare-native "$PKG/$flavour" "$NATIVE_MESH"
+done
 log "wasm suite passed"

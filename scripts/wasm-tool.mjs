@@ -7,6 +7,11 @@
 //       instantiate ("WebAssembly.Table.set(): Argument 1 is invalid for table"). Points such an
 //       export back at the module's externref table. Does nothing to a correct module.
 //
+//   node scripts/wasm-tool.mjs compare-native PKG_DIR NATIVE_MESH
+//       Loads a built package and reconstructs the image that wasm/tests/native.rs used (the
+//       sidecars NATIVE_MESH.{tmw,rgba,json} it writes): same face stages, same faces, vertices
+//       within 1e-4 of the native mesh. Prints the largest difference.
+//
 //   node scripts/wasm-tool.mjs check REFERENCE_PKG_DIR CANDIDATE_PKG_DIR [MODEL.tmw]
 //       Instantiates both wasm-bindgen `--target web` packages in Node and, given a model,
 //       reconstructs the same synthetic image with each: the meshes must be bit-identical.
@@ -173,11 +178,44 @@ async function check(refDir, candDir, modelPath) {
   return `instantiates and reconstructs bit-identically (${b.faces} faces)`;
 }
 
+/** The file wasm/tests/common/mod.rs `MeshFile::to_bytes` writes. */
+function readMeshFile(b) {
+  if (b.subarray(0, 8).toString("latin1") !== "TMWNMSH1") throw new Error("not a native mesh file");
+  const nv = b.readUInt32LE(16), nf = b.readUInt32LE(20), ns = b.readUInt32LE(24);
+  let o = 28;
+  const pos = new Float32Array(nv * 3);
+  for (let i = 0; i < nv * 3; i++, o += 4) pos[i] = b.readFloatLE(o);
+  const idx = new Uint32Array(nf * 3);
+  for (let i = 0; i < nf * 3; i++, o += 4) idx[i] = b.readUInt32LE(o);
+  return { pos, idx, stage: new Uint8Array(b.subarray(o, o + ns)) };
+}
+
+async function compareNative(dir, meshPath) {
+  const m = await load(dir);
+  const meta = JSON.parse(readFileSync(`${meshPath}.json`, "utf8"));
+  const native = readMeshFile(readFileSync(meshPath));
+  const r = new m.Reconstructor(new Uint8Array(readFileSync(`${meshPath}.tmw`)));
+  const res = r.reconstruct(new Uint8Array(readFileSync(`${meshPath}.rgba`)), meta.width, meta.height, { seed: BigInt(meta.seed) });
+  const pos = res.positions(), idx = res.indices(), stage = res.faceStage();
+  const isa = r.isa;
+  res.free();
+  r.free();
+  const same = (a, b) => a.length === b.length && a.every((v, i) => v === b[i]);
+  if (!same(stage, native.stage)) throw new Error(`${isa}: face stages differ from native (${meta.isa})`);
+  if (!same(idx, native.idx)) throw new Error(`${isa}: faces differ from native (${idx.length / 3} vs ${native.idx.length / 3})`);
+  if (pos.length !== native.pos.length) throw new Error(`${isa}: vertex counts differ`);
+  let d = 0;
+  for (let i = 0; i < pos.length; i++) d = Math.max(d, Math.abs(pos[i] - native.pos[i]));
+  if (!(d <= 1e-4)) throw new Error(`${isa}: max vertex difference ${d} > 1e-4`);
+  return `${path.basename(path.resolve(dir))} (${isa}) vs native (${meta.isa}): ${idx.length / 3} faces and ${pos.length / 3} vertices, faces identical, max vertex difference ${d.toExponential(2)}`;
+}
+
 const [cmd, ...rest] = process.argv.slice(2);
 try {
   if (cmd === "fix-table-exports") fixTableExports(rest[0]);
   else if (cmd === "check") console.log(`check: ${await check(rest[0], rest[1], rest[2])}`);
-  else throw new Error("usage: wasm-tool.mjs fix-table-exports FILE | check REF_DIR CAND_DIR [MODEL]");
+  else if (cmd === "compare-native") console.log(`compare-native: ${await compareNative(rest[0], rest[1])}`);
+  else throw new Error("usage: wasm-tool.mjs fix-table-exports FILE | check REF_DIR CAND_DIR [MODEL] | compare-native PKG_DIR NATIVE_MESH");
 } catch (e) {
   console.error(`wasm-tool ${cmd}: ${e.message}`);
   process.exit(1);

@@ -33,6 +33,17 @@ fn native_mesh_for_the_wasm_comparison() {
         std::fs::create_dir_all(dir).unwrap();
     }
     std::fs::write(&path, f.to_bytes()).unwrap();
+    // Sidecars for `scripts/wasm-tool.mjs compare-native`, which checks the built web modules too.
+    std::fs::write(format!("{path}.tmw"), common::model_bytes()).unwrap();
+    std::fs::write(format!("{path}.rgba"), common::test_image(common::IMAGE)).unwrap();
+    let meta = format!(
+        "{{\"seed\": \"{}\", \"width\": {}, \"height\": {}, \"isa\": \"{}\"}}\n",
+        common::SEED,
+        common::IMAGE,
+        common::IMAGE,
+        rec.isa
+    );
+    std::fs::write(format!("{path}.json"), meta).unwrap();
     eprintln!(
         "native ({}): {} vertices, {} faces (pruned {} + {}, {} boundary vertices refined) -> {path}",
         rec.isa, f.positions.len(), f.faces.len(), rec.stats.pruned1, rec.stats.pruned2, rec.stats.refined_vertices
