@@ -108,21 +108,21 @@ pub struct ReconstructArgs {
     /// Also write each stage's mesh beside the output (OUT.stage1.EXT, OUT.pruned1.EXT, ...).
     #[arg(long)]
     pub keep_intermediate: bool,
-    /// Write a watertight mesh: screened Poisson surface reconstruction from oriented samples of
-    /// the reconstructed surface.
+    /// Write a watertight mesh: Poisson surface reconstruction from oriented samples of the
+    /// reconstructed surface (every edge shared by exactly two faces).
     #[arg(long)]
     pub closed: bool,
     /// Oriented samples for --closed.
     #[arg(long, value_name = "N", default_value_t = 100_000, value_parser = clap::value_parser!(u64).range(1000..=10_000_000))]
     pub closed_samples: u64,
-    /// Octree depth for --closed (2^depth cells along the longest side).
+    /// Grid for --closed: 2^D cells per side.
     #[arg(long, value_name = "D", default_value_t = 7, value_parser = clap::value_parser!(u8).range(3..=10))]
     pub closed_depth: u8,
     /// Save the framed image the model sees (PNG), for checking the crop and the mask.
     /// With several inputs use {stem} / {index}.
     #[arg(long, value_name = "FILE")]
     pub save_input: Option<PathBuf>,
-    /// No progress and no messages on stderr (errors are still printed).
+    /// No progress bar, result lines or warnings (errors are still printed on stderr).
     #[arg(short, long)]
     pub quiet: bool,
     /// Print one JSON object per input on stdout (per-stage timings, ISA, counts, output path).

@@ -40,7 +40,10 @@ mod native {
     const DEFAULT_MODEL: &str = "models/tmnet-lite-default.tmw";
 
     fn repo_root() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .unwrap()
+            .to_path_buf()
     }
 
     /// Straight-alpha RGBA8 of a PNG file; 16-bit samples round to round(v / 257), as web/png.js does.
@@ -48,9 +51,13 @@ mod native {
         let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let mut dec = png::Decoder::new(std::io::BufReader::new(f));
         dec.set_transformations(png::Transformations::EXPAND);
-        let mut reader = dec.read_info().map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut reader = dec
+            .read_info()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         let mut buf = vec![0u8; reader.output_buffer_size().ok_or("PNG too large")?];
-        let info = reader.next_frame(&mut buf).map_err(|e| format!("{}: {e}", path.display()))?;
+        let info = reader
+            .next_frame(&mut buf)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         let (w, h) = (info.width as usize, info.height as usize);
         let ch = info.color_type.samples();
         let wide = info.bit_depth == png::BitDepth::Sixteen;
@@ -97,7 +104,9 @@ mod native {
                 for x in x0..x1 {
                     let i = (y * n + x) * 4;
                     // Darker towards the bottom and right: a hint of lighting.
-                    let shade = 255 - ((x - x0) * 40 / (x1 - x0).max(1) + (y - y0) * 30 / (y1 - y0).max(1)) as u32;
+                    let shade = 255
+                        - ((x - x0) * 40 / (x1 - x0).max(1) + (y - y0) * 30 / (y1 - y0).max(1))
+                            as u32;
                     for c in 0..3 {
                         px[i + c] = (base[c] as u32 * shade / 255) as u8;
                     }
@@ -134,7 +143,12 @@ mod native {
                 }
                 let i = ((y * n + x) * 4) as usize;
                 let light = 230 - (x * 90 / n) as u8;
-                px[i..i + 4].copy_from_slice(&[light, light / 2 + 60, 70, (cover * 255 / 16) as u8]);
+                px[i..i + 4].copy_from_slice(&[
+                    light,
+                    light / 2 + 60,
+                    70,
+                    (cover * 255 / 16) as u8,
+                ]);
             }
         }
         px
@@ -150,19 +164,38 @@ mod native {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
         let mut found: Vec<PathBuf> = std::fs::read_dir(repo_root().join("examples/images"))
-            .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"))).collect())
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.path())
+                    .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+                    .collect()
+            })
             .unwrap_or_default();
         found.sort();
         let mut v = Vec::new();
         if found.is_empty() {
-            for (name, px) in [("placeholder-chair.png", placeholder_chair()), ("placeholder-mug.png", placeholder_mug())] {
+            for (name, px) in [
+                ("placeholder-chair.png", placeholder_chair()),
+                ("placeholder-mug.png", placeholder_mug()),
+            ] {
                 let file = dir.join(name);
                 write_png(&file, &px, 137, 137)?;
-                v.push(Sample { name: name.into(), file });
+                v.push(Sample {
+                    name: name.into(),
+                    file,
+                });
             }
             let file = dir.join("placeholder-blob.png");
-            write_png(&file, &common::test_image(common::IMAGE), common::IMAGE, common::IMAGE)?;
-            v.push(Sample { name: "placeholder-blob.png".into(), file });
+            write_png(
+                &file,
+                &common::test_image(common::IMAGE),
+                common::IMAGE,
+                common::IMAGE,
+            )?;
+            v.push(Sample {
+                name: "placeholder-blob.png".into(),
+                file,
+            });
             return Ok((v, true));
         }
         for p in found {
@@ -191,12 +224,18 @@ mod native {
     /// (faces, vertices) the native engine gives for `file` with default options.
     fn expected(engine: &Engine<'_>, file: &Path) -> Res<(usize, usize)> {
         let (px, w, h) = decode_png(file)?;
-        let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default()).map_err(|e| format!("{}: {e}", file.display()))?;
+        let rec = engine
+            .reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default())
+            .map_err(|e| format!("{}: {e}", file.display()))?;
         Ok((rec.mesh.face_count(), rec.mesh.vertex_count()))
     }
 
     pub fn run() -> Res<()> {
-        let out = PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| repo_root().join("web/pkg").to_string_lossy().into_owned()));
+        let out = PathBuf::from(
+            std::env::args()
+                .nth(1)
+                .unwrap_or_else(|| repo_root().join("web/pkg").to_string_lossy().into_owned()),
+        );
         let models = out.join("models");
         std::fs::create_dir_all(&models).map_err(|e| e.to_string())?;
         let test_bytes = common::model_bytes();
@@ -215,20 +254,36 @@ mod native {
         };
 
         let (samples, placeholders) = samples(&out)?;
-        let test_engine = Engine::new(Weights::from_bytes(&test_bytes).map_err(|e| e.to_string())?, EngineOptions::default()).map_err(|e| e.to_string())?;
+        let test_engine = Engine::new(
+            Weights::from_bytes(&test_bytes).map_err(|e| e.to_string())?,
+            EngineOptions::default(),
+        )
+        .map_err(|e| e.to_string())?;
         let default_engine = match &default_bytes {
             Some(b) => Some(
-                Engine::new(Weights::from_bytes(b).map_err(|e| format!("{DEFAULT_MODEL}: {e}"))?, EngineOptions::default())
-                    .map_err(|e| format!("{DEFAULT_MODEL}: {e}"))?,
+                Engine::new(
+                    Weights::from_bytes(b).map_err(|e| format!("{DEFAULT_MODEL}: {e}"))?,
+                    EngineOptions::default(),
+                )
+                .map_err(|e| format!("{DEFAULT_MODEL}: {e}"))?,
             ),
             None => None,
         };
 
         let mut j = String::from("{\n");
-        writeln!(j, "  \"generator\": \"tmnet-lite-wasm demo_assets {}\",", env!("CARGO_PKG_VERSION")).unwrap();
+        writeln!(
+            j,
+            "  \"generator\": \"tmnet-lite-wasm demo_assets {}\",",
+            env!("CARGO_PKG_VERSION")
+        )
+        .unwrap();
         writeln!(j, "  \"placeholderSamples\": {placeholders},").unwrap();
         let test_note = "No trained model is bundled (models/tmnet-lite-default.tmw is absent): this demo runs a small random-weights test model, so the meshes show the pipeline, not a real reconstruction.";
-        let checksum = |b: &[u8]| Weights::from_bytes(b).map(|w| format!("{:016x}", w.checksum())).map_err(|e| e.to_string());
+        let checksum = |b: &[u8]| {
+            Weights::from_bytes(b)
+                .map(|w| format!("{:016x}", w.checksum()))
+                .map_err(|e| e.to_string())
+        };
         let test_model = format!(
             "{{ \"url\": \"pkg/models/test-model.tmw\", \"name\": \"test-model\", \"test\": true, \"bytes\": {}, \"checksum\": \"{}\", \"note\": {} }}",
             test_bytes.len(),
@@ -252,18 +307,36 @@ mod native {
             let mut e = format!("\"test\": {{ \"faces\": {tf}, \"vertices\": {tv} }}");
             if let Some(engine) = &default_engine {
                 let (df, dv) = expected(engine, &s.file)?;
-                write!(e, ", \"default\": {{ \"faces\": {df}, \"vertices\": {dv} }}").unwrap();
+                write!(
+                    e,
+                    ", \"default\": {{ \"faces\": {df}, \"vertices\": {dv} }}"
+                )
+                .unwrap();
             }
             let comma = if i + 1 < samples.len() { "," } else { "" };
-            writeln!(j, "    {{ \"name\": {}, \"url\": {}, \"expected\": {{ {e} }} }}{comma}", json_str(&s.name), json_str(&format!("pkg/samples/{}", s.name))).unwrap();
+            writeln!(
+                j,
+                "    {{ \"name\": {}, \"url\": {}, \"expected\": {{ {e} }} }}{comma}",
+                json_str(&s.name),
+                json_str(&format!("pkg/samples/{}", s.name))
+            )
+            .unwrap();
         }
         j.push_str("  ]\n}\n");
         std::fs::write(out.join("manifest.json"), &j).map_err(|e| e.to_string())?;
         eprintln!(
             "demo_assets: {} sample(s){}, model: {} -> {}",
             samples.len(),
-            if placeholders { " (generated placeholders: examples/images/*.png not found)" } else { "" },
-            if default_bytes.is_some() { DEFAULT_MODEL } else { "random test model" },
+            if placeholders {
+                " (generated placeholders: examples/images/*.png not found)"
+            } else {
+                ""
+            },
+            if default_bytes.is_some() {
+                DEFAULT_MODEL
+            } else {
+                "random test model"
+            },
             out.display()
         );
         Ok(())

@@ -27,7 +27,10 @@ use wasm_bindgen::prelude::*;
 
 use tmnet_lite::config::{EncoderKind, TemplateKind};
 use tmnet_lite::topology::boundary;
-use tmnet_lite::{Engine, EngineOptions, Error, ErrorKind, ImageView, Isa, ReconstructOptions, Reconstruction, Weights};
+use tmnet_lite::{
+    Engine, EngineOptions, Error, ErrorKind, ImageView, Isa, ReconstructOptions, Reconstruction,
+    Weights,
+};
 
 #[wasm_bindgen]
 extern "C" {
@@ -53,7 +56,11 @@ fn js_error(e: Error) -> JsValue {
     let err = js_sys::Error::new(&e.to_string());
     err.set_name("TmnetError");
     // Reflect::set on a fresh Error object cannot fail.
-    let _ = Reflect::set(&err, &JsValue::from_str("kind"), &JsValue::from_str(e.kind().as_str()));
+    let _ = Reflect::set(
+        &err,
+        &JsValue::from_str("kind"),
+        &JsValue::from_str(e.kind().as_str()),
+    );
     err.into()
 }
 
@@ -76,7 +83,10 @@ pub fn is_simd_build() -> bool {
 /// Names of the instruction sets this module can run (best first), e.g. `["simd128", "generic"]`.
 #[wasm_bindgen(js_name = availableIsas)]
 pub fn available_isas() -> Array {
-    tmnet_lite::simd::available().into_iter().map(|i| JsValue::from_str(i.name())).collect()
+    tmnet_lite::simd::available()
+        .into_iter()
+        .map(|i| JsValue::from_str(i.name()))
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -89,12 +99,18 @@ fn check_keys(obj: &JsValue, known: &[&str], what: &str) -> Result<(), JsValue> 
         return Ok(());
     }
     if !obj.is_object() || Array::is_array(obj) {
-        return Err(invalid(ErrorKind::InvalidOptions, format!("{what} must be an object, undefined or null")));
+        return Err(invalid(
+            ErrorKind::InvalidOptions,
+            format!("{what} must be an object, undefined or null"),
+        ));
     }
     for k in Object::keys(obj.unchecked_ref::<Object>()).iter() {
         let k = k.as_string().unwrap_or_default();
         if !known.contains(&k.as_str()) {
-            return Err(invalid(ErrorKind::InvalidOptions, format!("unknown {what} key '{k}' (known: {})", known.join(", "))));
+            return Err(invalid(
+                ErrorKind::InvalidOptions,
+                format!("unknown {what} key '{k}' (known: {})", known.join(", ")),
+            ));
         }
     }
     Ok(())
@@ -115,28 +131,55 @@ fn field(obj: &JsValue, key: &str) -> Option<JsValue> {
 
 /// A non-negative integer up to `max` from a JS number (or a BigInt when `bigint` is allowed).
 fn to_uint(v: &JsValue, key: &str, max: u64) -> Result<u64, JsValue> {
-    let bad = || invalid(ErrorKind::InvalidOptions, format!("option '{key}' must be an integer in 0..={max}"));
+    let bad = || {
+        invalid(
+            ErrorKind::InvalidOptions,
+            format!("option '{key}' must be an integer in 0..={max}"),
+        )
+    };
     if v.is_bigint() {
         let b: js_sys::BigInt = v.clone().unchecked_into();
         let n = u64::try_from(b).map_err(|_| bad())?;
         return if n <= max { Ok(n) } else { Err(bad()) };
     }
     let f = v.as_f64().ok_or_else(bad)?;
-    if !(f.is_finite() && f >= 0.0 && f.fract() == 0.0 && f <= max as f64 && f <= 9_007_199_254_740_991.0) {
+    if !(f.is_finite()
+        && f >= 0.0
+        && f.fract() == 0.0
+        && f <= max as f64
+        && f <= 9_007_199_254_740_991.0)
+    {
         return Err(bad());
     }
     Ok(f as u64)
 }
 
 fn to_bool(v: &JsValue, key: &str) -> Result<bool, JsValue> {
-    v.as_bool().ok_or_else(|| invalid(ErrorKind::InvalidOptions, format!("option '{key}' must be a boolean")))
+    v.as_bool().ok_or_else(|| {
+        invalid(
+            ErrorKind::InvalidOptions,
+            format!("option '{key}' must be a boolean"),
+        )
+    })
 }
 
 fn to_f32(v: &JsValue, key: &str) -> Result<f32, JsValue> {
-    v.as_f64().map(|f| f as f32).ok_or_else(|| invalid(ErrorKind::InvalidOptions, format!("option '{key}' must be a number")))
+    v.as_f64().map(|f| f as f32).ok_or_else(|| {
+        invalid(
+            ErrorKind::InvalidOptions,
+            format!("option '{key}' must be a number"),
+        )
+    })
 }
 
-const RECONSTRUCT_KEYS: [&str; 6] = ["seed", "stages", "prune", "tau", "numSamples", "minSamplesPerFace"];
+const RECONSTRUCT_KEYS: [&str; 6] = [
+    "seed",
+    "stages",
+    "prune",
+    "tau",
+    "numSamples",
+    "minSamplesPerFace",
+];
 
 /// JS reconstruct options -> [`ReconstructOptions`]. Range checks of the values are the core's.
 fn reconstruct_options(o: &JsValue) -> Result<ReconstructOptions, JsValue> {
@@ -152,10 +195,21 @@ fn reconstruct_options(o: &JsValue) -> Result<ReconstructOptions, JsValue> {
         r.prune = to_bool(&v, "prune")?;
     }
     if let Some(v) = field(o, "tau") {
-        let a: Option<Array> = if Array::is_array(&v) { Some(v.unchecked_into()) } else { None };
+        let a: Option<Array> = if Array::is_array(&v) {
+            Some(v.unchecked_into())
+        } else {
+            None
+        };
         match a {
-            Some(a) if a.length() == 2 => r.tau = Some([to_f32(&a.get(0), "tau")?, to_f32(&a.get(1), "tau")?]),
-            _ => return Err(invalid(ErrorKind::InvalidOptions, "option 'tau' must be an array of two numbers [stage1, stage2]".into())),
+            Some(a) if a.length() == 2 => {
+                r.tau = Some([to_f32(&a.get(0), "tau")?, to_f32(&a.get(1), "tau")?])
+            }
+            _ => {
+                return Err(invalid(
+                    ErrorKind::InvalidOptions,
+                    "option 'tau' must be an array of two numbers [stage1, stage2]".into(),
+                ))
+            }
         }
     }
     if let Some(v) = field(o, "numSamples") {
@@ -170,11 +224,24 @@ fn reconstruct_options(o: &JsValue) -> Result<ReconstructOptions, JsValue> {
 /// JS engine options (`{ isa: "generic" | "simd128" }`) -> [`EngineOptions`].
 fn engine_options(o: &JsValue) -> Result<EngineOptions, JsValue> {
     check_keys(o, &["isa"], "engine option")?;
-    let mut e = EngineOptions { isa: None, threads: 1, clock: Some(clock) };
+    let mut e = EngineOptions {
+        isa: None,
+        threads: 1,
+        clock: Some(clock),
+    };
     if let Some(v) = field(o, "isa") {
-        let name = v.as_string().ok_or_else(|| invalid(ErrorKind::InvalidOptions, "option 'isa' must be a string".into()))?;
-        let isa = Isa::from_name(&name)
-            .ok_or_else(|| invalid(ErrorKind::InvalidOptions, format!("unknown instruction set '{name}' (generic, avx2, avx512, neon, simd128)")))?;
+        let name = v.as_string().ok_or_else(|| {
+            invalid(
+                ErrorKind::InvalidOptions,
+                "option 'isa' must be a string".into(),
+            )
+        })?;
+        let isa = Isa::from_name(&name).ok_or_else(|| {
+            invalid(
+                ErrorKind::InvalidOptions,
+                format!("unknown instruction set '{name}' (generic, avx2, avx512, neon, simd128)"),
+            )
+        })?;
         e.isa = Some(isa);
     }
     Ok(e)
@@ -224,21 +291,40 @@ impl Reconstructor {
         let c = self.engine.config();
         let o = Object::new();
         set(&o, "name", c.name.as_str());
-        set(&o, "encoder", match c.encoder {
-            EncoderKind::ResNet18 => "resnet18",
-            EncoderKind::PointNet => "pointnet",
-        });
+        set(
+            &o,
+            "encoder",
+            match c.encoder {
+                EncoderKind::ResNet18 => "resnet18",
+                EncoderKind::PointNet => "pointnet",
+            },
+        );
         set(&o, "inputSize", c.input_size as u32);
         set(&o, "latent", c.latent as u32);
         set(&o, "encoderWidth", c.encoder_width as u32);
-        set(&o, "headWidths", c.head_widths.iter().map(|&w| JsValue::from(w as u32)).collect::<Array>());
+        set(
+            &o,
+            "headWidths",
+            c.head_widths
+                .iter()
+                .map(|&w| JsValue::from(w as u32))
+                .collect::<Array>(),
+        );
         set(&o, "stages", c.stages as u32);
-        set(&o, "tau", c.tau.iter().map(|&t| JsValue::from(t)).collect::<Array>());
+        set(
+            &o,
+            "tau",
+            c.tau.iter().map(|&t| JsValue::from(t)).collect::<Array>(),
+        );
         set(&o, "numSamples", c.num_samples as u32);
-        set(&o, "template", match c.template {
-            TemplateKind::Sphere2562 => "sphere2562",
-            TemplateKind::Embedded => "embedded",
-        });
+        set(
+            &o,
+            "template",
+            match c.template {
+                TemplateKind::Sphere2562 => "sphere2562",
+                TemplateKind::Embedded => "embedded",
+            },
+        );
         let (v, f) = self.engine.template();
         set(&o, "templateVertices", v.len() as u32);
         set(&o, "templateFaces", f.len() as u32);
@@ -255,20 +341,38 @@ impl Reconstructor {
 
     /// Reconstruct a mesh from `width x height` straight-alpha RGBA8 pixels (`ImageData.data`).
     /// `options`: `{ seed, stages, prune, tau: [t1, t2], numSamples, minSamplesPerFace }`, all optional.
-    pub fn reconstruct(&self, rgba: &[u8], width: u32, height: u32, options: JsValue) -> Result<MeshResult, JsValue> {
+    pub fn reconstruct(
+        &self,
+        rgba: &[u8],
+        width: u32,
+        height: u32,
+        options: JsValue,
+    ) -> Result<MeshResult, JsValue> {
         let opts = reconstruct_options(&options)?;
         let image = ImageView::rgba(rgba, width as usize, height as usize);
         let rec = self.engine.reconstruct(&image, &opts).map_err(js_error)?;
-        Ok(MeshResult { rec, template_faces: self.engine.template().1.to_vec() })
+        Ok(MeshResult {
+            rec,
+            template_faces: self.engine.template().1.to_vec(),
+        })
     }
 
     /// As [`Reconstructor::reconstruct`] for packed RGB8 pixels.
     #[wasm_bindgen(js_name = reconstructRgb)]
-    pub fn reconstruct_rgb(&self, rgb: &[u8], width: u32, height: u32, options: JsValue) -> Result<MeshResult, JsValue> {
+    pub fn reconstruct_rgb(
+        &self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        options: JsValue,
+    ) -> Result<MeshResult, JsValue> {
         let opts = reconstruct_options(&options)?;
         let image = ImageView::rgb(rgb, width as usize, height as usize);
         let rec = self.engine.reconstruct(&image, &opts).map_err(js_error)?;
-        Ok(MeshResult { rec, template_faces: self.engine.template().1.to_vec() })
+        Ok(MeshResult {
+            rec,
+            template_faces: self.engine.template().1.to_vec(),
+        })
     }
 }
 
@@ -333,8 +437,13 @@ impl MeshResult {
     #[wasm_bindgen(js_name = faceErrors)]
     pub fn face_errors(&self, stage: u32) -> Result<Float32Array, JsValue> {
         match stage {
-            1 | 2 => Ok(Float32Array::from(self.rec.face_errors[stage as usize - 1].as_slice())),
-            _ => Err(invalid(ErrorKind::InvalidOptions, format!("stage must be 1 or 2, got {stage}"))),
+            1 | 2 => Ok(Float32Array::from(
+                self.rec.face_errors[stage as usize - 1].as_slice(),
+            )),
+            _ => Err(invalid(
+                ErrorKind::InvalidOptions,
+                format!("stage must be 1 or 2, got {stage}"),
+            )),
         }
     }
 

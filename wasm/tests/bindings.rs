@@ -47,7 +47,13 @@ fn reconstructor() -> Reconstructor {
 
 fn reconstruct(r: &Reconstructor) -> MeshResult {
     let img = common::test_image(common::IMAGE);
-    r.reconstruct(&img, common::IMAGE as u32, common::IMAGE as u32, seed_opts()).expect("reconstruct")
+    r.reconstruct(
+        &img,
+        common::IMAGE as u32,
+        common::IMAGE as u32,
+        seed_opts(),
+    )
+    .expect("reconstruct")
 }
 
 /// The error must be a JS `Error` named TmnetError with the core's kind and message.
@@ -55,9 +61,19 @@ fn assert_js_error(e: JsValue, kind: &str, contains: &str) {
     let err: js_sys::Error = e.dyn_into().expect("a JS Error instance");
     let msg = String::from(err.message());
     assert_eq!(String::from(err.name()), "TmnetError");
-    assert_eq!(Reflect::get(&err, &js("kind")).unwrap().as_string().as_deref(), Some(kind), "{msg}");
+    assert_eq!(
+        Reflect::get(&err, &js("kind"))
+            .unwrap()
+            .as_string()
+            .as_deref(),
+        Some(kind),
+        "{msg}"
+    );
     assert!(msg.starts_with(&format!("{kind} error: ")), "{msg}");
-    assert!(msg.contains(contains), "'{msg}' should contain '{contains}'");
+    assert!(
+        msg.contains(contains),
+        "'{msg}' should contain '{contains}'"
+    );
 }
 
 #[wasm_bindgen_test]
@@ -65,15 +81,28 @@ fn version_and_build_flavour() {
     assert_eq!(version(), env!("CARGO_PKG_VERSION"));
     assert_eq!(is_simd_build(), cfg!(target_feature = "simd128"));
     let r = reconstructor();
-    assert_eq!(r.isa(), if cfg!(target_feature = "simd128") { "simd128" } else { "generic" });
+    assert_eq!(
+        r.isa(),
+        if cfg!(target_feature = "simd128") {
+            "simd128"
+        } else {
+            "generic"
+        }
+    );
 }
 
 #[wasm_bindgen_test]
 fn reconstruct_through_the_bindings() {
     let r = reconstructor();
     let cfg = r.config();
-    assert_eq!(Reflect::get(&cfg, &js("inputSize")).unwrap().as_f64(), Some(64.0));
-    assert_eq!(Reflect::get(&cfg, &js("templateFaces")).unwrap().as_f64(), Some(5120.0));
+    assert_eq!(
+        Reflect::get(&cfg, &js("inputSize")).unwrap().as_f64(),
+        Some(64.0)
+    );
+    assert_eq!(
+        Reflect::get(&cfg, &js("templateFaces")).unwrap().as_f64(),
+        Some(5120.0)
+    );
     let m = reconstruct(&r);
     let (nv, nf) = (m.vertex_count() as usize, m.face_count() as usize);
     assert!(nf > 1000 && nv > 500, "{nv} vertices, {nf} faces");
@@ -92,14 +121,27 @@ fn reconstruct_through_the_bindings() {
     let boundary = m.boundary_vertices().to_vec();
     assert!(!boundary.is_empty() && boundary.windows(2).all(|w| w[0] < w[1]));
     assert_eq!(m.face_errors(1).unwrap().length(), 5120);
-    assert_js_error(m.face_errors(3).unwrap_err(), "invalid-options", "stage must be 1 or 2");
+    assert_js_error(
+        m.face_errors(3).unwrap_err(),
+        "invalid-options",
+        "stage must be 1 or 2",
+    );
 
     let t = m.timings();
     let total = Reflect::get(&t, &js("totalMs")).unwrap().as_f64().unwrap();
-    let enc = Reflect::get(&t, &js("encoderMs")).unwrap().as_f64().unwrap();
-    assert!(total > 0.0 && enc >= 0.0 && enc <= total, "performance.now clock: total {total}, encoder {enc}");
+    let enc = Reflect::get(&t, &js("encoderMs"))
+        .unwrap()
+        .as_f64()
+        .unwrap();
+    assert!(
+        total > 0.0 && enc >= 0.0 && enc <= total,
+        "performance.now clock: total {total}, encoder {enc}"
+    );
     let s = m.stats();
-    assert_eq!(Reflect::get(&s, &js("faces")).unwrap().as_f64(), Some(nf as f64));
+    assert_eq!(
+        Reflect::get(&s, &js("faces")).unwrap().as_f64(),
+        Some(nf as f64)
+    );
     assert_eq!(m.isa(), r.isa());
 
     let obj = String::from_utf8(m.to_obj()).unwrap();
@@ -107,28 +149,57 @@ fn reconstruct_through_the_bindings() {
     assert_eq!(obj.lines().filter(|l| l.starts_with("f ")).count(), nf);
     let ply = m.to_ply();
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
-    assert!(String::from_utf8(m.to_ply_ascii()).unwrap().contains(&format!("element face {nf}\n")));
+    assert!(String::from_utf8(m.to_ply_ascii())
+        .unwrap()
+        .contains(&format!("element face {nf}\n")));
 
     // The same seed gives the same mesh; options reach the core.
     let again = reconstruct(&r);
     assert_eq!(again.indices().to_vec(), idx);
     assert_eq!(again.positions().to_vec(), pos);
     let img = common::test_image(common::IMAGE);
-    let one = r.reconstruct(&img, 96, 96, options(&[("stages", 1.into()), ("prune", false.into())])).unwrap();
+    let one = r
+        .reconstruct(
+            &img,
+            96,
+            96,
+            options(&[("stages", 1.into()), ("prune", false.into())]),
+        )
+        .unwrap();
     assert_eq!(one.face_count(), 5120);
-    assert_eq!(Reflect::get(&one.stats(), &js("stages")).unwrap().as_f64(), Some(1.0));
-    let rgb: Vec<u8> = img.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-    assert!(r.reconstruct_rgb(&rgb, 96, 96, JsValue::UNDEFINED).unwrap().face_count() > 0);
+    assert_eq!(
+        Reflect::get(&one.stats(), &js("stages")).unwrap().as_f64(),
+        Some(1.0)
+    );
+    let rgb: Vec<u8> = img
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    assert!(
+        r.reconstruct_rgb(&rgb, 96, 96, JsValue::UNDEFINED)
+            .unwrap()
+            .face_count()
+            > 0
+    );
 }
 
 #[wasm_bindgen_test]
 fn bindings_equal_the_core_called_directly() {
     let r = reconstructor();
     let m = reconstruct(&r);
-    let engine = tmnet_lite::Engine::new(Weights::from_vec(common::model_bytes()).unwrap(), Default::default()).unwrap();
+    let engine = tmnet_lite::Engine::new(
+        Weights::from_vec(common::model_bytes()).unwrap(),
+        Default::default(),
+    )
+    .unwrap();
     let img = common::test_image(common::IMAGE);
-    let opts = tmnet_lite::ReconstructOptions { seed: common::SEED, ..Default::default() };
-    let direct = engine.reconstruct(&tmnet_lite::ImageView::rgba(&img, 96, 96), &opts).unwrap();
+    let opts = tmnet_lite::ReconstructOptions {
+        seed: common::SEED,
+        ..Default::default()
+    };
+    let direct = engine
+        .reconstruct(&tmnet_lite::ImageView::rgba(&img, 96, 96), &opts)
+        .unwrap();
     assert_eq!(m.reconstruction().mesh, direct.mesh);
     assert_eq!(m.reconstruction().face_stage, direct.face_stage);
 }
@@ -136,7 +207,11 @@ fn bindings_equal_the_core_called_directly() {
 #[wasm_bindgen_test]
 fn bad_input_raises_js_errors() {
     // Bad weights bytes.
-    assert_js_error(Reconstructor::new(vec![1, 2, 3]).unwrap_err(), "format", "header");
+    assert_js_error(
+        Reconstructor::new(vec![1, 2, 3]).unwrap_err(),
+        "format",
+        "header",
+    );
     let mut bad = common::model_bytes();
     bad[0] = b'X';
     assert_js_error(Reconstructor::new(bad).unwrap_err(), "format", "magic");
@@ -149,19 +224,70 @@ fn bad_input_raises_js_errors() {
     let r = reconstructor();
     let img = common::test_image(common::IMAGE);
     // Zero-size image.
-    assert_js_error(r.reconstruct(&img, 0, 96, JsValue::UNDEFINED).unwrap_err(), "invalid-image", "width and height must be positive");
-    assert_js_error(r.reconstruct(&[], 0, 0, JsValue::UNDEFINED).unwrap_err(), "invalid-image", "0x0");
+    assert_js_error(
+        r.reconstruct(&img, 0, 96, JsValue::UNDEFINED).unwrap_err(),
+        "invalid-image",
+        "width and height must be positive",
+    );
+    assert_js_error(
+        r.reconstruct(&[], 0, 0, JsValue::UNDEFINED).unwrap_err(),
+        "invalid-image",
+        "0x0",
+    );
     // Wrong buffer length.
-    assert_js_error(r.reconstruct(&img[..img.len() - 4], 96, 96, JsValue::UNDEFINED).unwrap_err(), "invalid-image", "buffer has 36860 bytes");
-    assert_js_error(r.reconstruct(&img, 97, 96, JsValue::UNDEFINED).unwrap_err(), "invalid-image", "buffer has");
-    assert_js_error(r.reconstruct(&img, 100_000, 100_000, JsValue::UNDEFINED).unwrap_err(), "limit-exceeded", "pixels");
+    assert_js_error(
+        r.reconstruct(&img[..img.len() - 4], 96, 96, JsValue::UNDEFINED)
+            .unwrap_err(),
+        "invalid-image",
+        "buffer has 36860 bytes",
+    );
+    assert_js_error(
+        r.reconstruct(&img, 97, 96, JsValue::UNDEFINED).unwrap_err(),
+        "invalid-image",
+        "buffer has",
+    );
+    assert_js_error(
+        r.reconstruct(&img, 100_000, 100_000, JsValue::UNDEFINED)
+            .unwrap_err(),
+        "limit-exceeded",
+        "pixels",
+    );
     // Bad options: checked by the core or by the conversions.
-    assert_js_error(r.reconstruct(&img, 96, 96, options(&[("stages", 5.into())])).unwrap_err(), "invalid-options", "stages");
-    assert_js_error(r.reconstruct(&img, 96, 96, options(&[("tau", (-1.0).into())])).unwrap_err(), "invalid-options", "tau");
-    assert_js_error(r.reconstruct(&img, 96, 96, options(&[("seeed", 1.into())])).unwrap_err(), "invalid-options", "unknown reconstruct option key 'seeed'");
-    assert_js_error(r.reconstruct(&img, 96, 96, options(&[("seed", (-1.0).into())])).unwrap_err(), "invalid-options", "seed");
-    assert_js_error(r.reconstruct(&img, 96, 96, js("fast")).unwrap_err(), "invalid-options", "must be an object");
-    assert_js_error(Reconstructor::with_options(common::model_bytes(), options(&[("isa", js("avx2"))])).unwrap_err(), "invalid-options", "avx2");
+    assert_js_error(
+        r.reconstruct(&img, 96, 96, options(&[("stages", 5.into())]))
+            .unwrap_err(),
+        "invalid-options",
+        "stages",
+    );
+    assert_js_error(
+        r.reconstruct(&img, 96, 96, options(&[("tau", (-1.0).into())]))
+            .unwrap_err(),
+        "invalid-options",
+        "tau",
+    );
+    assert_js_error(
+        r.reconstruct(&img, 96, 96, options(&[("seeed", 1.into())]))
+            .unwrap_err(),
+        "invalid-options",
+        "unknown reconstruct option key 'seeed'",
+    );
+    assert_js_error(
+        r.reconstruct(&img, 96, 96, options(&[("seed", (-1.0).into())]))
+            .unwrap_err(),
+        "invalid-options",
+        "seed",
+    );
+    assert_js_error(
+        r.reconstruct(&img, 96, 96, js("fast")).unwrap_err(),
+        "invalid-options",
+        "must be an object",
+    );
+    assert_js_error(
+        Reconstructor::with_options(common::model_bytes(), options(&[("isa", js("avx2"))]))
+            .unwrap_err(),
+        "invalid-options",
+        "avx2",
+    );
     // The module still works after every error.
     assert!(reconstruct(&r).face_count() > 0);
 }
@@ -174,7 +300,9 @@ fn same_mesh_as_native() {
     let native = MeshFile::from_bytes(&Uint8Array::new(&buf).to_vec()).unwrap();
     let r = reconstructor();
     let m = reconstruct(&r);
-    let w = Weights::from_bytes(&common::model_bytes()).unwrap().checksum();
+    let w = Weights::from_bytes(&common::model_bytes())
+        .unwrap()
+        .checksum();
     let pos = m.positions().to_vec();
     let idx = m.indices().to_vec();
     let ours = MeshFile {
@@ -183,7 +311,9 @@ fn same_mesh_as_native() {
         faces: idx.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
         face_stage: m.face_stage().to_vec(),
     };
-    let d = native.compare(&ours).unwrap_or_else(|e| panic!("wasm ({}) vs native: {e}", r.isa()));
+    let d = native
+        .compare(&ours)
+        .unwrap_or_else(|e| panic!("wasm ({}) vs native: {e}", r.isa()));
     web_sys_log(&format!(
         "native vs wasm ({}): {} vertices, {} faces identical; max vertex difference {:e}",
         r.isa(),

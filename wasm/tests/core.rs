@@ -8,13 +8,18 @@ mod common;
 use tmnet_lite::kernels::{self, reference, Act, ConvShape, Ctx, Epilogue, Scratch};
 use tmnet_lite::mesh::template::sphere2562;
 use tmnet_lite::topology::{sample_surface, SplitMix64};
-use tmnet_lite::{Engine, EngineOptions, ErrorKind, ImageView, Isa, ReconstructOptions, Weights, WeightsWriter};
+use tmnet_lite::{
+    Engine, EngineOptions, ErrorKind, ImageView, Isa, ReconstructOptions, Weights, WeightsWriter,
+};
 use wasm_bindgen_test::wasm_bindgen_test;
 
 fn close(got: &[f32], want: &[f32], tol: f32, what: &str) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!((g - w).abs() <= tol * (1.0 + w.abs()), "{what}: element {i}: got {g}, want {w}");
+        assert!(
+            (g - w).abs() <= tol * (1.0 + w.abs()),
+            "{what}: element {i}: got {g}, want {w}"
+        );
     }
 }
 
@@ -25,7 +30,11 @@ fn simd_build_uses_simd128() {
     if cfg!(all(target_arch = "wasm32", target_feature = "simd128")) {
         // The silent perf cliff: a +simd128 build must pick the simd128 kernels.
         assert_eq!(tmnet_lite::simd::detect(), Isa::Simd128);
-        assert!(kernels::kernel_name(Isa::Simd128).starts_with("simd128"), "{}", kernels::kernel_name(Isa::Simd128));
+        assert!(
+            kernels::kernel_name(Isa::Simd128).starts_with("simd128"),
+            "{}",
+            kernels::kernel_name(Isa::Simd128)
+        );
     } else if cfg!(target_arch = "wasm32") {
         assert_eq!(isas, vec![Isa::Generic]);
     }
@@ -37,18 +46,34 @@ fn gemm_matches_reference_on_every_isa() {
     for isa in tmnet_lite::simd::available() {
         let ctx = Ctx::with(isa, 1);
         let mut s = Scratch::new();
-        for &(m, n, k) in &[(1, 1, 1), (3, 5, 7), (8, 8, 8), (17, 33, 9), (64, 10, 130), (5, 257, 3)] {
+        for &(m, n, k) in &[
+            (1, 1, 1),
+            (3, 5, 7),
+            (8, 8, 8),
+            (17, 33, 9),
+            (64, 10, 130),
+            (5, 257, 3),
+        ] {
             for act in [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid] {
                 let a = rng.fill(m * k, 1.0);
                 let b = rng.fill(k * n, 1.0);
                 let bias = rng.fill(m, 0.5);
                 let res = rng.fill(m * n, 0.5);
-                let epi = Epilogue { bias: Some(&bias), residual: Some(&res), act };
+                let epi = Epilogue {
+                    bias: Some(&bias),
+                    residual: Some(&res),
+                    act,
+                };
                 let mut got = vec![0.0; m * n];
                 let mut want = vec![0.0; m * n];
                 kernels::gemm(&ctx, &mut s, m, n, k, &a, k, &b, n, &mut got, n, epi);
                 reference::gemm(m, n, k, &a, k, &b, n, &mut want, n, epi);
-                close(&got, &want, 2e-5, &format!("{isa} gemm {m}x{n}x{k} {act:?}"));
+                close(
+                    &got,
+                    &want,
+                    2e-5,
+                    &format!("{isa} gemm {m}x{n}x{k} {act:?}"),
+                );
             }
         }
     }
@@ -58,10 +83,46 @@ fn gemm_matches_reference_on_every_isa() {
 fn conv2d_matches_reference_on_every_isa() {
     let mut rng = common::Rng(12);
     let shapes = [
-        ConvShape { c_in: 3, h: 20, w: 17, c_out: 8, kh: 7, kw: 7, stride: 2, pad: 3 },
-        ConvShape { c_in: 8, h: 9, w: 9, c_out: 8, kh: 3, kw: 3, stride: 1, pad: 1 },
-        ConvShape { c_in: 8, h: 9, w: 10, c_out: 16, kh: 3, kw: 3, stride: 2, pad: 1 },
-        ConvShape { c_in: 16, h: 5, w: 5, c_out: 5, kh: 1, kw: 1, stride: 2, pad: 0 },
+        ConvShape {
+            c_in: 3,
+            h: 20,
+            w: 17,
+            c_out: 8,
+            kh: 7,
+            kw: 7,
+            stride: 2,
+            pad: 3,
+        },
+        ConvShape {
+            c_in: 8,
+            h: 9,
+            w: 9,
+            c_out: 8,
+            kh: 3,
+            kw: 3,
+            stride: 1,
+            pad: 1,
+        },
+        ConvShape {
+            c_in: 8,
+            h: 9,
+            w: 10,
+            c_out: 16,
+            kh: 3,
+            kw: 3,
+            stride: 2,
+            pad: 1,
+        },
+        ConvShape {
+            c_in: 16,
+            h: 5,
+            w: 5,
+            c_out: 5,
+            kh: 1,
+            kw: 1,
+            stride: 2,
+            pad: 0,
+        },
     ];
     for isa in tmnet_lite::simd::available() {
         let ctx = Ctx::with(isa, 1);
@@ -76,7 +137,9 @@ fn conv2d_matches_reference_on_every_isa() {
                 let res = with_res.then_some(res.as_slice());
                 let mut got = vec![0.0; n_out];
                 let mut want = vec![0.0; n_out];
-                kernels::conv2d(&ctx, &mut s, &input, shape, &weight, &bias, res, relu, &mut got);
+                kernels::conv2d(
+                    &ctx, &mut s, &input, shape, &weight, &bias, res, relu, &mut got,
+                );
                 reference::conv2d(&input, shape, &weight, &bias, res, relu, &mut want);
                 close(&got, &want, 2e-5, &format!("{isa} conv {shape:?}"));
             }
@@ -86,14 +149,21 @@ fn conv2d_matches_reference_on_every_isa() {
 
 #[wasm_bindgen_test(unsupported = test)]
 fn activations_match_reference_on_every_isa() {
-    let xs: Vec<f32> = (-2000..=2000).map(|i| i as f32 * 0.01).chain([f32::MIN_POSITIVE, -0.0, 88.0, -88.0, 1e-8]).collect();
+    let xs: Vec<f32> = (-2000..=2000)
+        .map(|i| i as f32 * 0.01)
+        .chain([f32::MIN_POSITIVE, -0.0, 88.0, -88.0, 1e-8])
+        .collect();
     for isa in tmnet_lite::simd::available() {
         for act in [Act::Relu, Act::Tanh, Act::Sigmoid] {
             let mut got = xs.clone();
             kernels::act_inplace(isa, &mut got, act);
             let want: Vec<f32> = xs.iter().map(|&x| reference::act(x, act)).collect();
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert!((g - w).abs() <= 1e-6 + 4.0 * f32::EPSILON * w.abs(), "{isa} {act:?}({}) = {g}, want {w}", xs[i]);
+                assert!(
+                    (g - w).abs() <= 1e-6 + 4.0 * f32::EPSILON * w.abs(),
+                    "{isa} {act:?}({}) = {g}, want {w}",
+                    xs[i]
+                );
             }
         }
     }
@@ -115,29 +185,49 @@ fn weights_parse_and_reject_corruption() {
 
     let mut bad = bytes.clone();
     bad[0] ^= 0xFF;
-    assert_eq!(Weights::from_bytes(&bad).unwrap_err().kind(), ErrorKind::Format);
+    assert_eq!(
+        Weights::from_bytes(&bad).unwrap_err().kind(),
+        ErrorKind::Format
+    );
     let mut bad = bytes.clone();
     let last = bad.len() - 1;
     bad[last] ^= 0x55;
     let e = Weights::from_bytes(&bad).unwrap_err();
-    assert!(matches!(e.kind(), ErrorKind::Checksum | ErrorKind::Format), "{e}");
+    assert!(
+        matches!(e.kind(), ErrorKind::Checksum | ErrorKind::Format),
+        "{e}"
+    );
     for n in [0, 7, 63, bytes.len() / 2, bytes.len() - 1] {
-        assert!(Weights::from_bytes(&bytes[..n]).is_err(), "truncated to {n} bytes");
+        assert!(
+            Weights::from_bytes(&bytes[..n]).is_err(),
+            "truncated to {n} bytes"
+        );
     }
 
     // A file without the encoder: the engine names the missing tensor.
     let mut wr = WeightsWriter::new();
     wr.meta_all(&common::config().to_metadata());
-    let e = Engine::new(Weights::from_vec(wr.to_bytes()).unwrap(), EngineOptions::default()).unwrap_err();
+    let e = Engine::new(
+        Weights::from_vec(wr.to_bytes()).unwrap(),
+        EngineOptions::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::MissingTensor);
     assert!(e.message().contains("encoder.conv1"), "{e}");
 }
 
 #[wasm_bindgen_test(unsupported = test)]
 fn sampling_matches_numpy_reference() {
-    let json: serde_json::Value = serde_json::from_str(include_str!("../../core/src/topology/testdata/sampling_ref.json")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(include_str!(
+        "../../core/src/topology/testdata/sampling_ref.json"
+    ))
+    .unwrap();
     let m = sphere2562();
-    let v: Vec<[f32; 3]> = m.positions.iter().map(|p| [p[0] * 1.5, p[1] * 0.7, p[2] * 1.1]).collect();
+    let v: Vec<[f32; 3]> = m
+        .positions
+        .iter()
+        .map(|p| [p[0] * 1.5, p[1] * 0.7, p[2] * 1.1])
+        .collect();
     let alive: Vec<bool> = (0..m.faces.len()).map(|f| f % 7 != 3).collect();
     let cases = json["cases"].as_array().unwrap();
     assert!(!cases.is_empty());
@@ -149,10 +239,25 @@ fn sampling_matches_numpy_reference() {
         let mut rng = SplitMix64::for_stage(seed, stage);
         let s = sample_surface(&v, &m.faces, &alive, n, k, &mut rng).unwrap();
         assert_eq!(s.len(), case["m"].as_u64().unwrap() as usize);
-        let head: Vec<u32> = case["face_head"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect();
+        let head: Vec<u32> = case["face_head"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap() as u32)
+            .collect();
         assert_eq!(&s.face[..head.len()], &head[..]);
-        let bits: Vec<u32> = case["points_bits_head"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect();
-        let got: Vec<u32> = s.points.iter().flat_map(|p| p.iter().map(|c| c.to_bits())).take(bits.len()).collect();
+        let bits: Vec<u32> = case["points_bits_head"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap() as u32)
+            .collect();
+        let got: Vec<u32> = s
+            .points
+            .iter()
+            .flat_map(|p| p.iter().map(|c| c.to_bits()))
+            .take(bits.len())
+            .collect();
         assert_eq!(got, bits, "sampled points are bit-exact on every platform");
         let state_after: u64 = case["state_after"].as_str().unwrap().parse().unwrap();
         assert_eq!(rng.state(), state_after);
@@ -163,31 +268,75 @@ fn sampling_matches_numpy_reference() {
 fn random_model_reconstructs_the_same_on_every_isa() {
     let bytes = common::model_bytes();
     let img = common::test_image(common::IMAGE);
-    let opts = ReconstructOptions { seed: common::SEED, ..Default::default() };
+    let opts = ReconstructOptions {
+        seed: common::SEED,
+        ..Default::default()
+    };
     let mut first: Option<tmnet_lite::Mesh> = None;
     for isa in tmnet_lite::simd::available() {
-        let engine = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa: Some(isa), threads: 1, clock: None }).unwrap();
+        let engine = Engine::new(
+            Weights::from_bytes(&bytes).unwrap(),
+            EngineOptions {
+                isa: Some(isa),
+                threads: 1,
+                clock: None,
+            },
+        )
+        .unwrap();
         assert_eq!(engine.isa(), isa);
-        let rec = engine.reconstruct(&ImageView::rgba(&img, common::IMAGE, common::IMAGE), &opts).unwrap();
+        let rec = engine
+            .reconstruct(&ImageView::rgba(&img, common::IMAGE, common::IMAGE), &opts)
+            .unwrap();
         rec.mesh.validate().unwrap();
         assert_eq!(rec.face_stage.len(), 5120);
-        assert_eq!(rec.face_stage.iter().filter(|&&s| s == 0).count(), rec.mesh.face_count());
-        assert!(rec.stats.pruned1 > 0 && rec.stats.pruned2 > 0, "{:?}", rec.stats);
+        assert_eq!(
+            rec.face_stage.iter().filter(|&&s| s == 0).count(),
+            rec.mesh.face_count()
+        );
+        assert!(
+            rec.stats.pruned1 > 0 && rec.stats.pruned2 > 0,
+            "{:?}",
+            rec.stats
+        );
         match &first {
             None => first = Some(rec.mesh),
             Some(f) => {
                 assert_eq!(f.faces, rec.mesh.faces, "{isa}: faces");
-                let d = f.positions.iter().zip(&rec.mesh.positions).flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs())).fold(0f32, f32::max);
+                let d = f
+                    .positions
+                    .iter()
+                    .zip(&rec.mesh.positions)
+                    .flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs()))
+                    .fold(0f32, f32::max);
                 assert!(d <= 1e-4, "{isa}: max vertex difference {d}");
             }
         }
     }
     // Errors of bad input are values, not panics.
-    let engine = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
-    let e = engine.reconstruct(&ImageView::rgba(&img, 0, 0), &opts).unwrap_err();
+    let engine = Engine::new(
+        Weights::from_bytes(&bytes).unwrap(),
+        EngineOptions::default(),
+    )
+    .unwrap();
+    let e = engine
+        .reconstruct(&ImageView::rgba(&img, 0, 0), &opts)
+        .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidImage);
-    let e = engine.reconstruct(&ImageView::rgba(&img[..100], common::IMAGE, common::IMAGE), &opts).unwrap_err();
+    let e = engine
+        .reconstruct(
+            &ImageView::rgba(&img[..100], common::IMAGE, common::IMAGE),
+            &opts,
+        )
+        .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidImage);
-    let e = engine.reconstruct(&ImageView::rgba(&img, common::IMAGE, common::IMAGE), &ReconstructOptions { stages: Some(4), ..opts.clone() }).unwrap_err();
+    let e = engine
+        .reconstruct(
+            &ImageView::rgba(&img, common::IMAGE, common::IMAGE),
+            &ReconstructOptions {
+                stages: Some(4),
+                ..opts.clone()
+            },
+        )
+        .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidOptions);
 }

@@ -12,11 +12,29 @@ fn reconstruct(isa: Option<Isa>) -> (MeshFile, tmnet_lite::Reconstruction) {
     let bytes = common::model_bytes();
     let w = Weights::from_bytes(&bytes).unwrap();
     let checksum = w.checksum();
-    let engine = Engine::new(w, EngineOptions { isa, threads: 1, clock: None }).unwrap();
+    let engine = Engine::new(
+        w,
+        EngineOptions {
+            isa,
+            threads: 1,
+            clock: None,
+        },
+    )
+    .unwrap();
     let img = common::test_image(common::IMAGE);
-    let opts = ReconstructOptions { seed: common::SEED, ..Default::default() };
-    let rec = engine.reconstruct(&ImageView::rgba(&img, common::IMAGE, common::IMAGE), &opts).unwrap();
-    let f = MeshFile { model_checksum: checksum, positions: rec.mesh.positions.clone(), faces: rec.mesh.faces.clone(), face_stage: rec.face_stage.clone() };
+    let opts = ReconstructOptions {
+        seed: common::SEED,
+        ..Default::default()
+    };
+    let rec = engine
+        .reconstruct(&ImageView::rgba(&img, common::IMAGE, common::IMAGE), &opts)
+        .unwrap();
+    let f = MeshFile {
+        model_checksum: checksum,
+        positions: rec.mesh.positions.clone(),
+        faces: rec.mesh.faces.clone(),
+        face_stage: rec.face_stage.clone(),
+    };
     (f, rec)
 }
 
@@ -24,11 +42,16 @@ fn reconstruct(isa: Option<Isa>) -> (MeshFile, tmnet_lite::Reconstruction) {
 fn native_mesh_for_the_wasm_comparison() {
     let (f, rec) = reconstruct(None);
     // The test model must exercise every stage: both prunes remove faces and stage 3 moves vertices.
-    assert!(rec.stats.pruned1 > 50 && rec.stats.pruned2 > 50, "{:?}", rec.stats);
+    assert!(
+        rec.stats.pruned1 > 50 && rec.stats.pruned2 > 50,
+        "{:?}",
+        rec.stats
+    );
     assert!(rec.stats.refined_vertices > 10, "{:?}", rec.stats);
     assert!(f.faces.len() > 1000, "{} faces", f.faces.len());
 
-    let path = std::env::var("TMNET_NATIVE_MESH").unwrap_or_else(|_| common::default_native_mesh_path());
+    let path =
+        std::env::var("TMNET_NATIVE_MESH").unwrap_or_else(|_| common::default_native_mesh_path());
     if let Some(dir) = std::path::Path::new(&path).parent() {
         std::fs::create_dir_all(dir).unwrap();
     }
@@ -64,5 +87,8 @@ fn every_native_isa_gives_the_same_mesh() {
 #[test]
 fn model_bytes_are_deterministic() {
     assert_eq!(common::model_bytes(), common::model_bytes());
-    assert_eq!(common::test_image(common::IMAGE), common::test_image(common::IMAGE));
+    assert_eq!(
+        common::test_image(common::IMAGE),
+        common::test_image(common::IMAGE)
+    );
 }

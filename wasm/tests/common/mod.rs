@@ -61,14 +61,32 @@ pub fn config() -> ModelConfig {
 fn conv(w: &mut WeightsWriter, rng: &mut Rng, name: &str, o: usize, i: usize, k: usize, gain: f32) {
     // Uniform He-style init: keeps activations O(1) through the 17 convolutions.
     let s = gain * 1.7 / ((i * k * k) as f32).sqrt();
-    w.f32(&format!("{name}.weight"), &[o, i, k, k], &rng.fill(o * i * k * k, s), DType::F16).unwrap();
-    w.f32(&format!("{name}.bias"), &[o], &rng.fill(o, 0.05), DType::F32).unwrap();
+    w.f32(
+        &format!("{name}.weight"),
+        &[o, i, k, k],
+        &rng.fill(o * i * k * k, s),
+        DType::F16,
+    )
+    .unwrap();
+    w.f32(
+        &format!("{name}.bias"),
+        &[o],
+        &rng.fill(o, 0.05),
+        DType::F32,
+    )
+    .unwrap();
 }
 
 /// One head. Hidden units 0..6 carry relu(+x, +y, +z, -x, -y, -z) of the point unchanged through
 /// every layer; the other units are random features of the point and the latent. `last` builds the
 /// output layer from the last hidden width `k` (carried units first).
-fn head(w: &mut WeightsWriter, rng: &mut Rng, name: &str, out: usize, last: impl Fn(&mut Rng, usize) -> (Vec<f32>, Vec<f32>)) {
+fn head(
+    w: &mut WeightsWriter,
+    rng: &mut Rng,
+    name: &str,
+    out: usize,
+    last: impl Fn(&mut Rng, usize) -> (Vec<f32>, Vec<f32>),
+) {
     let mut dims = vec![3 + LATENT];
     dims.extend_from_slice(&WIDTHS);
     for l in 0..WIDTHS.len() {
@@ -76,19 +94,37 @@ fn head(w: &mut WeightsWriter, rng: &mut Rng, name: &str, out: usize, last: impl
         let mut m = rng.fill(o * i, 0.6 / (i as f32).sqrt());
         for r in 0..6 {
             m[r * i..(r + 1) * i].iter_mut().for_each(|v| *v = 0.0);
-            let (col, sign) = if l == 0 { (r % 3, if r < 3 { 1.0 } else { -1.0 }) } else { (r, 1.0) };
+            let (col, sign) = if l == 0 {
+                (r % 3, if r < 3 { 1.0 } else { -1.0 })
+            } else {
+                (r, 1.0)
+            };
             m[r * i + col] = sign;
         }
         let mut b = rng.fill(o, 0.1);
         b[..6].iter_mut().for_each(|v| *v = 0.0);
-        w.f32(&names::head_weight(name, l + 1), &[o, i], &m, DType::F32).unwrap();
-        w.f32(&names::head_bias(name, l + 1), &[o], &b, DType::F32).unwrap();
+        w.f32(&names::head_weight(name, l + 1), &[o, i], &m, DType::F32)
+            .unwrap();
+        w.f32(&names::head_bias(name, l + 1), &[o], &b, DType::F32)
+            .unwrap();
     }
     let k = *WIDTHS.last().unwrap();
     let (m, b) = last(rng, k);
     assert_eq!((m.len(), b.len()), (out * k, out));
-    w.f32(&names::head_weight(name, WIDTHS.len() + 1), &[out, k], &m, DType::F32).unwrap();
-    w.f32(&names::head_bias(name, WIDTHS.len() + 1), &[out], &b, DType::F32).unwrap();
+    w.f32(
+        &names::head_weight(name, WIDTHS.len() + 1),
+        &[out, k],
+        &m,
+        DType::F32,
+    )
+    .unwrap();
+    w.f32(
+        &names::head_bias(name, WIDTHS.len() + 1),
+        &[out],
+        &b,
+        DType::F32,
+    )
+    .unwrap();
 }
 
 /// Output-layer weights `coef * (u_c - u_{c+3})` on the carried coordinate `c` plus `noise` times
@@ -121,17 +157,53 @@ pub fn model_bytes() -> Vec<u8> {
         let layer = li + 1;
         for b in 0..2 {
             let cin = if b == 0 { c_in } else { c };
-            conv(&mut w, &mut rng, &names::encoder_block_conv(layer, b, 1), c, cin, 3, 1.0);
-            conv(&mut w, &mut rng, &names::encoder_block_conv(layer, b, 2), c, c, 3, 0.5);
+            conv(
+                &mut w,
+                &mut rng,
+                &names::encoder_block_conv(layer, b, 1),
+                c,
+                cin,
+                3,
+                1.0,
+            );
+            conv(
+                &mut w,
+                &mut rng,
+                &names::encoder_block_conv(layer, b, 2),
+                c,
+                c,
+                3,
+                0.5,
+            );
             if b == 0 && layer > 1 {
-                conv(&mut w, &mut rng, &names::encoder_downsample(layer), c, cin, 1, 0.5);
+                conv(
+                    &mut w,
+                    &mut rng,
+                    &names::encoder_downsample(layer),
+                    c,
+                    cin,
+                    1,
+                    0.5,
+                );
             }
         }
         c_in = c;
     }
     let feat = 8 * ew;
-    w.f32("encoder.fc.weight", &[LATENT, feat], &rng.fill(LATENT * feat, 2.0 / (feat as f32).sqrt()), DType::F32).unwrap();
-    w.f32("encoder.fc.bias", &[LATENT], &rng.fill(LATENT, 0.2), DType::F32).unwrap();
+    w.f32(
+        "encoder.fc.weight",
+        &[LATENT, feat],
+        &rng.fill(LATENT * feat, 2.0 / (feat as f32).sqrt()),
+        DType::F32,
+    )
+    .unwrap();
+    w.f32(
+        "encoder.fc.bias",
+        &[LATENT],
+        &rng.fill(LATENT, 0.2),
+        DType::F32,
+    )
+    .unwrap();
 
     head(&mut w, &mut rng, "deform1", 3, |rng, k| {
         let mut m = Vec::new();
@@ -141,7 +213,9 @@ pub fn model_bytes() -> Vec<u8> {
         (m, vec![0.0; 3])
     });
     // sigmoid(18 (y - 0.45) + noise): pruned (e^2 > 0.1 / 10) where y > ~0.33.
-    head(&mut w, &mut rng, "estimate1", 1, |rng, k| (coord_row(rng, k, Some(1), 18.0, 1.5), vec![-8.1]));
+    head(&mut w, &mut rng, "estimate1", 1, |rng, k| {
+        (coord_row(rng, k, Some(1), 18.0, 1.5), vec![-8.1])
+    });
     head(&mut w, &mut rng, "deform2", 3, |rng, k| {
         let mut m = Vec::new();
         for _ in 0..3 {
@@ -150,7 +224,9 @@ pub fn model_bytes() -> Vec<u8> {
         (m, vec![0.0; 3])
     });
     // sigmoid(18 (x - 0.5) + noise): a second cap around +x.
-    head(&mut w, &mut rng, "estimate2", 1, |rng, k| (coord_row(rng, k, Some(0), 18.0, 1.5), vec![-9.0]));
+    head(&mut w, &mut rng, "estimate2", 1, |rng, k| {
+        (coord_row(rng, k, Some(0), 18.0, 1.5), vec![-9.0])
+    });
     head(&mut w, &mut rng, "refine", 2, |rng, k| {
         let mut m = coord_row(rng, k, None, 0.0, 0.2);
         m.extend(coord_row(rng, k, None, 0.0, 0.2));
@@ -174,9 +250,10 @@ pub fn test_image(size: usize) -> Vec<u8> {
                     let fx = (x * 2 * ss + 2 * sx + 1) - s * ss;
                     let fy = (y * 2 * ss + 2 * sy + 1) - s * ss;
                     let r = s * ss; // the image half-width in the same units
-                    // Body: ellipse with semi-axes 0.55 r (x) and 0.75 r (y), centre shifted left.
+                                    // Body: ellipse with semi-axes 0.55 r (x) and 0.75 r (y), centre shifted left.
                     let bx = fx + r / 8;
-                    let body = bx * bx * 100 * 100 / (55 * 55) + fy * fy * 100 * 100 / (75 * 75) <= r * r;
+                    let body =
+                        bx * bx * 100 * 100 / (55 * 55) + fy * fy * 100 * 100 / (75 * 75) <= r * r;
                     // Ring on the right: 0.18 r < dist < 0.32 r from (0.5 r, 0).
                     let hx = fx - r / 2;
                     let d2 = hx * hx + fy * fy;
@@ -213,11 +290,21 @@ impl MeshFile {
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = MAGIC.to_vec();
         b.extend_from_slice(&self.model_checksum.to_le_bytes());
-        for n in [self.positions.len(), self.faces.len(), self.face_stage.len()] {
+        for n in [
+            self.positions.len(),
+            self.faces.len(),
+            self.face_stage.len(),
+        ] {
             b.extend_from_slice(&(n as u32).to_le_bytes());
         }
-        self.positions.iter().flatten().for_each(|v| b.extend_from_slice(&v.to_le_bytes()));
-        self.faces.iter().flatten().for_each(|v| b.extend_from_slice(&v.to_le_bytes()));
+        self.positions
+            .iter()
+            .flatten()
+            .for_each(|v| b.extend_from_slice(&v.to_le_bytes()));
+        self.faces
+            .iter()
+            .flatten()
+            .for_each(|v| b.extend_from_slice(&v.to_le_bytes()));
         b.extend_from_slice(&self.face_stage);
         b
     }
@@ -228,10 +315,18 @@ impl MeshFile {
         }
         let u32_at = |o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
         let model_checksum = u64::from_le_bytes(b[8..16].try_into().unwrap());
-        let (nv, nf, ns) = (u32_at(16) as usize, u32_at(20) as usize, u32_at(24) as usize);
+        let (nv, nf, ns) = (
+            u32_at(16) as usize,
+            u32_at(20) as usize,
+            u32_at(24) as usize,
+        );
         let need = 28 + nv * 12 + nf * 12 + ns;
         if b.len() != need {
-            return Err(format!("native mesh file has {} bytes, its header says {}", b.len(), need));
+            return Err(format!(
+                "native mesh file has {} bytes, its header says {}",
+                b.len(),
+                need
+            ));
         }
         let mut o = 28;
         let mut positions = Vec::with_capacity(nv);
@@ -245,23 +340,48 @@ impl MeshFile {
             faces.push([u32_at(o), u32_at(o + 4), u32_at(o + 8)]);
             o += 12;
         }
-        Ok(MeshFile { model_checksum, positions, faces, face_stage: b[o..o + ns].to_vec() })
+        Ok(MeshFile {
+            model_checksum,
+            positions,
+            faces,
+            face_stage: b[o..o + ns].to_vec(),
+        })
     }
 
     /// Largest absolute coordinate difference, or an error when the topology differs.
     pub fn compare(&self, other: &MeshFile) -> Result<f32, String> {
         if self.model_checksum != other.model_checksum {
-            return Err(format!("different models: checksum {:016x} vs {:016x}", self.model_checksum, other.model_checksum));
+            return Err(format!(
+                "different models: checksum {:016x} vs {:016x}",
+                self.model_checksum, other.model_checksum
+            ));
         }
         if self.face_stage != other.face_stage {
-            let n = self.face_stage.iter().zip(&other.face_stage).filter(|(a, b)| a != b).count();
-            return Err(format!("face stages differ on {n} faces (lengths {} and {})", self.face_stage.len(), other.face_stage.len()));
+            let n = self
+                .face_stage
+                .iter()
+                .zip(&other.face_stage)
+                .filter(|(a, b)| a != b)
+                .count();
+            return Err(format!(
+                "face stages differ on {n} faces (lengths {} and {})",
+                self.face_stage.len(),
+                other.face_stage.len()
+            ));
         }
         if self.faces != other.faces {
-            return Err(format!("faces differ ({} vs {} faces)", self.faces.len(), other.faces.len()));
+            return Err(format!(
+                "faces differ ({} vs {} faces)",
+                self.faces.len(),
+                other.faces.len()
+            ));
         }
         if self.positions.len() != other.positions.len() {
-            return Err(format!("vertex counts differ: {} vs {}", self.positions.len(), other.positions.len()));
+            return Err(format!(
+                "vertex counts differ: {} vs {}",
+                self.positions.len(),
+                other.positions.len()
+            ));
         }
         let mut d = 0f32;
         for (a, b) in self.positions.iter().zip(&other.positions) {
@@ -276,5 +396,8 @@ impl MeshFile {
 /// Where the native test writes its mesh when `$TMNET_NATIVE_MESH` is not set: the target's tmp dir
 /// (`CARGO_TARGET_TMPDIR`, set for integration tests only).
 pub fn default_native_mesh_path() -> String {
-    format!("{}/tmnet-wasm-native-mesh.bin", option_env!("CARGO_TARGET_TMPDIR").unwrap_or("target/tmp"))
+    format!(
+        "{}/tmnet-wasm-native-mesh.bin",
+        option_env!("CARGO_TARGET_TMPDIR").unwrap_or("target/tmp")
+    )
 }
