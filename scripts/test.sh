@@ -18,9 +18,10 @@ rustup target add wasm32-unknown-unknown thumbv7em-none-eabihf >/dev/null 2>&1 |
 rustc --version
 
 step "native tests"
-# Every package whose suite has been run green end to end. The CLI and wasm packages' own suites
-# (cli/tests, wasm/tests, scripts/test-wasm.sh, scripts/test-browser.sh) join this list once verified.
-cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-data -p tmnet-lite-eval -p tmnet-lite-capi 2>&1 | tail -n 400
+# The wasm package's native tests run in scripts/test-wasm.sh (they write the mesh the wasm build
+# is compared against).
+cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-data -p tmnet-lite-eval \
+  -p tmnet-lite-capi -p tmnet-lite-cli 2>&1 | tail -n 400
 
 step "core without std: thumbv7em-none-eabihf and wasm32"
 cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf
@@ -30,7 +31,7 @@ if [ -d tests/ensure-no-std ]; then
   cargo build --manifest-path tests/ensure-no-std/Cargo.toml --target thumbv7em-none-eabihf --release
 fi
 
-for s in scripts/test-c.sh; do
+for s in scripts/test-c.sh scripts/test-wasm.sh scripts/test-browser.sh; do
   step "$s"
   QUICK=$QUICK bash "$s"
 done
