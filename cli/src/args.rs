@@ -63,7 +63,7 @@ pub struct PipelineArgs {
     #[arg(long, value_name = "SEED", value_parser = parse_seed)]
     pub seed: Option<u64>,
     /// Pruning thresholds of stages 1 and 2 (default: the model's).
-    #[arg(long, value_name = "T1,T2", value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_name = "T1,T2", value_delimiter = ',')]
     pub tau: Option<Vec<f32>>,
     /// Surface samples per error estimate (default: the model's, normally 10000).
     #[arg(long, value_name = "N")]
@@ -96,8 +96,16 @@ pub struct ImageArgs {
 #[derive(Debug, Args)]
 pub struct ReconstructArgs {
     /// Input images (PNG, JPEG, WebP, GIF, BMP, TIFF, PNM, TGA, QOI, ICO, HDR, DDS, farbfeld).
-    #[arg(required = true, value_name = "IMAGE")]
+    #[arg(required_unless_present = "points", value_name = "IMAGE")]
     pub images: Vec<PathBuf>,
+    /// Point clouds instead of images, for a point-cloud autoencoder model (encoder `pointnet`):
+    /// PLY (ASCII or binary), XYZ-like text (.xyz, .txt, .pts, .csv) or the vertices of an OBJ.
+    /// The paper's autoencoder takes 2500 points in the training data's frame.
+    #[arg(long, value_name = "CLOUD", num_args = 1.., conflicts_with_all = ["images", "mask", "save_input"])]
+    pub points: Vec<PathBuf>,
+    /// Largest point cloud accepted, in points (checked before the points are read).
+    #[arg(long, value_name = "N", default_value_t = 1_000_000)]
+    pub max_points: usize,
     /// Output mesh: a file (.obj, .ply, .glb) for one image; a directory (or a template with
     /// {stem} / {index}) for several.
     #[arg(short, long, value_name = "OUT")]

@@ -18,6 +18,7 @@ mod glb;
 mod imageio;
 mod model;
 mod output;
+mod pointio;
 mod report;
 mod ui;
 

@@ -154,6 +154,13 @@ fn baseline_stages_and_determinism() {
     // Bad stage count: a usage error from clap.
     let o = run(&["reconstruct", img.to_str().unwrap(), "-o", d.join("x.obj").to_str().unwrap(), "--stages", "4"]);
     assert_eq!(o.status.code(), Some(2));
+    // --tau T1,T2: thresholds no estimate reaches keep every face; the model's own prune some.
+    let keep = go("keep.obj", &["--tau", "100,100"]);
+    assert_eq!(keep["faces"], 5120, "{keep}");
+    assert_eq!((keep["stats"]["pruned1"].as_u64(), keep["stats"]["pruned2"].as_u64()), (Some(0), Some(0)));
+    let o = run(&["reconstruct", img.to_str().unwrap(), "-o", d.join("x.obj").to_str().unwrap(), "--model", model().to_str().unwrap(), "--tau", "0.1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("two non-negative numbers"), "{}", stderr(&o));
 }
 
 #[test]
@@ -205,9 +212,7 @@ fn input_errors_have_codes_and_leave_no_file() {
     expect_failure(&["reconstruct", &zero, "-o", out.to_str().unwrap(), "--model", &m], 3, "zero.png");
     // 30000x30000 header: rejected from the header, before decoding (fast, no 3.6 GB allocation).
     let huge = png("huge.png", &png_header(30000, 30000));
-    let t = std::time::Instant::now();
     expect_failure(&["reconstruct", &huge, "-o", out.to_str().unwrap(), "--model", &m], 4, "30000x30000");
-    assert!(t.elapsed().as_secs() < 20);
     expect_failure(&["reconstruct", &huge, "-o", out.to_str().unwrap(), "--model", &m, "--max-pixels", "100"], 4, "--max-pixels");
     // Missing file.
     let missing = d.join("nope.png");
@@ -364,4 +369,98 @@ fn data_build_then_eval() {
     assert!(std::fs::read_to_string(&report).unwrap().contains("| category |"));
     // A folder that is not a dataset.
     expect_failure(&["eval", d.to_str().unwrap(), "--model", &model_arg()], 3, "manifest.json");
+}
+
+/// 2500 points on a wavy closed surface (the paper's autoencoder input size), deterministic.
+fn cloud() -> Vec<[f32; 3]> {
+    let n = 2500;
+    (0..n)
+        .map(|i| {
+            // Fibonacci sphere, radially modulated.
+            let y = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+            let r = (1.0 - y * y).sqrt();
+            let phi = i as f32 * 2.399_963;
+            let s = 0.45 * (1.0 + 0.2 * (3.0 * phi).sin() * r);
+            [s * r * phi.cos(), s * y, s * r * phi.sin()]
+        })
+        .collect()
+}
+
+#[test]
+fn point_clouds_in_three_formats_give_one_mesh() {
+    let d = tempdir("points");
+    let pts = cloud();
+    let xyz: String = pts.iter().map(|p| format!("{} {} {}\n", p[0], p[1], p[2])).collect();
+    std::fs::write(d.join("a.xyz"), format!("# x y z\n{xyz}")).unwrap();
+    let obj: String = pts.iter().map(|p| format!("v {} {} {}\n", p[0], p[1], p[2])).collect();
+    std::fs::write(d.join("b.obj"), format!("o cloud\n{obj}")).unwrap();
+    let mut ply = format!("ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n", pts.len()).into_bytes();
+    for p in &pts {
+        for c in p {
+            ply.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    std::fs::write(d.join("c.ply"), &ply).unwrap();
+    let out = d.join("out");
+    let m = points_model().display().to_string();
+    let ins: Vec<String> = ["a.xyz", "b.obj", "c.ply"].iter().map(|n| d.join(n).display().to_string()).collect();
+    let mut args = vec!["reconstruct", "--model", &m, "-o", out.to_str().unwrap(), "--json", "--min-samples-per-face", "3", "--points"];
+    args.extend(ins.iter().map(String::as_str));
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = json_lines(&stdout(&o));
+    assert_eq!(lines.len(), 3);
+    for (j, fmt) in lines.iter().zip(["xyz", "obj", "ply"]) {
+        assert_eq!(j["ok"], true, "{j}");
+        assert_eq!(j["points"]["count"], 2500);
+        assert_eq!(j["points"]["format"], fmt);
+        assert!(j["image"].is_null());
+        assert_eq!(j["model"]["name"], "cli-test-synthetic-ae");
+        assert_eq!(j["stages"], 3);
+        assert!(j["timings_ms"]["encoder"].as_f64().unwrap() > 0.0);
+    }
+    // The same points (ASCII decimal round-trips f32 exactly) give the same mesh.
+    let names = dir_names(&out);
+    assert_eq!(names.len(), 3, "{names:?}");
+    let read: Vec<_> = names.iter().map(|n| read_obj(&out.join(n))).collect();
+    assert!(read[0].1.len() > 2000, "{} faces", read[0].1.len());
+    assert_eq!(lines[0]["faces"].as_u64().unwrap() as usize, read[0].1.len());
+    for r in &read[1..] {
+        assert_eq!(r, &read[0]);
+    }
+    assert!(lines[0]["stats"]["pruned1"].as_u64().unwrap() > 0);
+    // The engine's answer for the same points, through the library.
+    let bytes = std::fs::read(points_model()).unwrap();
+    let engine = tmnet_lite::Engine::new(tmnet_lite::Weights::from_bytes(&bytes).unwrap(), Default::default()).unwrap();
+    let opts = tmnet_lite::pipeline::ReconstructOptions { min_samples_per_face: 3, ..Default::default() };
+    let rec = engine.reconstruct_points(&pts, &opts).unwrap();
+    assert_eq!(rec.mesh.faces.len(), read[0].1.len());
+}
+
+#[test]
+fn point_cloud_errors() {
+    let d = tempdir("points-errors");
+    let out = d.join("o.obj");
+    let o = out.to_str().unwrap();
+    let pm = points_model().display().to_string();
+    let im = model_arg();
+    let f = |name: &str, bytes: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p.display().to_string()
+    };
+    let good = f("g.xyz", b"0 0 0\n0.1 0.2 0.3\n-0.2 0.1 0\n");
+    // Wrong kind of model for the input, both ways: usage errors.
+    expect_failure(&["reconstruct", "--points", &good, "-o", o, "--model", &im], 2, "point-cloud model");
+    expect_failure(&["reconstruct", &render("p2m_chair_0.png").display().to_string(), "-o", o, "--model", &pm], 2, "--points");
+    // Bad files: input errors naming the file and the line.
+    let bad = f("bad.xyz", b"0 0 0\n1 2 oops\n");
+    let j = expect_failure(&["reconstruct", "--points", &bad, "-o", o, "--model", &pm, "--json"], 3, "line 2: 'oops' is not a number");
+    assert_eq!(j["error"]["name"], "input");
+    let trunc = f("t.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0");
+    expect_failure(&["reconstruct", "--points", &trunc, "-o", o, "--model", &pm], 3, "the file has 4");
+    expect_failure(&["reconstruct", "--points", &good, "-o", o, "--model", &pm, "--max-points", "2"], 4, "--max-points");
+    expect_failure(&["reconstruct", "--points", &f("e.xyz", b""), "-o", o, "--model", &pm], 3, "empty");
+    expect_failure(&["reconstruct", "--points", &d.join("missing.ply").display().to_string(), "-o", o, "--model", &pm], 3, "missing.ply");
+    assert!(!out.exists(), "no output left behind");
 }

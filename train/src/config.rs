@@ -177,4 +177,12 @@ pub struct RunConfig {
     pub val_shapes: usize,
     /// Log a line every this many steps.
     pub log_every: usize,
+    /// Batches of precise batch-norm statistics computed for the frozen encoder and stage-1 heads
+    /// when subnet 2 starts (0: keep the training EMA).
+    #[serde(default = "default_recalibrate_at_subnet2")]
+    pub recalibrate_at_subnet2: usize,
+}
+
+fn default_recalibrate_at_subnet2() -> usize {
+    20
 }

@@ -75,6 +75,7 @@ pub fn model_config(arch: &Arch, stages: usize, tau: [f32; 2]) -> ModelConfig {
     c.input_size = arch.input_size;
     c.latent = arch.latent;
     c.head_widths = arch.head_widths.clone();
+    c.encoder_width = arch.enc_widths[0];
     c.stages = stages.clamp(1, 3);
     c.tau = tau;
     c.name = "tmnet-lite-default".into();

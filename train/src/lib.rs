@@ -120,6 +120,10 @@ pub struct StartArgs {
     /// Checkpoint every N steps.
     #[arg(long, default_value_t = 100)]
     pub ckpt_every: usize,
+    /// Batches of precise batch-norm statistics for the frozen encoder and stage-1 heads at the
+    /// start of subnet 2 (0: keep the training EMA).
+    #[arg(long, default_value_t = 20)]
+    pub recalibrate_at_subnet2: usize,
     /// Validate every N steps (0: every epoch).
     #[arg(long, default_value_t = 0)]
     pub val_every: usize,
@@ -258,6 +262,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
         val_every: a.val_every,
         val_shapes: a.val_shapes,
         log_every: a.log_every,
+        recalibrate_at_subnet2: a.recalibrate_at_subnet2,
     };
     export::model_config(&cfg.arch, 3, cfg.tau).validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     if cfg.batch < 2 {

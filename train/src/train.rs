@@ -325,6 +325,12 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
     while state.stage < cfg.schedule.len() {
         let si = state.stage;
         let st = cfg.schedule[si].clone();
+        if st.kind == StageKind::Subnet2 && state.step == 0 && cfg.recalibrate_at_subnet2 > 0 {
+            // From here on the encoder and the stage-1 heads are frozen and run in eval mode:
+            // give them precise batch-norm statistics first (the EMA of subnet 1 lags behind the
+            // weights), so stage 2 trains on the latents and V1 that inference will produce.
+            model = recalibrate(model, &cfg, cfg.recalibrate_at_subnet2)?;
+        }
         model = steps::configure(model, st.kind);
         if st.kind == StageKind::Subnet2 && state.step == 0 {
             // The authors alias estimate2 to estimate: start stage 2's estimator from stage 1's.

@@ -63,11 +63,27 @@ pub struct ConvertOptions {
     pub target: Target,
     /// Build even from heads that look untrained.
     pub force: bool,
+    /// With `dtype` i8: the storage of the first layer of every head (`<head>.l1.weight`), `None`
+    /// for i8 like the rest. That layer's rows mix the xyz columns with the latent columns, and one
+    /// per-row int8 scale set by the larger of the two can lose the other (see
+    /// docs/weights-tool.md, "What reduced precision does"); f16 there costs `heads x h1 x (3 +
+    /// latent)` x 1 byte more.
+    pub i8_head_l1: Option<DType>,
 }
 
 impl Default for ConvertOptions {
     fn default() -> Self {
-        ConvertOptions { dtype: None, stages: None, input_size: None, eps: DEFAULT_EPS, name: None, source: None, target: Target::Auto, force: false }
+        ConvertOptions {
+            dtype: None,
+            stages: None,
+            input_size: None,
+            eps: DEFAULT_EPS,
+            name: None,
+            source: None,
+            target: Target::Auto,
+            force: false,
+            i8_head_l1: None,
+        }
     }
 }
 
@@ -171,11 +187,11 @@ fn f64s(sd: &StateDict, key: &str) -> Result<Vec<f64>> {
 }
 
 /// One folded tensor ready to write.
-struct Out {
-    name: String,
-    shape: Vec<usize>,
-    values: Vec<f64>,
-    sources: Vec<String>,
+pub(crate) struct Out {
+    pub(crate) name: String,
+    pub(crate) shape: Vec<usize>,
+    pub(crate) values: Vec<f64>,
+    pub(crate) sources: Vec<String>,
 }
 
 fn fold_layer(sd: &StateDict, l: &LayerMap, eps: f64) -> Result<[Out; 2]> {
@@ -243,6 +259,11 @@ fn plan(sd: &StateDict, layout: &Layout, o: &ConvertOptions) -> Result<Plan> {
     let blocks = match layout {
         Layout::Unknown { reason } => ibail!(UnknownLayout, "{}", reason),
         Layout::Compact => unreachable_compact()?,
+        Layout::Trainer => ibail!(
+            InvalidOptions,
+            "a tmnet-lite-train checkpoint needs its run's config.json for the architecture: convert it with convert_trainer \
+             (the command line finds config.json beside ckpt/, or takes --config)"
+        ),
         Layout::TorchvisionResnet18 => {
             if o.target == Target::Ae {
                 ibail!(InvalidOptions, "a torchvision resnet18 cannot become a point-cloud (tmnet-ae) model");
@@ -428,7 +449,7 @@ fn passthrough(sd: &StateDict) -> Vec<(String, Tensor)> {
     sd.tensors.iter().filter(|(n, _)| n.starts_with("template.")).cloned().collect()
 }
 
-enum Item {
+pub(crate) enum Item {
     Float(Out),
     Raw(String, Tensor),
 }
@@ -442,7 +463,7 @@ impl Item {
     }
 }
 
-fn write_items(items: Vec<Item>, meta: &Metadata, dtype_of: &dyn Fn(&str, usize) -> DType) -> Result<(Vec<u8>, Vec<TensorReport>)> {
+pub(crate) fn write_items(items: Vec<Item>, meta: &Metadata, dtype_of: &dyn Fn(&str, usize) -> DType) -> Result<(Vec<u8>, Vec<TensorReport>)> {
     let mut w = WeightsWriter::new();
     w.meta_all(meta);
     let mut exact: HashMap<String, (Vec<f64>, Vec<String>)> = HashMap::new();
@@ -496,18 +517,29 @@ fn write_items(items: Vec<Item>, meta: &Metadata, dtype_of: &dyn Fn(&str, usize)
 
 /// Default storage type for `name` given a requested float type: int8 only for weights of rank >= 2
 /// (biases stay f32).
-fn requested(dtype: DType, name: &str, rank: usize) -> DType {
-    if dtype == DType::I8 && !(name.ends_with(".weight") && rank >= 2) {
-        DType::F32
-    } else {
-        dtype
+pub(crate) fn requested(o: &ConvertOptions, dtype: DType, name: &str, rank: usize) -> DType {
+    if dtype != DType::I8 {
+        return dtype;
+    }
+    if !(name.ends_with(".weight") && rank >= 2) {
+        return DType::F32;
+    }
+    let head_l1 = name.ends_with(".l1.weight") && tmnet_lite::config::names::HEADS.iter().any(|h| name.starts_with(&format!("{h}.")));
+    match o.i8_head_l1 {
+        Some(d) if head_l1 => d,
+        _ => DType::I8,
     }
 }
 
-fn check_requested(o: &ConvertOptions) -> Result<()> {
+pub(crate) fn check_requested(o: &ConvertOptions) -> Result<()> {
     if let Some(d) = o.dtype {
         if !matches!(d, DType::F32 | DType::F16 | DType::BF16 | DType::I8) {
             ibail!(InvalidOptions, "cannot store weights as {} (choose f32, f16, bf16 or i8)", d.name());
+        }
+    }
+    if let Some(d) = o.i8_head_l1 {
+        if !matches!(d, DType::F32 | DType::F16 | DType::BF16 | DType::I8) {
+            ibail!(InvalidOptions, "cannot store the heads' first layers as {} (choose f32, f16, bf16 or i8)", d.name());
         }
     }
     if !(o.eps.is_finite() && o.eps > 0.0 && o.eps < 1.0) {
@@ -593,7 +625,7 @@ pub fn convert(sd: &StateDict, opts: &ConvertOptions) -> Result<(Vec<u8>, Conver
     }
     let rec_dt: HashMap<String, DType> = recorded.unwrap_or_default().into_iter().collect();
     let dtype_of = |name: &str, rank: usize| match opts.dtype {
-        Some(d) => requested(d, name, rank),
+        Some(d) => requested(opts, d, name, rank),
         None => rec_dt.get(name).copied().unwrap_or(DType::F32),
     };
     let (bytes, tensors) = write_items(items, &meta, &dtype_of)?;
@@ -667,7 +699,7 @@ fn convert_compact(sd: &StateDict, opts: &ConvertOptions, layout: Layout) -> Res
             _ => items.push(Item::Raw(name.clone(), t.clone())),
         }
     }
-    let dtype_of = |name: &str, rank: usize| requested(opts.dtype.unwrap_or(DType::F32), name, rank);
+    let dtype_of = |name: &str, rank: usize| requested(opts, opts.dtype.unwrap_or(DType::F32), name, rank);
     let (bytes, tensors) = write_items(items, &meta, &dtype_of)?;
     let config = ModelConfig::from_metadata(&meta)?;
     let notes = problems.iter().map(|p| p.to_string()).chain(sd.notes.iter().cloned()).collect();

@@ -48,6 +48,9 @@ pub enum Layout {
     PretrainAE,
     /// Already in tmnet-lite's canonical names (a compact file, or safetensors written with them).
     Compact,
+    /// Our trainer's checkpoint (`tmnet-lite-train`, burn names: `encoder.fc_w`, `heads.<h>.*`);
+    /// converted with the run's `config.json` by [`crate::convert_trainer`].
+    Trainer,
     /// Nothing recognizable.
     Unknown {
         /// Why, with a few of the keys.
@@ -64,6 +67,7 @@ impl Layout {
             Layout::TorchvisionResnet18 => "torchvision-resnet18",
             Layout::PretrainAE => "pretrain-ae",
             Layout::Compact => "tmnet-lite-canonical",
+            Layout::Trainer => "tmnet-lite-train",
             Layout::Unknown { .. } => "unknown",
         }
     }
@@ -71,6 +75,9 @@ impl Layout {
 
 /// Decide which network `sd` holds.
 pub fn detect_layout(sd: &StateDict) -> Layout {
+    if sd.format == crate::SourceFormat::Burnpack || (sd.contains("encoder.fc_w") && sd.has_prefix("heads.")) {
+        return Layout::Trainer;
+    }
     if sd.compact_metadata.is_some()
         || sd.contains("encoder.conv1.bias")
         || sd.contains("deform1.l1.weight")
@@ -478,6 +485,11 @@ pub fn verify(sd: &StateDict) -> Vec<Problem> {
             return problems;
         }
         Layout::Compact => return crate::convert::verify_compact(sd),
+        Layout::Trainer => {
+            let mut p = crate::trainer::verify_trainer(sd, &crate::trainer::TrainerRun::infer(sd), None);
+            p.push(Problem::note(None, "architecture inferred from the tensor shapes (no config.json given)"));
+            return p;
+        }
         Layout::TorchvisionResnet18 => vec![encoder_block("", &Dims::infer(sd, ""))],
         Layout::AtlasNetSphere => {
             let d = Dims::infer(sd, "encoder.");

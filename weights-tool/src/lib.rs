@@ -21,6 +21,8 @@
 //! # let _ = (weights, report); Ok(()) }
 //! ```
 
+pub mod burnpack;
+mod compare;
 mod convert;
 mod error;
 mod export;
@@ -29,12 +31,15 @@ mod pickle;
 pub mod safetensors;
 mod tensor;
 pub mod torch;
+mod trainer;
 pub mod zip;
 
+pub use compare::{compare_models, figures_table, CompareInput, CompareOptions, ModelFigures};
 pub use convert::{convert, fold_bn, identity_var, meta_keys, Bn, ConvertOptions, ConvertReport, Target, TensorReport, DEFAULT_EPS};
 pub use error::{ImportError, ImportErrorKind, Problem, Result, Severity};
 pub use export::{compact_to_state_dict, export_safetensors, export_state_dict};
 pub use layout::{authors_head, detect_layout, head_source, source_keys, verify, Block, Dims, LayerMap, Layout, HEADS};
+pub use trainer::{convert_trainer, verify_trainer, TrainerRun};
 pub use tensor::{shape_string, SourceFormat, StateDict, Tensor, TensorDType};
 
 use error::ibail;
@@ -43,6 +48,8 @@ use error::ibail;
 pub fn detect_format(bytes: &[u8]) -> Option<SourceFormat> {
     if bytes.starts_with(&tmnet_lite::format::MAGIC) {
         Some(SourceFormat::Compact)
+    } else if burnpack::looks_burnpack(bytes) {
+        Some(SourceFormat::Burnpack)
     } else if bytes.starts_with(b"PK\x03\x04") {
         Some(SourceFormat::TorchZip)
     } else if torch::looks_legacy(bytes) {
@@ -54,7 +61,9 @@ pub fn detect_format(bytes: &[u8]) -> Option<SourceFormat> {
     }
 }
 
-/// Read any supported checkpoint: a legacy or zip `torch.save` file, safetensors, or a compact file.
+/// Read any supported checkpoint: a legacy or zip `torch.save` file, safetensors, a compact file,
+/// or a burnpack file (our trainer's `ckpt/model.bpk`, with burn's parameter names; convert it
+/// with [`convert_trainer`]).
 pub fn read_checkpoint(bytes: &[u8]) -> Result<StateDict> {
     match detect_format(bytes) {
         Some(SourceFormat::Compact) => {
@@ -64,6 +73,7 @@ pub fn read_checkpoint(bytes: &[u8]) -> Result<StateDict> {
         Some(SourceFormat::TorchZip) => torch::read_zip(bytes),
         Some(SourceFormat::TorchLegacy) => torch::read_legacy(bytes),
         Some(SourceFormat::Safetensors) => safetensors::read(bytes),
+        Some(SourceFormat::Burnpack) => burnpack::read(bytes),
         None => {
             let head: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
             if bytes.len() >= 2 && bytes[0] == 0x80 && bytes[1] <= 5 {

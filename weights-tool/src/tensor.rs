@@ -226,6 +226,8 @@ pub enum SourceFormat {
     Safetensors,
     /// The tmnet-lite compact format (`.tmw`).
     Compact,
+    /// burn's burnpack (`.bpk`), as our trainer's checkpoints are.
+    Burnpack,
 }
 
 impl SourceFormat {
@@ -236,6 +238,7 @@ impl SourceFormat {
             SourceFormat::TorchZip => "torch-zip",
             SourceFormat::Safetensors => "safetensors",
             SourceFormat::Compact => "tmnet-compact",
+            SourceFormat::Burnpack => "burnpack",
         }
     }
 }

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde::Serialize;
+use tmnet_lite::config::EncoderKind;
 use tmnet_lite::engine::Engine;
 use tmnet_lite::mesh::Mesh;
 use tmnet_lite::pipeline::{ReconstructOptions, Reconstruction};
@@ -13,6 +14,7 @@ use crate::args::ReconstructArgs;
 use crate::exit::{from_core, CliError, CliResult, Code};
 use crate::imageio::{self, FramingOptions};
 use crate::output::{self, Format};
+use crate::pointio;
 use crate::report::{ErrorJson, ModelJson, TimingsJson};
 use crate::ui::Ui;
 
@@ -36,7 +38,10 @@ pub struct Report {
     pub euler_characteristic: i64,
     pub stats: StatsJson,
     pub timings_ms: TimingsJson,
-    pub image: ImageJson,
+    /// The input image and how it was framed (image inputs).
+    pub image: Option<ImageJson>,
+    /// The input point cloud (`--points`).
+    pub points: Option<PointsJson>,
     pub intermediate: Vec<StageJson>,
     pub closed: Option<ClosedJson>,
     pub warnings: Vec<String>,
@@ -60,6 +65,14 @@ pub struct ImageJson {
     pub bbox: Option<[u32; 4]>,
     pub model_input: u32,
     pub saved_input: Option<String>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct PointsJson {
+    pub count: usize,
+    pub format: &'static str,
+    /// Axis-aligned bounds: min xyz, max xyz.
+    pub bounds: [[f32; 3]; 2],
 }
 
 #[derive(Debug, Serialize)]
@@ -91,6 +104,9 @@ struct Ctx<'a> {
     model_ms: f64,
     ui: Ui,
     plan: Vec<(PathBuf, Format)>,
+    /// The inputs: images, or point clouds with `--points`.
+    inputs: &'a [PathBuf],
+    points: bool,
 }
 
 /// Run the command; returns the exit code (the first failing input's, or 0). With `--json`, an
@@ -115,26 +131,38 @@ fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
             format!("{} --mask file(s) for {} image(s): give one mask per image, in order, or none", args.image.mask.len(), args.images.len()),
         ));
     }
-    let plan = output::plan_outputs(&args.images, &args.output, args.format)?;
+    let points = !args.points.is_empty();
+    let inputs: &[PathBuf] = if points { &args.points } else { &args.images };
+    let plan = output::plan_outputs(inputs, &args.output, args.format)?;
     if let Some(s) = &args.save_input {
         let t = s.to_string_lossy();
         if args.images.len() > 1 && !(t.contains("{stem}") || t.contains("{index}")) {
             return Err(CliError::msg(Code::Usage, "--save-input with several images needs {stem} or {index} in the file name"));
         }
     }
-    let ui = Ui::new(args.quiet, args.images.len());
+    let ui = Ui::new(args.quiet, inputs.len());
     let t0 = Instant::now();
     let (engine, model) = crate::cmd::load_engine(&args.engine)?;
     let model_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let encoder = engine.config().encoder;
+    match (points, encoder) {
+        (true, EncoderKind::ResNet18) => {
+            return Err(CliError::msg(Code::Usage, format!("--points needs a point-cloud model (encoder pointnet); model '{}' encodes images", model.name)))
+        }
+        (false, EncoderKind::PointNet) => {
+            return Err(CliError::msg(Code::Usage, format!("model '{}' encodes point clouds: give the inputs with --points", model.name)))
+        }
+        _ => {}
+    }
     let opts = crate::cmd::reconstruct_options(&args.pipeline, args.keep_intermediate)?;
-    Ok(Ctx { args, engine, opts, model, model_ms, ui, plan })
+    Ok(Ctx { args, engine, opts, model, model_ms, ui, plan, inputs, points })
 }
 
 fn process(ctx: &Ctx<'_>) -> Code {
     let args = ctx.args;
     let plan = &ctx.plan;
     let mut first_failure = Code::Ok;
-    for (i, (input, (out, fmt))) in args.images.iter().zip(plan.iter()).enumerate() {
+    for (i, (input, (out, fmt))) in ctx.inputs.iter().zip(plan.iter()).enumerate() {
         ctx.ui.start(input);
         let mask = args.image.mask.get(i).map(PathBuf::as_path);
         match one(ctx, i, input, mask, out, *fmt) {
@@ -182,8 +210,35 @@ fn expand(template: &Path, input: &Path, index: usize) -> PathBuf {
 }
 
 fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Path, fmt: Format) -> CliResult<Report> {
-    let a = ctx.args;
     let t_start = Instant::now();
+    let (rec, image, points, mut warnings, t_decoded, t_framed) = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
+    let t_rec = Instant::now();
+    if rec.mesh.faces.is_empty() {
+        warnings.push("every face was pruned: the mesh is empty (try --no-prune or a larger --tau)".into());
+        ctx.ui.warn(&format!("{}: {}", input.display(), warnings.last().unwrap()));
+    }
+    finish(ctx, input, out, fmt, rec, image, points, warnings, [t_start, t_decoded, t_framed, t_rec])
+}
+
+type Acquired = (Reconstruction, Option<ImageJson>, Option<PointsJson>, Vec<String>, Instant, Instant);
+
+fn from_points(ctx: &Ctx<'_>, input: &Path) -> CliResult<Acquired> {
+    let cloud = pointio::load(input, ctx.args.max_points)?;
+    let t_decoded = Instant::now();
+    let mut bounds = [[f32::INFINITY; 3], [f32::NEG_INFINITY; 3]];
+    for p in &cloud.points {
+        for k in 0..3 {
+            bounds[0][k] = bounds[0][k].min(p[k]);
+            bounds[1][k] = bounds[1][k].max(p[k]);
+        }
+    }
+    let rec = ctx.engine.reconstruct_points(&cloud.points, &ctx.opts).map_err(|e| from_core(e, input.display()))?;
+    let pj = PointsJson { count: cloud.points.len(), format: cloud.format.name(), bounds };
+    Ok((rec, None, Some(pj), Vec::new(), t_decoded, t_decoded))
+}
+
+fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>) -> CliResult<Acquired> {
+    let a = ctx.args;
     let cfg = ctx.engine.config();
     let loaded = imageio::load(input, a.image.max_pixels)?;
     let t_decoded = Instant::now();
@@ -206,13 +261,32 @@ fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Pat
     let n = framed.rgb.width() as usize;
     let view = ImageView::rgb(framed.rgb.as_raw(), n, n);
     let rec: Reconstruction = ctx.engine.reconstruct(&view, &ctx.opts).map_err(|e| from_core(e, input.display()))?;
-    let t_rec = Instant::now();
+    let image = ImageJson {
+        width: framed.source_size[0],
+        height: framed.source_size[1],
+        mask: framed.mask_source.name(),
+        crop: framed.crop,
+        fill: (!a.image.no_crop).then_some(a.image.fill),
+        bbox: framed.bbox,
+        model_input: n as u32,
+        saved_input,
+    };
+    Ok((rec, Some(image), None, framed.warnings.clone(), t_decoded, t_framed))
+}
 
-    let mut warnings = framed.warnings.clone();
-    if rec.mesh.faces.is_empty() {
-        warnings.push("every face was pruned: the mesh is empty (try --no-prune or a larger --tau)".into());
-        ctx.ui.warn(&format!("{}: {}", input.display(), warnings.last().unwrap()));
-    }
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    ctx: &Ctx<'_>,
+    input: &Path,
+    out: &Path,
+    fmt: Format,
+    rec: Reconstruction,
+    image: Option<ImageJson>,
+    points: Option<PointsJson>,
+    warnings: Vec<String>,
+    [t_start, t_decoded, t_framed, t_rec]: [Instant; 4],
+) -> CliResult<Report> {
+    let a = ctx.args;
     let (final_mesh, closed): (Mesh, Option<ClosedJson>) = if a.closed {
         closed_mesh(&rec.mesh, a, ctx.opts.seed).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?
     } else {
@@ -272,16 +346,8 @@ fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Pat
         euler_characteristic: final_mesh.euler_characteristic(),
         stats: StatsJson { pruned1: rec.stats.pruned1, pruned2: rec.stats.pruned2, refined_vertices: rec.stats.refined_vertices },
         timings_ms: timings,
-        image: ImageJson {
-            width: framed.source_size[0],
-            height: framed.source_size[1],
-            mask: framed.mask_source.name(),
-            crop: framed.crop,
-            fill: (!a.image.no_crop).then_some(a.image.fill),
-            bbox: framed.bbox,
-            model_input: n as u32,
-            saved_input,
-        },
+        image,
+        points,
         intermediate,
         closed,
         warnings,

@@ -153,29 +153,59 @@ fn conv(w: &mut WeightsWriter, rng: &mut Rng, name: &str, o: usize, i: usize, k:
 /// around -y (two boundary loops after stage 2, with `--min-samples-per-face`); stage-2 offsets and
 /// refinement are zero.
 pub fn synthetic_model_bytes() -> Vec<u8> {
+    synthetic_bytes(EncoderKind::ResNet18)
+}
+
+/// The same heads behind a random PointNet encoder (a point-cloud autoencoder model).
+pub fn synthetic_points_model_bytes() -> Vec<u8> {
+    synthetic_bytes(EncoderKind::PointNet)
+}
+
+fn synthetic_bytes(encoder: EncoderKind) -> Vec<u8> {
     let mut rng = Rng(0x7E57_0001);
     let mut w = WeightsWriter::new();
-    w.meta_all(&config().to_metadata());
+    let mut cfg = config();
+    cfg.encoder = encoder;
+    if encoder == EncoderKind::PointNet {
+        cfg.name = "cli-test-synthetic-ae".into();
+        w.meta_all(&cfg.to_metadata());
+        for (name, o, i) in [("pointnet.conv1", 64, 3), ("pointnet.conv2", 128, 64), ("pointnet.conv3", 1024, 128), ("pointnet.fc", LATENT, 1024)] {
+            let s = (6.0 / i as f32).sqrt();
+            w.f32(&format!("{name}.weight"), &[o, i], &rng.fill(o * i, s), DType::F32).unwrap();
+            w.f32(&format!("{name}.bias"), &[o], &rng.fill(o, 0.01), DType::F32).unwrap();
+        }
+    } else {
+        w.meta_all(&cfg.to_metadata());
+        resnet(&mut w, &mut rng);
+    }
+    heads(&mut w, &mut rng);
+    w.to_bytes()
+}
+
+fn resnet(w: &mut WeightsWriter, rng: &mut Rng) {
     // ResNet-18 encoder (f16 weights, random).
-    conv(&mut w, &mut rng, "encoder.conv1", 64, 3, 7, 1.0);
+    conv(w, rng, "encoder.conv1", 64, 3, 7, 1.0);
     let mut c_in = 64;
     for (li, c) in [64usize, 128, 256, 512].into_iter().enumerate() {
         let layer = li + 1;
         for b in 0..2 {
             let cin = if b == 0 { c_in } else { c };
-            conv(&mut w, &mut rng, &names::encoder_block_conv(layer, b, 1), c, cin, 3, 1.0);
-            conv(&mut w, &mut rng, &names::encoder_block_conv(layer, b, 2), c, c, 3, 0.5);
+            conv(w, rng, &names::encoder_block_conv(layer, b, 1), c, cin, 3, 1.0);
+            conv(w, rng, &names::encoder_block_conv(layer, b, 2), c, c, 3, 0.5);
             if b == 0 && layer > 1 {
-                conv(&mut w, &mut rng, &names::encoder_downsample(layer), c, cin, 1, 0.5);
+                conv(w, rng, &names::encoder_downsample(layer), c, cin, 1, 0.5);
             }
         }
         c_in = c;
     }
     w.f32("encoder.fc.weight", &[LATENT, 512], &rng.fill(LATENT * 512, 0.002), DType::F32).unwrap();
     w.f32("encoder.fc.bias", &[LATENT], &rng.fill(LATENT, 0.1), DType::F32).unwrap();
+}
+
+fn heads(w: &mut WeightsWriter, rng: &mut Rng) {
     let k = *WIDTHS.last().unwrap();
     // deform1: 0.9 (u_k - u_{k+3}) + 0.05 * random features.
-    head(&mut w, &mut rng, "deform1", 3, |rng| {
+    head(w, rng, "deform1", 3, |rng| {
         let mut m = vec![0.0; 3 * k];
         for o in 0..3 {
             m[o * k + o] = 0.9;
@@ -187,22 +217,21 @@ pub fn synthetic_model_bytes() -> Vec<u8> {
         (m, vec![0.0; 3])
     });
     // estimate1: logit 20 (y - 0.6): prunes the faces near the +y pole.
-    head(&mut w, &mut rng, "estimate1", 1, |_| {
+    head(w, rng, "estimate1", 1, |_| {
         let mut m = vec![0.0; k];
         m[1] = 20.0;
         m[4] = -20.0;
         (m, vec![-12.0])
     });
-    head(&mut w, &mut rng, "deform2", 3, |_| (vec![0.0; 3 * k], vec![0.0; 3]));
+    head(w, rng, "deform2", 3, |_| (vec![0.0; 3 * k], vec![0.0; 3]));
     // estimate2: logit 20 (-y - 0.75): prunes a second cap around -y.
-    head(&mut w, &mut rng, "estimate2", 1, |_| {
+    head(w, rng, "estimate2", 1, |_| {
         let mut m = vec![0.0; k];
         m[4] = 20.0;
         m[1] = -20.0;
         (m, vec![-15.0])
     });
-    head(&mut w, &mut rng, "refine", 2, |_| (vec![0.0; 2 * k], vec![0.0; 2]));
-    w.to_bytes()
+    head(w, rng, "refine", 2, |_| (vec![0.0; 2 * k], vec![0.0; 2]));
 }
 
 /// The synthetic model, written once per test process.
@@ -211,6 +240,16 @@ pub fn model() -> &'static Path {
     P.get_or_init(|| {
         let p = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-synthetic-{}.tmw", std::process::id()));
         std::fs::write(&p, synthetic_model_bytes()).unwrap();
+        p
+    })
+}
+
+/// The synthetic point-cloud model, written once per test process.
+pub fn points_model() -> &'static Path {
+    static P: OnceLock<PathBuf> = OnceLock::new();
+    P.get_or_init(|| {
+        let p = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-synthetic-ae-{}.tmw", std::process::id()));
+        std::fs::write(&p, synthetic_points_model_bytes()).unwrap();
         p
     })
 }

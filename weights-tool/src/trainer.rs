@@ -1,0 +1,401 @@
+//! Our own trainer's checkpoints (`tmnet-lite-train`, burn 0.22): `<run>/ckpt/model.bpk` (a
+//! burnpack file, [`crate::burnpack`]) with burn's parameter names, plus the run's `config.json`
+//! (architecture, thresholds) and `ckpt/state.json` (which stages are trained).
+//!
+//! The map is the one `train/src/export.rs` uses, with batch norm folded in f64 like every other
+//! conversion of this tool (the trainer folds in f32):
+//!
+//! | burn name | canonical | how |
+//! |---|---|---|
+//! | `encoder.conv1.weight` + `encoder.bn1.{gamma,beta,running_mean,running_var}` | `encoder.conv1.{weight,bias}` | conv (no bias) + BN folded |
+//! | `encoder.layers.<l>.<b>.conv<c>.weight` + `.bn<c>.*` | `encoder.layer<l+1>.<b>.conv<c>.*` | same |
+//! | `encoder.layers.<l>.0.down.weight` + `.down_bn.*` | `encoder.layer<l+1>.0.downsample.*` | same |
+//! | `encoder.fc_w` `[in, latent]`, `encoder.fc_b` | `encoder.fc.{weight,bias}` | transposed |
+//! | `heads.<h>.w1x` `[3, h1]` and `.w1z` `[latent, h1]`, `.b1`, `.bn1.*` | `<head>.l1.*` (`[h1, 3 + latent]`) | rows stacked (xyz first), transposed, BN folded |
+//! | `heads.<h>.hidden.<i>.{w,b,bn.*}` | `<head>.l<i+2>.*` | transposed, BN folded |
+//! | `heads.<h>.wo`, `.bo` | `<head>.l<n>.*` (last layer) | transposed |
+//!
+//! `<head>` is `names::HEADS[h]` (deform1, estimate1, deform2, estimate2, refine). `pointnet.*`
+//! (the autoencoder pretraining's encoder) is not part of an image model and is ignored.
+
+use std::collections::HashSet;
+
+use serde_json::Value as Json;
+use tmnet_lite::config::{names, ModelConfig};
+use tmnet_lite::format::MetaValue;
+use tmnet_lite::DType;
+
+use crate::convert::{fold_bn, write_items, Bn, ConvertOptions, ConvertReport, Item, Out};
+use crate::error::{ibail, ierr, ImportError, Problem, Result, Severity};
+use crate::layout::Layout;
+use crate::tensor::{shape_string, StateDict};
+
+/// What a trainer run declares about its network (from `config.json` and `ckpt/state.json`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainerRun {
+    /// Square input side in pixels (`arch.input_size`).
+    pub input_size: usize,
+    /// Latent size (`arch.latent`).
+    pub latent: usize,
+    /// Hidden widths of every head (`arch.head_widths`).
+    pub head_widths: Vec<usize>,
+    /// ResNet stage widths (`arch.enc_widths`).
+    pub enc_widths: [usize; 4],
+    /// Pruning thresholds (`tau`).
+    pub tau: [f32; 2],
+    /// Highest stage with trained weights (`state.json` `stages_trained`), when known.
+    pub stages_trained: Option<usize>,
+    /// Steps done (`state.json` `global_step`), when known.
+    pub global_step: Option<usize>,
+}
+
+fn bad_config(what: &str) -> ImportError {
+    ierr!(Format, "trainer config.json: {}", what)
+}
+
+impl TrainerRun {
+    /// Read a run's `config.json` (required) and `ckpt/state.json` (optional).
+    pub fn from_json(config_json: &str, state_json: Option<&str>) -> Result<Self> {
+        let c: Json = serde_json::from_str(config_json).map_err(|e| bad_config(&format!("not valid JSON: {e}")))?;
+        let arch = c.get("arch").ok_or_else(|| bad_config("no 'arch' object (is this a tmnet-lite-train run configuration?)"))?;
+        let num = |v: Option<&Json>, what: &str| -> Result<usize> {
+            v.and_then(Json::as_u64)
+                .filter(|&x| (1..=1 << 20).contains(&x))
+                .map(|x| x as usize)
+                .ok_or_else(|| bad_config(&format!("'{what}' is missing or not an integer in 1..=2^20")))
+        };
+        let input_size = num(arch.get("input_size"), "arch.input_size")?;
+        let latent = num(arch.get("latent"), "arch.latent")?;
+        let hw = arch.get("head_widths").and_then(Json::as_array).ok_or_else(|| bad_config("'arch.head_widths' is missing"))?;
+        if hw.is_empty() || hw.len() > 8 {
+            return Err(bad_config(&format!("'arch.head_widths' has {} entries (1..=8)", hw.len())));
+        }
+        let head_widths = hw.iter().map(|w| num(Some(w), "arch.head_widths[]")).collect::<Result<Vec<_>>>()?;
+        let ew = arch.get("enc_widths").and_then(Json::as_array).filter(|a| a.len() == 4).ok_or_else(|| bad_config("'arch.enc_widths' must hold 4 widths"))?;
+        let mut enc_widths = [0; 4];
+        for (i, w) in ew.iter().enumerate() {
+            enc_widths[i] = num(Some(w), "arch.enc_widths[]")?;
+        }
+        let tau = match c.get("tau").and_then(Json::as_array).map(|a| a.iter().map(Json::as_f64).collect::<Option<Vec<f64>>>()) {
+            Some(Some(t)) if t.len() == 2 => [t[0] as f32, t[1] as f32],
+            None => [0.1, 0.05],
+            _ => return Err(bad_config("'tau' must be two numbers")),
+        };
+        let (mut stages_trained, mut global_step) = (None, None);
+        if let Some(s) = state_json {
+            let s: Json = serde_json::from_str(s).map_err(|e| ierr!(Format, "trainer state.json: not valid JSON: {e}"))?;
+            stages_trained = s.get("stages_trained").and_then(Json::as_u64).map(|x| x.min(3) as usize);
+            global_step = s.get("global_step").and_then(Json::as_u64).map(|x| x as usize);
+        }
+        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step })
+    }
+
+    /// The sizes implied by the tensors alone (for `verify` without a `config.json`); input size
+    /// and thresholds are the trainer's defaults (128, [0.1, 0.05]).
+    pub fn infer(sd: &StateDict) -> Self {
+        let d = |k: &str, a: usize| sd.get(k).and_then(|t| t.shape.get(a).copied()).unwrap_or(1).clamp(1, 1 << 20);
+        let enc_widths = [
+            d("encoder.conv1.weight", 0),
+            d("encoder.layers.1.0.conv1.weight", 0),
+            d("encoder.layers.2.0.conv1.weight", 0),
+            d("encoder.layers.3.0.conv1.weight", 0),
+        ];
+        let mut head_widths = vec![d("heads.0.w1x", 1)];
+        for i in 0..8 {
+            match sd.get(&format!("heads.0.hidden.{i}.w")).and_then(|t| t.shape.get(1).copied()) {
+                Some(w) => head_widths.push(w.clamp(1, 1 << 20)),
+                None => break,
+            }
+        }
+        TrainerRun { input_size: 128, latent: d("encoder.fc_w", 1), head_widths, enc_widths, tau: [0.1, 0.05], stages_trained: None, global_step: None }
+    }
+}
+
+/// One canonical layer: where its pieces are in the checkpoint.
+struct Layer {
+    canon: String,
+    /// Weight sources. Convs: one `[out, in, k, k]` tensor. Dense: `[in_i, out]` tensors whose rows
+    /// are stacked (the first layer of a head: xyz rows, then latent rows).
+    weights: Vec<(String, Vec<usize>)>,
+    dense: bool,
+    bias: Option<String>,
+    bn: Option<String>,
+    out: usize,
+}
+
+impl Layer {
+    fn conv(canon: String, w: String, shape: [usize; 4], bn: String) -> Self {
+        Layer { canon, weights: vec![(w, shape.to_vec())], dense: false, bias: None, bn: Some(bn), out: shape[0] }
+    }
+    fn compact_shape(&self) -> Vec<usize> {
+        if self.dense {
+            vec![self.out, self.weights.iter().map(|(_, s)| s[0]).sum()]
+        } else {
+            self.weights[0].1.clone()
+        }
+    }
+}
+
+fn heads_for(stages: usize) -> usize {
+    match stages {
+        1 => 2,
+        2 => 4,
+        _ => 5,
+    }
+}
+
+fn layers(run: &TrainerRun, stages: usize) -> Vec<Layer> {
+    let w = run.enc_widths;
+    let mut v = vec![Layer::conv("encoder.conv1".into(), "encoder.conv1.weight".into(), [w[0], 3, 7, 7], "encoder.bn1".into())];
+    let mut cin = w[0];
+    for (l, &c) in w.iter().enumerate() {
+        for b in 0..2 {
+            let p = format!("encoder.layers.{l}.{b}");
+            let i = if b == 0 { cin } else { c };
+            v.push(Layer::conv(names::encoder_block_conv(l + 1, b, 1), format!("{p}.conv1.weight"), [c, i, 3, 3], format!("{p}.bn1")));
+            v.push(Layer::conv(names::encoder_block_conv(l + 1, b, 2), format!("{p}.conv2.weight"), [c, c, 3, 3], format!("{p}.bn2")));
+            if b == 0 && (l > 0 || cin != c) {
+                v.push(Layer::conv(names::encoder_downsample(l + 1), format!("{p}.down.weight"), [c, cin, 1, 1], format!("{p}.down_bn")));
+            }
+        }
+        cin = c;
+    }
+    v.push(Layer {
+        canon: "encoder.fc".into(),
+        weights: vec![("encoder.fc_w".into(), vec![w[3], run.latent])],
+        dense: true,
+        bias: Some("encoder.fc_b".into()),
+        bn: None,
+        out: run.latent,
+    });
+    for (h, head) in names::HEADS.iter().enumerate().take(heads_for(stages)) {
+        let p = format!("heads.{h}");
+        let hw = &run.head_widths;
+        v.push(Layer {
+            canon: format!("{head}.l1"),
+            weights: vec![(format!("{p}.w1x"), vec![3, hw[0]]), (format!("{p}.w1z"), vec![run.latent, hw[0]])],
+            dense: true,
+            bias: Some(format!("{p}.b1")),
+            bn: Some(format!("{p}.bn1")),
+            out: hw[0],
+        });
+        for i in 1..hw.len() {
+            let q = format!("{p}.hidden.{}", i - 1);
+            v.push(Layer {
+                canon: format!("{head}.l{}", i + 1),
+                weights: vec![(format!("{q}.w"), vec![hw[i - 1], hw[i]])],
+                dense: true,
+                bias: Some(format!("{q}.b")),
+                bn: Some(format!("{q}.bn")),
+                out: hw[i],
+            });
+        }
+        let last = *hw.last().unwrap_or(&1);
+        v.push(Layer {
+            canon: format!("{head}.l{}", hw.len() + 1),
+            weights: vec![(format!("{p}.wo"), vec![last, names::HEAD_OUT[h]])],
+            dense: true,
+            bias: Some(format!("{p}.bo")),
+            bn: None,
+            out: names::HEAD_OUT[h],
+        });
+    }
+    v
+}
+
+/// Every checkpoint key a conversion with `stages` stages reads, with its shape.
+fn keys(ls: &[Layer]) -> Vec<(String, Vec<usize>, bool)> {
+    let mut k = Vec::new();
+    for l in ls {
+        for (n, s) in &l.weights {
+            k.push((n.clone(), s.clone(), false));
+        }
+        if let Some(b) = &l.bias {
+            k.push((b.clone(), vec![l.out], false));
+        }
+        if let Some(bn) = &l.bn {
+            for p in ["gamma", "beta", "running_mean"] {
+                k.push((format!("{bn}.{p}"), vec![l.out], false));
+            }
+            k.push((format!("{bn}.running_var"), vec![l.out], true));
+        }
+    }
+    k
+}
+
+fn check(sd: &StateDict, ls: &[Layer], problems: &mut Vec<Problem>) {
+    let mut used = HashSet::new();
+    for (key, shape, is_var) in keys(ls) {
+        used.insert(key.clone());
+        let Some(t) = sd.get(&key) else {
+            problems.push(Problem::error(Some(&key), format!("missing (expected shape {})", shape_string(&shape))));
+            continue;
+        };
+        if t.shape != shape {
+            problems.push(Problem::error(Some(&key), format!("shape {} but the run's architecture needs {}", t.shape_string(), shape_string(&shape))));
+            continue;
+        }
+        let Some(v) = t.to_f64() else {
+            problems.push(Problem::error(Some(&key), format!("dtype {} is not floating point", t.dtype.name())));
+            continue;
+        };
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            problems.push(Problem::error(Some(&key), format!("element {} is {} (not finite)", i, v[i])));
+        } else if is_var {
+            if let Some(i) = v.iter().position(|&x| x < 0.0) {
+                problems.push(Problem::error(Some(&key), format!("element {} is negative ({})", i, v[i])));
+            }
+        }
+    }
+    let (mut pointnet, mut heads) = (0, 0);
+    for (k, _) in &sd.tensors {
+        if used.contains(k) {
+            continue;
+        }
+        if k.starts_with("pointnet.") {
+            pointnet += 1;
+        } else if k.starts_with("heads.") {
+            heads += 1;
+        } else {
+            problems.push(Problem::warning(Some(k), "unexpected key (ignored)"));
+        }
+    }
+    if pointnet > 0 {
+        problems.push(Problem::note(None, format!("{pointnet} pointnet.* tensor(s) (the autoencoder pretraining's encoder) are not part of an image model: ignored")));
+    }
+    if heads > 0 {
+        problems.push(Problem::note(None, format!("{heads} tensor(s) of heads beyond the stages built: ignored")));
+    }
+}
+
+/// Check a trainer checkpoint against its run's architecture (all problems at once, by burn
+/// name). `stages` defaults to 3 (every head is checked).
+pub fn verify_trainer(sd: &StateDict, run: &TrainerRun, stages: Option<usize>) -> Vec<Problem> {
+    let mut problems = Vec::new();
+    if let Err(e) = core_config(run, stages.unwrap_or(3), None) {
+        problems.push(Problem::error(None, e.to_string()));
+        return problems;
+    }
+    check(sd, &layers(run, stages.unwrap_or(3).clamp(1, 3)), &mut problems);
+    problems
+}
+
+fn core_config(run: &TrainerRun, stages: usize, input_size: Option<usize>) -> Result<ModelConfig> {
+    let w = run.enc_widths;
+    if w != [w[0], 2 * w[0], 4 * w[0], 8 * w[0]] {
+        ibail!(
+            Unsupported,
+            "the run's ResNet widths {:?} are not w, 2w, 4w, 8w: the core's ResNet-18 (metadata encoder_width) cannot represent them",
+            w
+        );
+    }
+    let mut c = ModelConfig::authors_svr();
+    c.input_size = input_size.unwrap_or(run.input_size);
+    c.latent = run.latent;
+    c.encoder_width = w[0];
+    c.head_widths = run.head_widths.clone();
+    c.stages = stages;
+    c.tau = run.tau;
+    c.name = "tmnet-lite-default".into();
+    c.validate()?;
+    Ok(c)
+}
+
+fn f64s(sd: &StateDict, key: &str) -> Result<Vec<f64>> {
+    sd.get(key).and_then(|t| t.to_f64()).ok_or_else(|| ierr!(MissingKey, "key '{}' is missing or not floating point", key))
+}
+
+/// Convert a trainer checkpoint (`model.bpk` read with [`crate::read_checkpoint`]) to a compact
+/// file, with BN folded in f64 (`opts.eps`, the trainer's 1e-5 by default).
+///
+/// Stages: `opts.stages`, else `run.stages_trained`; a checkpoint with no trained stage (only
+/// the autoencoder pretraining ran), or asked for more stages than it trained, is refused unless
+/// `opts.force`. The metadata is `ModelConfig::to_metadata` of the run (with `encoder_width`),
+/// `name` (`opts.name`, default `tmnet-lite-default` as the trainer writes), `description` and
+/// `source`. `opts.target` must be `Auto` or `Svr`.
+pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) -> Result<(Vec<u8>, ConvertReport)> {
+    crate::convert::check_requested(opts)?;
+    if opts.target == crate::Target::Ae {
+        ibail!(InvalidOptions, "a trainer checkpoint converts to an image model (tmnet-svr) only");
+    }
+    let mut warnings = Vec::new();
+    let stages = match (opts.stages, run.stages_trained) {
+        (Some(s), _) if !(1..=3).contains(&s) => ibail!(InvalidOptions, "stages {} is out of range 1..=3", s),
+        (Some(s), Some(t)) if s > t => {
+            if !opts.force {
+                ibail!(Untrained, "{} stage(s) were asked for but the checkpoint has trained {} (state.json stages_trained); build fewer or force", s, t);
+            }
+            warnings.push(format!("stages {}..={} are untrained (state.json stages_trained {}); built anyway (force)", t + 1, s, t));
+            s
+        }
+        (Some(s), _) => s,
+        (None, Some(0)) => ibail!(Untrained, "the checkpoint has no trained stage (state.json stages_trained 0: only the autoencoder pretraining ran); force with an explicit stage count to build anyway"),
+        (None, Some(t)) => t,
+        (None, None) => {
+            warnings.push("no state.json beside the checkpoint: assuming 3 trained stages (pass stages to choose)".into());
+            3
+        }
+    };
+    let mut config = core_config(run, stages, opts.input_size)?;
+    if let Some(n) = &opts.name {
+        config.name = n.clone();
+    }
+    config.validate()?;
+    let ls = layers(run, stages);
+    let mut problems = Vec::new();
+    check(sd, &ls, &mut problems);
+    if problems.iter().any(|p| p.severity == Severity::Error) {
+        return Err(ImportError::invalid(problems));
+    }
+    let mut items = Vec::new();
+    for l in &ls {
+        let mut sources: Vec<String> = l.weights.iter().map(|(n, _)| n.clone()).collect();
+        sources.extend(l.bias.iter().cloned());
+        let mut w = Vec::new();
+        for (n, _) in &l.weights {
+            w.extend(f64s(sd, n)?);
+        }
+        if l.dense {
+            // [in, out] -> [out, in].
+            let rows_in = w.len() / l.out.max(1);
+            let mut t = vec![0f64; w.len()];
+            for i in 0..rows_in {
+                for j in 0..l.out {
+                    t[j * rows_in + i] = w[i * l.out + j];
+                }
+            }
+            w = t;
+        }
+        let b = match &l.bias {
+            Some(k) => Some(f64s(sd, k)?),
+            None => None,
+        };
+        let (wf, bf) = match &l.bn {
+            Some(bn) => {
+                sources.push(format!("{bn}.*"));
+                let (g, be, m, v) = (
+                    f64s(sd, &format!("{bn}.gamma"))?,
+                    f64s(sd, &format!("{bn}.beta"))?,
+                    f64s(sd, &format!("{bn}.running_mean"))?,
+                    f64s(sd, &format!("{bn}.running_var"))?,
+                );
+                fold_bn(&w, l.out, b.as_deref(), Some(&Bn { weight: &g, bias: &be, mean: &m, var: &v }), opts.eps)
+            }
+            None => fold_bn(&w, l.out, b.as_deref(), None, opts.eps),
+        };
+        items.push(Item::Float(Out { name: format!("{}.weight", l.canon), shape: l.compact_shape(), values: wf, sources: sources.clone() }));
+        items.push(Item::Float(Out { name: format!("{}.bias", l.canon), shape: vec![l.out], values: bf, sources }));
+    }
+    let mut meta = config.to_metadata();
+    let steps = run.global_step.map(|s| format!("{s} steps, ")).unwrap_or_default();
+    let trained = run.stages_trained.map(|s| s.to_string()).unwrap_or_else(|| "unknown".into());
+    meta.set("description", MetaValue::Str(format!("tmnet-lite-train checkpoint: {steps}stages trained {trained}")));
+    let src = opts.source.as_ref().map(|s| format!("{s}: ")).unwrap_or_default();
+    meta.set("source", MetaValue::Str(format!("{src}tmnet-lite-train burnpack checkpoint (burn 0.22), BN folded in f64 (eps {:e})", opts.eps)));
+    let dtype = opts.dtype.unwrap_or(DType::F32);
+    let dtype_of = |name: &str, rank: usize| crate::convert::requested(opts, dtype, name, rank);
+    let (bytes, tensors) = write_items(items, &meta, &dtype_of)?;
+    let mut notes: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
+    notes.extend(sd.notes.iter().cloned());
+    Ok((bytes, ConvertReport { layout: Layout::Trainer, config, tensors, warnings, notes }))
+}

@@ -1,0 +1,275 @@
+//! Our own trainer's checkpoints: a real 4-step run of `tmnet-lite-train` with a tiny architecture
+//! (`fixtures/trainer_run/`, written by `tests/gen_trainer_fixture.sh`), its burnpack
+//! `ckpt/model.bpk` read natively and converted with the run's `config.json`, against the trainer's
+//! own export of the same checkpoint (`trainer_export_f32.tmw`, f32, no BN recalibration).
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use common::fixture;
+use tmnet_lite::{Engine, EngineOptions, ImageView, ModelConfig, ReconstructOptions, Weights};
+use tmnet_lite_weights::{convert_trainer, read_checkpoint, verify, verify_trainer, ConvertOptions, ImportErrorKind, Layout, Severity, SourceFormat, StateDict, TrainerRun};
+
+fn run_dir() -> PathBuf {
+    fixture("trainer_run")
+}
+
+fn load() -> (StateDict, TrainerRun) {
+    let d = run_dir();
+    let bytes = std::fs::read(d.join("ckpt/model.bpk")).expect("fixture trainer_run/ckpt/model.bpk (regenerate with tests/gen_trainer_fixture.sh)");
+    let sd = read_checkpoint(&bytes).unwrap();
+    let config = std::fs::read_to_string(d.join("config.json")).unwrap();
+    let state = std::fs::read_to_string(d.join("ckpt/state.json")).unwrap();
+    (sd, TrainerRun::from_json(&config, Some(&state)).unwrap())
+}
+
+/// Distance in units in the last place between two finite f32 of the same sign (0 when equal).
+fn ulps(a: f32, b: f32) -> u32 {
+    if a == b {
+        return 0;
+    }
+    let key = |x: f32| {
+        let i = x.to_bits() as i32;
+        if i < 0 {
+            i32::MIN - i
+        } else {
+            i
+        }
+    };
+    (key(a) as i64 - key(b) as i64).unsigned_abs().min(u32::MAX as u64) as u32
+}
+
+#[test]
+fn reads_the_burnpack_checkpoint() {
+    let (sd, run) = load();
+    assert_eq!(sd.format, SourceFormat::Burnpack);
+    assert_eq!(tmnet_lite_weights::detect_layout(&sd), Layout::Trainer);
+    // 2 + 4 * 2 blocks * 2 convs * (weight + 4 BN) + 3 projections * 5 + fc 2 + 5 heads.
+    assert_eq!(sd.get("encoder.conv1.weight").unwrap().shape, vec![2, 3, 7, 7]);
+    assert_eq!(sd.get("heads.4.wo").unwrap().shape, vec![6, 2]);
+    assert_eq!(run.enc_widths, [2, 4, 8, 16]);
+    assert_eq!((run.input_size, run.latent, run.head_widths.clone(), run.stages_trained), (64, 8, vec![12, 6], Some(3)));
+    // Batch norms moved off their initial state in training (so folding is really exercised).
+    let var = sd.get("heads.2.bn1.running_var").unwrap().to_f64().unwrap();
+    assert!(var.iter().any(|&v| (v - 1.0).abs() > 1e-3), "{var:?}");
+    // verify without a config infers the same architecture and finds nothing wrong.
+    let problems = verify(&sd);
+    assert!(problems.iter().all(|p| p.severity != Severity::Error), "{problems:?}");
+    assert_eq!(TrainerRun::infer(&sd).head_widths, run.head_widths);
+}
+
+/// The weights tool's conversion against the trainer's own export: same tensors, names, shapes
+/// and order. Tensors without batch norm (`encoder.fc.*` and the last layer of every head: pure
+/// transposes) are bit-identical. Batch-norm-folded tensors differ only by rounding: the tool folds
+/// in f64 and rounds once, the trainer computes `s = gamma / sqrt(var + eps)` and the products in
+/// f32 (about 5 roundings). Error analysis bounds folded weights by 5 ulp and folded biases by
+/// `4 u (|s b| + |s mean| + |beta|)` (`u = 2^-24`; a per-element ulp bound is meaningless for a
+/// bias because of the cancellation). Measured on this fixture: weights within 2 ulp, biases
+/// within 2.5 u of that sum.
+#[test]
+fn conversion_equals_the_trainers_own_export() {
+    let (sd, run) = load();
+    let (ours, report) = convert_trainer(&sd, &run, &ConvertOptions::default()).unwrap();
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    let ours = Weights::from_vec(ours).unwrap();
+    let theirs_bytes = std::fs::read(run_dir().join("trainer_export_f32.tmw")).unwrap();
+    let theirs = Weights::from_bytes(&theirs_bytes).unwrap();
+    let names = |w: &Weights| w.tensors().iter().map(|t| (t.name.clone(), t.shape.clone(), t.dtype)).collect::<Vec<_>>();
+    assert_eq!(names(&ours), names(&theirs), "tensor names, shapes, dtypes and order");
+
+    let (mut exact, mut folded, mut worst_w, mut worst_b) = (0, 0, 0u32, 0f64);
+    for t in theirs.tensors() {
+        let a = ours.f32(&t.name, &t.shape).unwrap();
+        let b = theirs.f32(&t.name, &t.shape).unwrap();
+        let last = t.name.starts_with("encoder.fc.") || t.name.contains(&format!(".l{}.", run.head_widths.len() + 1));
+        if last {
+            assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()), "{} must be bit-identical", t.name);
+            exact += 1;
+            continue;
+        }
+        folded += 1;
+        if t.name.ends_with(".weight") {
+            let u = a.iter().zip(b.iter()).map(|(&x, &y)| ulps(x, y)).max().unwrap_or(0);
+            worst_w = worst_w.max(u);
+            assert!(u <= 5, "{}: {} ulp from the trainer's fold", t.name, u);
+        } else {
+            // Bias: the terms of the fold, from the checkpoint.
+            let terms = fold_terms(&sd, &t.name);
+            for (i, (&x, &y)) in a.iter().zip(b.iter()).enumerate() {
+                let u = f32::EPSILON as f64 / 2.0;
+                let tol = 4.0 * u * terms[i];
+                let d = (x as f64 - y as f64).abs();
+                worst_b = worst_b.max(d / (u * terms[i]).max(f64::MIN_POSITIVE));
+                assert!(d <= tol, "{}[{}]: {} vs trainer {} (terms {})", t.name, i, x, y, terms[i]);
+            }
+        }
+    }
+    eprintln!("{exact} tensors bit-identical, {folded} folded: weights within {worst_w} ulp, biases within {worst_b:.2} u of the sum of their terms");
+    assert!(exact >= 12 && folded > 40);
+
+    // The configuration is the run's. (The trainer's export records `encoder_width` 64 whatever
+    // the run's ResNet widths; the weights tool writes the real base width, so the core can load
+    // a narrow encoder.)
+    let c = ModelConfig::from_metadata(ours.metadata()).unwrap();
+    let t = ModelConfig::from_metadata(theirs.metadata()).unwrap();
+    assert_eq!((c.input_size, c.latent, c.head_widths.clone(), c.stages, c.tau, c.name.clone()), (t.input_size, t.latent, t.head_widths.clone(), t.stages, t.tau, t.name.clone()));
+    assert_eq!(c.encoder_width, 2);
+
+    // The converted file runs in the core engine.
+    let e = Engine::new(ours, EngineOptions { isa: None, threads: 1, clock: None }).unwrap();
+    let px: Vec<u8> = (0..64 * 64).flat_map(|i| [(i % 64 * 4) as u8, (i / 64 * 4) as u8, 128, 255]).collect();
+    let r = e.reconstruct(&ImageView::rgba(&px, 64, 64), &ReconstructOptions::default()).unwrap();
+    assert!(!r.mesh.faces.is_empty());
+    assert!(r.mesh.positions.iter().flatten().all(|x| x.is_finite()));
+}
+
+/// `|s b| + |s mean| + |beta|` per output of the batch-norm-folded bias `name`.
+fn fold_terms(sd: &StateDict, name: &str) -> Vec<f64> {
+    let base = name.strip_suffix(".bias").unwrap();
+    let heads = tmnet_lite::config::names::HEADS;
+    let (bn, bias) = if let Some(h) = heads.iter().position(|h| base.starts_with(&format!("{h}."))) {
+        let l: usize = base.rsplit(".l").next().unwrap().parse().unwrap();
+        if l == 1 {
+            (format!("heads.{h}.bn1"), Some(format!("heads.{h}.b1")))
+        } else {
+            (format!("heads.{h}.hidden.{}.bn", l - 2), Some(format!("heads.{h}.hidden.{}.b", l - 2)))
+        }
+    } else if base == "encoder.conv1" {
+        ("encoder.bn1".to_string(), None)
+    } else {
+        // encoder.layer<L>.<B>.conv<C> | encoder.layer<L>.0.downsample
+        let rest = base.strip_prefix("encoder.layer").unwrap();
+        let mut it = rest.split('.');
+        let l: usize = it.next().unwrap().parse().unwrap();
+        let b = it.next().unwrap();
+        let c = it.next().unwrap();
+        let p = format!("encoder.layers.{}.{b}", l - 1);
+        (if c == "downsample" { format!("{p}.down_bn") } else { format!("{p}.bn{}", &c[4..]) }, None)
+    };
+    let v = |k: String| sd.get(&k).unwrap_or_else(|| panic!("{k}")).to_f64().unwrap();
+    let (g, beta, m, var) = (v(format!("{bn}.gamma")), v(format!("{bn}.beta")), v(format!("{bn}.running_mean")), v(format!("{bn}.running_var")));
+    let b = bias.map(v);
+    (0..g.len())
+        .map(|i| {
+            let s = (g[i] / (var[i] + 1e-5).sqrt()).abs();
+            let sb = b.as_ref().map_or(0.0, |b| (s * b[i]).abs());
+            sb + s * m[i].abs() + beta[i].abs()
+        })
+        .collect()
+}
+
+#[test]
+fn stages_and_problems_are_checked() {
+    let (sd, run) = load();
+    // Fewer stages: only the heads they need.
+    let (b, r) = convert_trainer(&sd, &run, &ConvertOptions { stages: Some(1), ..Default::default() }).unwrap();
+    let w = Weights::from_vec(b).unwrap();
+    assert_eq!(r.config.stages, 1);
+    assert!(w.get("estimate1.l3.weight").is_some() && w.get("deform2.l1.weight").is_none());
+    // More stages than trained: refused, or built with a warning when forced.
+    let early = TrainerRun { stages_trained: Some(1), ..run.clone() };
+    let e = convert_trainer(&sd, &early, &ConvertOptions::default()).map(|(_, r)| r.config.stages).unwrap();
+    assert_eq!(e, 1);
+    let err = convert_trainer(&sd, &early, &ConvertOptions { stages: Some(3), ..Default::default() }).unwrap_err();
+    assert_eq!(err.kind(), ImportErrorKind::Untrained, "{err}");
+    let (_, r) = convert_trainer(&sd, &early, &ConvertOptions { stages: Some(3), force: true, ..Default::default() }).unwrap();
+    assert_eq!(r.warnings.len(), 1);
+    let ae_only = TrainerRun { stages_trained: Some(0), ..run.clone() };
+    assert_eq!(convert_trainer(&sd, &ae_only, &ConvertOptions::default()).unwrap_err().kind(), ImportErrorKind::Untrained);
+    // A config that does not match the checkpoint: every problem, by burn name.
+    let wrong = TrainerRun { latent: 9, ..run.clone() };
+    let err = convert_trainer(&sd, &wrong, &ConvertOptions::default()).unwrap_err();
+    assert_eq!(err.kind(), ImportErrorKind::Invalid);
+    let keys: Vec<&str> = err.problems().iter().filter(|p| p.severity == Severity::Error).filter_map(|p| p.key.as_deref()).collect();
+    assert!(keys.contains(&"encoder.fc_w") && keys.contains(&"heads.0.w1z") && keys.contains(&"heads.4.w1z"), "{keys:?}");
+    // Missing and corrupt tensors.
+    let mut broken = sd.clone();
+    broken.tensors.retain(|(n, _)| n != "heads.1.bn1.gamma");
+    let i = broken.tensors.iter().position(|(n, _)| n == "encoder.bn1.running_var").unwrap();
+    broken.tensors[i].1.data[..4].copy_from_slice(&(-1f32).to_le_bytes());
+    let p = verify_trainer(&broken, &run, None);
+    let msgs: Vec<String> = p.iter().filter(|p| p.severity == Severity::Error).map(|p| p.to_string()).collect();
+    assert_eq!(msgs.len(), 2, "{msgs:?}");
+    assert!(msgs[0].contains("encoder.bn1.running_var") && msgs[0].contains("negative"), "{msgs:?}");
+    assert!(msgs[1].contains("heads.1.bn1.gamma") && msgs[1].contains("missing"), "{msgs:?}");
+    // ResNet widths the core cannot represent.
+    let odd = TrainerRun { enc_widths: [2, 4, 8, 12], ..run.clone() };
+    assert_eq!(convert_trainer(&sd, &odd, &ConvertOptions::default()).unwrap_err().kind(), ImportErrorKind::Unsupported);
+    // The plain converter explains what it needs.
+    let err = tmnet_lite_weights::convert(&sd, &ConvertOptions::default()).unwrap_err();
+    assert!(err.message().contains("config.json"), "{err}");
+}
+
+#[test]
+fn command_line_finds_the_run_configuration() {
+    let tmp = std::env::temp_dir().join(format!("tmnet-weights-trainer-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let out = tmp.join("t.tmw");
+    let bin = env!("CARGO_BIN_EXE_tmnet-weights");
+    // A run directory, or the checkpoint file itself (config.json one level up).
+    for input in [run_dir(), run_dir().join("ckpt/model.bpk")] {
+        let o = Command::new(bin).arg("convert").arg(&input).arg("-o").arg(&out).args(["--dtype", "f16"]).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("tmnet-lite-train layout, 3 stage(s)"), "{text}");
+        assert!(text.contains("deform1.l1.weight") && text.contains("max err"), "{text}");
+        let w = Weights::from_bytes(&std::fs::read(&out).unwrap()).unwrap().tensors().len();
+        assert_eq!(w, Weights::from_bytes(&std::fs::read(run_dir().join("trainer_export_f32.tmw")).unwrap()).unwrap().tensors().len());
+    }
+    // Without a config: a clear error.
+    let lone = tmp.join("model.bpk");
+    std::fs::copy(run_dir().join("ckpt/model.bpk"), &lone).unwrap();
+    let o = Command::new(bin).arg("convert").arg(&lone).arg("-o").arg(&out).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--config"), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(bin).arg("convert").arg(&lone).arg("-o").arg(&out).arg("--config").arg(run_dir().join("config.json")).args(["--stages", "2"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(bin).arg("verify").arg(run_dir()).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// `compare` on the trainer checkpoint: converted in memory to each storage type, the same
+/// reconstruction from a .npy input tensor, one JSON object with every figure.
+#[test]
+fn compare_command_measures_each_storage_type() {
+    let tmp = std::env::temp_dir().join(format!("tmnet-weights-compare-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    // A [3, 64, 64] float32 .npy (version 1.0, header padded to 64 bytes as numpy does).
+    let mut header = String::from("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 64, 64), }");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend((header.len() as u16).to_le_bytes());
+    npy.extend(header.as_bytes());
+    for i in 0..3 * 64 * 64 {
+        npy.extend((((i * 37) % 101) as f32 / 50.0 - 1.0).to_le_bytes());
+    }
+    let npy_path = tmp.join("x.npy");
+    std::fs::write(&npy_path, npy).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_tmnet-weights"))
+        .arg("compare")
+        .arg(run_dir())
+        // Thresholds no estimate reaches: the tiny random model would otherwise prune every face.
+        .args(["--dtypes", "f32,f16,bf16,i8", "--i8-head-l1", "f16", "--points", "3000", "--tau", "100,100", "--json", "--npy"])
+        .arg(&npy_path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let models = j["models"].as_array().unwrap();
+    let labels: Vec<&str> = models.iter().map(|m| m["model"].as_str().unwrap()).collect();
+    assert_eq!(labels, ["f32", "f16", "bf16", "i8", "i8/l1:f16"]);
+    assert_eq!(models[0]["cd_to_reference"].as_f64(), Some(0.0));
+    for m in &models[1..] {
+        let cd = m["cd_to_reference"].as_f64().unwrap();
+        assert!(cd.is_finite() && cd >= 0.0, "{m}");
+        assert!(m["conversion_max_abs_err"].as_f64().unwrap() > 0.0, "{m}");
+        assert!(m["faces"].as_u64().unwrap() > 0, "{m}");
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
