@@ -364,9 +364,25 @@ fn data_build_then_eval() {
     assert!(o.status.success(), "{}", stderr(&o));
     let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
     let cols: Vec<&str> = j["columns"].as_array().unwrap().iter().map(|c| c["column"].as_str().unwrap()).collect();
-    assert_eq!(cols, ["baseline (deform only)", "+ topology modification"]);
+    assert_eq!(cols, ["baseline (deform only)", "+ topology modification", "+ boundary refinement"]);
     assert!(j["columns"][0]["class_mean"]["cd"].as_f64().unwrap() > 0.0);
     assert!(std::fs::read_to_string(&report).unwrap().contains("| category |"));
+    // The tau sweep: one column per threshold and the plot. tau = 100 prunes nothing, so that
+    // column equals the baseline carried through every stage; tau = 0 prunes every face.
+    let plot = d.join("tau.png");
+    let o = run(&[
+        "eval", ds.to_str().unwrap(), "--model", &model_arg(), "--split", "train", "--max-shapes", "2", "--protocol", "readme", "--no-emd", "--json", "-q",
+        "--columns", "baseline", "--tau-sweep", "0.1,100", "--tau-plot", plot.to_str().unwrap(), "--min-samples-per-face", "3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let cols: Vec<&str> = j["columns"].as_array().unwrap().iter().map(|c| c["column"].as_str().unwrap()).collect();
+    assert_eq!(cols, ["baseline (deform only)", "tau=0.1", "tau=100"]);
+    let cd = |i: usize| j["columns"][i]["class_mean"]["cd"].as_f64().unwrap();
+    assert!(cd(1) > 0.0 && cd(2) > 0.0 && cd(1) != cd(2), "{} {}", cd(1), cd(2));
+    let png = std::fs::read(&plot).unwrap();
+    assert!(png.starts_with(b"\x89PNG"), "tau plot is a PNG");
+    expect_failure(&["eval", ds.to_str().unwrap(), "--model", &model_arg(), "--tau-sweep=0.1,-1"], 2, "--tau-sweep");
     // A folder that is not a dataset.
     expect_failure(&["eval", d.to_str().unwrap(), "--model", &model_arg()], 3, "manifest.json");
 }

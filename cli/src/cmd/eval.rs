@@ -15,20 +15,33 @@ use crate::imageio::{self, FramingOptions, Loaded};
 use crate::output;
 use crate::ui::Ui;
 
-/// Which meshes to score.
+/// Which meshes to score: the paper's ablations (Table 4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Column {
-    /// The deform-only baseline (no pruning, no refinement).
+    /// The deform-only baseline: stage 1's deformation of the sphere, no pruning.
     Baseline,
-    /// The full pipeline (topology modification).
-    Tmnet,
+    /// Topology modification: every deform + prune stage, no boundary refinement.
+    Topology,
+    /// The full model: every stage the model has (topology modification + boundary refinement).
+    #[value(alias = "tmnet")]
+    Full,
 }
 
 impl Column {
     fn label(self) -> &'static str {
         match self {
             Column::Baseline => "baseline (deform only)",
-            Column::Tmnet => "+ topology modification",
+            Column::Topology => "+ topology modification",
+            Column::Full => "+ boundary refinement",
+        }
+    }
+
+    /// (stages, prune) for a model with `model_stages` stages.
+    fn plan(self, model_stages: usize) -> (usize, bool) {
+        match self {
+            Column::Baseline => (1, false),
+            Column::Topology => (model_stages.min(2), true),
+            Column::Full => (model_stages, true),
         }
     }
 }
@@ -59,9 +72,16 @@ pub struct EvalArgs {
     /// At most this many shapes (evenly spaced over the split).
     #[arg(long, value_name = "N")]
     pub max_shapes: Option<usize>,
-    /// Columns (comma-separated).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "baseline,tmnet")]
+    /// Columns (comma-separated): baseline, topology, full (alias tmnet).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "baseline,topology,full")]
     pub columns: Vec<Column>,
+    /// The paper's threshold sweep: one extra column `tau=T` per value, the full model with
+    /// thresholds (T, T * tau2/tau1 of the model), e.g. 0.02,0.05,0.1,0.2,0.5.
+    #[arg(long, value_name = "T,...", value_delimiter = ',')]
+    pub tau_sweep: Vec<f32>,
+    /// Draw the sweep (CD and both directional terms against tau) into this PNG.
+    #[arg(long, value_name = "FILE.png", requires = "tau_sweep")]
+    pub tau_plot: Option<PathBuf>,
     /// Metric protocol.
     #[arg(long, value_enum, default_value = "paper")]
     pub protocol: Protocol,
@@ -98,6 +118,9 @@ fn to_loaded(img: &tmnet_lite_data::RgbaImage) -> CliResult<Loaded> {
 }
 
 pub fn run(a: &EvalArgs) -> CliResult<Code> {
+    if let Some(t) = a.tau_sweep.iter().find(|t| !t.is_finite() || **t < 0.0) {
+        return Err(CliError::msg(Code::Usage, format!("--tau-sweep {t}: thresholds must be finite and non-negative")));
+    }
     let ds = Dataset::open(&a.dataset).map_err(|e| CliError::msg(Code::Input, e))?;
     let split = Split::parse(&a.split).expect("clap checked the split");
     let mut shapes: Vec<_> = ds
@@ -116,10 +139,15 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     }
     let (engine, model) = crate::cmd::load_engine(&a.engine)?;
     let cfg = engine.config().clone();
-    let mut columns = a.columns.clone();
-    columns.dedup();
-    let ui = Ui::new(a.quiet, 2);
+    let mut columns: Vec<Column> = Vec::new();
+    for c in &a.columns {
+        if !columns.contains(c) {
+            columns.push(*c);
+        }
+    }
+    let ratio = if cfg.tau[0] > 0.0 { cfg.tau[1] / cfg.tau[0] } else { 0.5 };
     let bar_total: usize = shapes.iter().map(|s| if a.views == 0 { s.n_views } else { a.views.min(s.n_views) }).sum();
+    let ui = Ui::new(a.quiet, bar_total.max(2));
     ui.note(&format!(
         "evaluating {} {} shape(s), {bar_total} view(s), columns {:?}, model {}",
         shapes.len(),
@@ -141,20 +169,33 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
             let n = framed.rgb.width() as usize;
             let iv = ImageView::rgb(framed.rgb.as_raw(), n, n);
             let id = if n_views > 1 { format!("{}#{v}", s.id) } else { s.id.clone() };
-            for &c in &columns {
-                let mut opts = crate::cmd::reconstruct_options(&a.pipeline, false)?;
-                opts.prune = c == Column::Tmnet;
-                match engine.reconstruct(&iv, &opts) {
-                    Ok(r) => items.push(EvalItem { category: s.category.clone(), id: id.clone(), column: c.label().into(), positions: r.mesh.positions, faces: r.mesh.faces }),
+            ui.start(std::path::Path::new(&id));
+            let base = crate::cmd::reconstruct_options(&a.pipeline, false)?;
+            let mut runs: Vec<(String, tmnet_lite::pipeline::ReconstructOptions)> = columns
+                .iter()
+                .map(|c| {
+                    let (stages, prune) = c.plan(cfg.stages);
+                    (c.label().to_string(), tmnet_lite::pipeline::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
+                })
+                .collect();
+            for &t in &a.tau_sweep {
+                runs.push((format!("tau={t}"), tmnet_lite::pipeline::ReconstructOptions { tau: Some([t, t * ratio]), prune: true, ..base.clone() }));
+            }
+            // One encoding per view, shared by every column.
+            let z = engine.encode_image(&iv).map_err(|e| from_core(e, &id))?;
+            for (label, opts) in &runs {
+                match engine.reconstruct_latent(&z, opts) {
+                    Ok(r) => items.push(EvalItem { category: s.category.clone(), id: id.clone(), column: label.clone(), positions: r.mesh.positions, faces: r.mesh.faces }),
                     Err(e) => {
                         failures += 1;
                         let e = from_core(e, &id);
                         ui.warn(&format!("{e}"));
-                        items.push(EvalItem { category: s.category.clone(), id: id.clone(), column: c.label().into(), positions: vec![], faces: vec![] });
+                        items.push(EvalItem { category: s.category.clone(), id: id.clone(), column: label.clone(), positions: vec![], faces: vec![] });
                     }
                 }
             }
             gt.insert(format!("{}/{}", s.category, id), pc.points.clone());
+            ui.done();
         }
     }
     let mut ec = match a.protocol {
@@ -167,8 +208,21 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     if failures > 0 {
         ui.warn(&format!("{failures} reconstruction(s) failed; they count as failed shapes in the report"));
     }
+    ui.finish();
+    if !a.tau_sweep.is_empty() {
+        ec.keep_per_shape = true;
+    }
     let ev = Evaluator::new(ec);
     let report = ev.evaluate(&items, &gt, &|_| {});
+    if let Some(p) = &a.tau_plot {
+        let pts = tmnet_lite_eval::tau_points_from_shapes(&report.shapes, tmnet_lite_eval::parse_tau_column);
+        let opts = tmnet_lite_eval::PlotOptions { title: format!("tau sweep: {} ({} split, {} shapes)", model.name, a.split, shapes.len()), ..Default::default() };
+        let mut png = Vec::new();
+        tmnet_lite_eval::render_tau_sweep(&pts, &opts)
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .map_err(|e| CliError::msg(Code::Failure, format!("tau plot: {e}")))?;
+        output::write_atomic(p, &png)?;
+    }
     let text = if a.json { report.to_json() } else { report.to_markdown() };
     outln!("{text}");
     if let Some(p) = &a.output {
