@@ -7,6 +7,7 @@ use crate::error::{bail, err, Result};
 use crate::format::Weights;
 use crate::kernels::{Act, Ctx, Scratch};
 use crate::nn::{self, PointNet, ResNet18, Store};
+pub use crate::nn::Packing;
 use crate::pipeline::{self, ReconstructOptions, Reconstruction};
 use crate::preprocess::{self, ImageView};
 use crate::simd::{self, Isa};
@@ -91,6 +92,10 @@ pub struct Engine<'w> {
     pub(crate) template: Template,
     pub(crate) ctx: Ctx,
     pub(crate) clock: Option<Clock>,
+    /// Kernel scratch buffers kept between encoder calls (one per concurrent caller), so a call
+    /// does not re-grow and re-fault them.
+    #[cfg(feature = "std")]
+    scratch: std::sync::Mutex<Vec<Scratch>>,
 }
 
 #[cfg(all(feature = "std", not(all(target_arch = "wasm32", target_os = "unknown"))))]
@@ -125,8 +130,16 @@ fn default_threads() -> usize {
 
 impl<'w> Engine<'w> {
     /// Build an engine from parsed weights: validates the architecture metadata and every tensor's
-    /// presence and shape, and borrows aligned f32 tensors without copying.
+    /// presence and shape, borrows aligned f32 tensors without copying, and prepares the weights
+    /// that pay for it ([`Packing::Auto`]; see [`Engine::with_packing`]).
     pub fn new(weights: Weights<'w>, opts: EngineOptions) -> Result<Self> {
+        Self::with_packing(weights, opts, Packing::Auto)
+    }
+
+    /// [`Engine::new`] with a choice of how much is packed or transformed once at load
+    /// ([`Packing::None`]: nothing, every layer runs on the file's bytes; [`Packing::All`]: every
+    /// convolution too). [`Engine::prepared_bytes`] tells how much memory that holds.
+    pub fn with_packing(weights: Weights<'w>, opts: EngineOptions, packing: Packing) -> Result<Self> {
         let mut cfg = ModelConfig::from_metadata(weights.metadata())?;
         if weights.metadata().get("encoder_width").is_none() {
             // Files written before the key existed: the stem's output channels are the base width.
@@ -142,7 +155,7 @@ impl<'w> Engine<'w> {
         };
         let threads = if opts.threads == 0 { default_threads() } else { opts.threads.min(64) };
         let encoder = match cfg.encoder {
-            EncoderKind::ResNet18 => Encoder::Image(ResNet18::load(&weights, cfg.input_size, cfg.encoder_width, cfg.latent)?),
+            EncoderKind::ResNet18 => Encoder::Image(ResNet18::load(&weights, isa, packing, cfg.input_size, cfg.encoder_width, cfg.latent)?),
             EncoderKind::PointNet => Encoder::Points(PointNet::load(&weights, cfg.latent)?),
         };
         let mut heads: [Option<nn::Head>; 5] = Default::default();
@@ -159,7 +172,7 @@ impl<'w> Engine<'w> {
                 Head::Estimate1 | Head::Estimate2 => Act::Sigmoid,
                 _ => Act::Tanh,
             };
-            heads[h.index()] = Some(nn::Head::load(&weights, h.name(), cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
+            heads[h.index()] = Some(nn::Head::load(&weights, isa, packing, h.name(), cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
         }
         let template = match cfg.template {
             TemplateKind::Sphere2562 => {
@@ -176,6 +189,8 @@ impl<'w> Engine<'w> {
             template,
             ctx: Ctx { isa, threads },
             clock: opts.clock.or_else(default_clock),
+            #[cfg(feature = "std")]
+            scratch: std::sync::Mutex::new(Vec::new()),
         })
     }
 
@@ -202,6 +217,25 @@ impl<'w> Engine<'w> {
     /// The initial mesh (positions, faces).
     pub fn template(&self) -> (&[[f32; 3]], &[[u32; 3]]) {
         (&self.template.positions, &self.template.faces)
+    }
+
+    /// Bytes this engine holds beside the weights file: packed or transformed weights and tensors
+    /// converted from f16 / bf16 / int8 (the template and per-call buffers not included).
+    pub fn prepared_bytes(&self) -> usize {
+        let enc = match &self.encoder {
+            Encoder::Image(r) => r.prepared_bytes(),
+            Encoder::Points(p) => p.prepared_bytes(),
+        };
+        enc + self.heads.iter().flatten().map(|h| h.prepared_bytes()).sum::<usize>()
+    }
+
+    /// The algorithm of each encoder convolution in forward order (`"winograd-f2x2-3x3"`,
+    /// `"gemm"`, `"gemm-t"`, or `"plain"` for weights run as stored); empty for the point encoder.
+    pub fn encoder_algorithms(&self) -> Vec<&'static str> {
+        match &self.encoder {
+            Encoder::Image(r) => r.conv_algorithms(),
+            Encoder::Points(_) => Vec::new(),
+        }
     }
 
     /// Multiply-adds of one encoder pass (0 for the point encoder).
@@ -234,8 +268,24 @@ impl<'w> Engine<'w> {
     /// Encode an already preprocessed CHW input to the latent vector.
     pub fn encode_tensor(&self, chw: &[f32]) -> Result<Vec<f32>> {
         match &self.encoder {
-            Encoder::Image(r) => r.forward(&Store::new(&self.weights), &self.ctx, &mut Scratch::default(), chw),
+            Encoder::Image(r) => self.with_scratch(|s| r.forward(&Store::new(&self.weights), &self.ctx, s, chw)),
             Encoder::Points(_) => bail!(InvalidOptions, "this model encodes point clouds, not images"),
+        }
+    }
+
+    /// Runs `f` with a scratch from the pool (a fresh one without `std`).
+    fn with_scratch<T>(&self, f: impl FnOnce(&mut Scratch) -> T) -> T {
+        #[cfg(feature = "std")]
+        {
+            let taken = self.scratch.lock().unwrap_or_else(|e| e.into_inner()).pop();
+            let mut s = taken.unwrap_or_default();
+            let out = f(&mut s);
+            self.scratch.lock().unwrap_or_else(|e| e.into_inner()).push(s);
+            out
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            f(&mut Scratch::default())
         }
     }
 
@@ -248,7 +298,7 @@ impl<'w> Engine<'w> {
     /// Encode a point cloud (point-cloud models only).
     pub fn encode_points(&self, points: &[[f32; 3]]) -> Result<Vec<f32>> {
         match &self.encoder {
-            Encoder::Points(p) => p.forward(&Store::new(&self.weights), &self.ctx, &mut Scratch::default(), points),
+            Encoder::Points(p) => self.with_scratch(|s| p.forward(&Store::new(&self.weights), &self.ctx, s, points)),
             Encoder::Image(_) => bail!(InvalidOptions, "this model encodes images, not point clouds"),
         }
     }
@@ -261,7 +311,7 @@ impl<'w> Engine<'w> {
             .ok_or_else(|| err!(InvalidOptions, "the model has no '{}' head (it was trained for {} stage(s))", head.name(), self.cfg.stages))?;
         let st = Store::new(&self.weights);
         let bias = h.latent_bias(&st, &self.ctx, latent)?;
-        Ok(h.forward(&st, &self.ctx, &mut Scratch::default(), &bias, points))
+        Ok(self.with_scratch(|s| h.forward(&st, &self.ctx, s, &bias, points)))
     }
 
     pub(crate) fn head_with(&self, head: Head, latent: &[f32], points: &[[f32; 3]], s: &mut Scratch) -> Result<Vec<f32>> {
@@ -314,4 +364,137 @@ fn load_template(w: &Weights<'_>) -> Result<Template> {
         positions: pv.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
         faces: fv.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
     })
+}
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::*;
+    use crate::config::ModelConfig;
+    use crate::format::{DType, WeightsWriter};
+    use alloc::format;
+
+    fn model() -> Vec<u8> {
+        model_as(DType::F32)
+    }
+
+    /// A small random model of every stage (encoder width 8, latent 16, heads 24-12-8) stored as
+    /// `dtype`; every value is an f16 value, so f32 and f16 files hold the same numbers.
+    fn model_as(dtype: DType) -> Vec<u8> {
+        let mut cfg = ModelConfig::authors_svr();
+        (cfg.input_size, cfg.latent, cfg.encoder_width, cfg.head_widths) = (64, 16, 8, alloc::vec![24, 12, 8]);
+        let mut w = WeightsWriter::new();
+        w.meta_all(&cfg.to_metadata());
+        let mut state = 11u64;
+        let mut t = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32| {
+            let v: Vec<f32> = (0..shape.iter().product::<usize>())
+                .map(|_| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    half::f16::from_f32(((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale).to_f32()
+                })
+                .collect();
+            w.f32(name, shape, &v, dtype).unwrap();
+        };
+        let c = cfg.encoder_width;
+        let mut conv = |w: &mut WeightsWriter, name: &str, o: usize, i: usize, k: usize| {
+            t(w, &format!("{name}.weight"), &[o, i, k, k], (2.0 / (i * k * k) as f32).sqrt());
+            t(w, &format!("{name}.bias"), &[o], 0.05);
+        };
+        conv(&mut w, "encoder.conv1", c, 3, 7);
+        let mut cin = c;
+        for (l, width) in [c, 2 * c, 4 * c, 8 * c].into_iter().enumerate() {
+            for b in 0..2 {
+                let i = if b == 0 { cin } else { width };
+                conv(&mut w, &format!("encoder.layer{}.{b}.conv1", l + 1), width, i, 3);
+                conv(&mut w, &format!("encoder.layer{}.{b}.conv2", l + 1), width, width, 3);
+                if b == 0 && l > 0 {
+                    conv(&mut w, &format!("encoder.layer{}.0.downsample", l + 1), width, i, 1);
+                }
+            }
+            cin = width;
+        }
+        let t2 = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32| {
+            let v: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| half::f16::from_f32(((i * 7919 % 2003) as f32 / 1001.5 - 1.0) * scale).to_f32()).collect();
+            w.f32(name, shape, &v, dtype).unwrap();
+        };
+        t2(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], 0.2);
+        t2(&mut w, "encoder.fc.bias", &[cfg.latent], 0.1);
+        for (h, head) in names::HEADS.iter().enumerate() {
+            let mut dims = alloc::vec![3 + cfg.latent];
+            dims.extend(&cfg.head_widths);
+            dims.push(names::HEAD_OUT[h]);
+            for l in 0..dims.len() - 1 {
+                t2(&mut w, &names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], 1.5 / (dims[l] as f32).sqrt());
+                t2(&mut w, &names::head_bias(head, l + 1), &[dims[l + 1]], 0.1);
+            }
+        }
+        w.to_bytes()
+    }
+
+    fn input() -> Vec<f32> {
+        (0..3 * 64 * 64).map(|i| ((i * 31 % 97) as f32 / 48.5) - 1.0).collect()
+    }
+
+    #[test]
+    fn more_threads_give_the_bits_of_one_thread() {
+        let bytes = model();
+        let x = input();
+        let opts = ReconstructOptions { tau: Some([0.5, 0.3]), ..Default::default() };
+        for packing in [Packing::Auto, Packing::All, Packing::None] {
+            let run = |threads| {
+                let e = Engine::with_packing(Weights::from_bytes(&bytes).unwrap(), EngineOptions { threads, ..Default::default() }, packing).unwrap();
+                let z = e.encode_tensor(&x).unwrap();
+                // Enough points for several MLP chunks, and a ragged last one.
+                let pts: Vec<[f32; 3]> = (0..3 * nn::CHUNK + 37).map(|i| [(i % 13) as f32 * 0.1 - 0.6, (i % 7) as f32 * 0.2 - 0.6, (i % 5) as f32 * 0.3 - 0.6]).collect();
+                let h = e.head(Head::Estimate1, &z, &pts).unwrap();
+                let r = e.reconstruct_latent(&z, &opts).unwrap();
+                (z, h, r.template_positions, r.mesh.faces)
+            };
+            let one = run(1);
+            for threads in [2, 3] {
+                assert!(run(threads) == one, "{packing:?}: {threads} threads differ from 1");
+            }
+        }
+    }
+
+    #[test]
+    fn packing_choices_agree() {
+        let bytes = model();
+        let x = input();
+        let z_of = |p| Engine::with_packing(Weights::from_bytes(&bytes).unwrap(), EngineOptions { threads: 1, ..Default::default() }, p).unwrap().encode_tensor(&x).unwrap();
+        let (a, n, all) = (z_of(Packing::Auto), z_of(Packing::None), z_of(Packing::All));
+        let scale = n.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        for other in [&a, &all] {
+            let d = other.iter().zip(&n).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+            assert!(d / scale < 1e-4, "packed and plain encoders differ by {d}");
+        }
+        let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
+        assert!(e.prepared_bytes() > 0);
+        assert_eq!(e.encoder_algorithms().len(), 20);
+    }
+
+    #[test]
+    fn a_half_precision_file_computes_what_its_f32_twin_does() {
+        let (f32s, f16s) = (model_as(DType::F32), model_as(DType::F16));
+        let x = input();
+        let opts = ReconstructOptions { tau: Some([0.5, 0.3]), ..Default::default() };
+        let run = |bytes: &[u8], packing| {
+            let e = Engine::with_packing(Weights::from_bytes(bytes).unwrap(), EngineOptions { threads: 1, ..Default::default() }, packing).unwrap();
+            let z = e.encode_tensor(&x).unwrap();
+            let r = e.reconstruct_latent(&z, &opts).unwrap();
+            (z, r.template_positions, r.mesh.faces)
+        };
+        // The same algorithm for every convolution on both sides: bit for bit.
+        assert!(run(&f32s, Packing::All) == run(&f16s, Packing::All));
+        // The f16 file keeps W1 of every head in f16 (widened per call), not as f32.
+        let e16 = Engine::with_packing(Weights::from_bytes(&f16s).unwrap(), EngineOptions::default(), Packing::None).unwrap();
+        let e32 = Engine::with_packing(Weights::from_bytes(&f32s).unwrap(), EngineOptions::default(), Packing::None).unwrap();
+        let w = Weights::from_bytes(&f16s).unwrap();
+        let as_f32 = |keep: &dyn Fn(&str) -> bool| -> usize { w.tensors().iter().filter(|t| keep(&t.name)).map(|t| t.numel() * 4).sum() };
+        let everything = as_f32(&|n| n != "template.vertices" && n != "template.faces");
+        let w1s = as_f32(&|n| n.ends_with(".l1.weight") && !n.starts_with("encoder."));
+        assert!(w1s > 0);
+        // Everything converted except W1's latent columns (its xyz columns are kept as f32).
+        assert!(e16.prepared_bytes() <= everything - w1s + 5 * 24 * 3 * 4, "{} vs {} - {}", e16.prepared_bytes(), everything, w1s);
+        assert_eq!(e32.prepared_bytes(), 0);
+    }
 }

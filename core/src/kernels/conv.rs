@@ -63,6 +63,27 @@ pub enum ConvAlgo {
     Winograd,
 }
 
+impl ConvAlgo {
+    /// The algorithm [`ConvAlgo::Auto`] resolves to for `shape` (never `Auto`): Winograd for
+    /// 3x3 stride-1 pad-1 with at least 32 2x2 output tiles, the transposed GEMM for outputs of
+    /// at most 256 pixels and at least 32 channels, the packed GEMM otherwise.
+    pub fn auto(shape: &ConvShape) -> ConvAlgo {
+        let (oh, ow) = (shape.out_h(), shape.out_w());
+        let tiles = oh.div_ceil(2) * ow.div_ceil(2);
+        if Self::winograd_fits(shape) && tiles >= WINOGRAD_MIN_TILES {
+            ConvAlgo::Winograd
+        } else if oh * ow <= SMALL_OUTPUT && shape.c_out >= 32 {
+            ConvAlgo::GemmT
+        } else {
+            ConvAlgo::Gemm
+        }
+    }
+
+    fn winograd_fits(shape: &ConvShape) -> bool {
+        shape.kh == 3 && shape.kw == 3 && shape.stride == 1 && shape.pad == 1
+    }
+}
+
 /// Convolution weights prepared once (packed for the micro-kernel, or Winograd-transformed for
 /// 3x3 stride-1 pad-1 kernels) for repeated [`conv2d_prepared`] calls.
 #[derive(Clone, Debug)]
@@ -108,14 +129,9 @@ impl ConvWeights {
         let k = c_in * kh * kw;
         check_len("weight", weight.len(), c_out * k);
         let isa = super::effective(isa);
-        let (oh, ow) = (shape.out_h(), shape.out_w());
-        let tiles = oh.div_ceil(2) * ow.div_ceil(2);
-        let wino_ok = kh == 3 && kw == 3 && stride == 1 && pad == 1;
         let algo = match algo {
-            ConvAlgo::Auto if wino_ok && tiles >= WINOGRAD_MIN_TILES => ConvAlgo::Winograd,
-            ConvAlgo::Auto if oh * ow <= SMALL_OUTPUT && c_out >= 32 => ConvAlgo::GemmT,
-            ConvAlgo::Auto => ConvAlgo::Gemm,
-            ConvAlgo::Winograd if !wino_ok => ConvAlgo::Gemm,
+            ConvAlgo::Auto => ConvAlgo::auto(&shape),
+            ConvAlgo::Winograd if !ConvAlgo::winograd_fits(&shape) => ConvAlgo::Gemm,
             a => a,
         };
         let kind = match algo {
@@ -145,6 +161,15 @@ impl ConvWeights {
             WeightsKind::Winograd(w) => w.isa,
             WeightsKind::Gemm(p) => p.isa(),
             WeightsKind::GemmT { isa, .. } => *isa,
+        }
+    }
+
+    /// Bytes of prepared weights held.
+    pub fn heap_bytes(&self) -> usize {
+        match &self.kind {
+            WeightsKind::Winograd(w) => w.heap_bytes(),
+            WeightsKind::Gemm(p) => p.heap_bytes(),
+            WeightsKind::GemmT { wt, .. } => wt.capacity() * 4,
         }
     }
 

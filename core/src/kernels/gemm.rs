@@ -922,6 +922,11 @@ impl PackedMatrix {
         self.isa
     }
 
+    /// Bytes of packed data held.
+    pub fn heap_bytes(&self) -> usize {
+        self.data.capacity() * 4
+    }
+
     pub(crate) fn src(&self) -> ASrc {
         ASrc::Packed { ptr: self.data.as_ptr(), mr: self.mr }
     }

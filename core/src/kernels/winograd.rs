@@ -62,6 +62,11 @@ impl WinogradWeights {
         }
         WinogradWeights { isa, mr, stride, data }
     }
+
+    /// Bytes of transformed weights held.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        self.data.capacity() * 4
+    }
 }
 
 /// Tile geometry for one input size, and the band of tile rows one worker handles.

@@ -3,43 +3,130 @@
 //!
 //! The latent part of the first layer is the same for every point of an image, so it is computed once
 //! per image as an effective bias: `W1 [xyz ; z] + b1 = W1[:, :3] xyz + (W1[:, 3:] z + b1)`.
+//!
+//! Points go through the whole stack [`CHUNK`] at a time, so the activations of one chunk (at most
+//! `widest layer x CHUNK` floats twice, about 4 MB for the authors' 1027-wide heads) stay in the
+//! L2/L3 caches while the packed weights stream past them. With more than one thread, whole chunks
+//! are handed to the workers; each chunk is computed the same way on any worker, so the result is
+//! bit-identical to one thread.
 
+use alloc::borrow::Cow;
 use alloc::vec;
 use alloc::vec::Vec;
 
-use super::{Store, Tensor};
+use super::{Packing, Store, Tensor};
 use crate::config::names;
 use crate::error::{bail, Result};
-use crate::format::Weights;
-use crate::kernels::{self, Act, Ctx, Epilogue, Scratch};
+use crate::format::{DType, Weights};
+use crate::kernels::{self, Act, Ctx, Epilogue, PackedMatrix, Scratch};
+use crate::simd::Isa;
 
-/// Points processed per GEMM batch: bounds the activation memory (about 2 x 1027 x 2048 f32 = 16 MB).
-const CHUNK: usize = 2048;
+/// Points per pass through the stack (a multiple of every micro-kernel's panel width: 48, 16, 12, 8).
+pub const CHUNK: usize = 480;
+
+/// The per-point weights of one layer.
+#[derive(Debug)]
+enum LayerW {
+    /// As stored: `rows x k` with row stride `lda`; `None` reads the xyz columns of an f32 W1.
+    Plain { w: Option<Tensor>, k: usize, lda: usize },
+    /// Packed once for the engine's ISA.
+    Packed(PackedMatrix),
+}
+
+#[derive(Debug)]
+struct Layer {
+    w: LayerW,
+    rows: usize,
+    /// Unused for the first layer (the per-image bias replaces it).
+    b: Tensor,
+}
+
+/// W1 (`rows x (3 + latent)`), whose latent columns give the per-image bias.
+#[derive(Debug)]
+enum W1 {
+    /// f32 values (borrowed from the file, or converted from int8).
+    F32(Tensor),
+    /// f16 / bf16 in the file, widened a block of rows at a time when the bias is computed, so
+    /// the largest matrix of each head is never held as f32.
+    Half { offset: usize, bf16: bool, rows: usize, cols: usize },
+}
+
+/// Rows of a half-precision W1 widened per [`kernels::gemv`] call.
+const HALF_ROWS: usize = 64;
+
+fn widen(bytes: &[u8], bf16: bool) -> f32 {
+    let bits = u16::from_le_bytes([bytes[0], bytes[1]]);
+    if bf16 {
+        half::bf16::from_bits(bits).to_f32()
+    } else {
+        half::f16::from_bits(bits).to_f32()
+    }
+}
 
 /// One MLP head.
 #[derive(Debug)]
 pub struct Head {
-    layers: Vec<(Tensor, Tensor)>,
+    w1: W1,
+    layers: Vec<Layer>,
     act: Act,
     latent: usize,
     out: usize,
 }
 
 impl Head {
-    /// Load head `name` (one of [`names::HEADS`]) with hidden `widths`, output `out` and final `act`.
-    pub fn load(w: &Weights<'_>, name: &str, latent: usize, widths: &[usize], out: usize, act: Act) -> Result<Head> {
+    /// Load head `name` (one of [`names::HEADS`]) with hidden `widths`, output `out` and final `act`,
+    /// packing the per-point weights for `isa` unless `packing` is [`Packing::None`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn load(w: &Weights<'_>, isa: Isa, packing: Packing, name: &str, latent: usize, widths: &[usize], out: usize, act: Act) -> Result<Head> {
         let mut dims = vec![3 + latent];
         dims.extend_from_slice(widths);
         dims.push(out);
+        let pack = packing != Packing::None;
         let mut layers = Vec::with_capacity(dims.len() - 1);
+        let mut w1 = None;
         for (i, pair) in dims.windows(2).enumerate() {
-            let l = i + 1;
-            layers.push((
-                Tensor::load(w, &names::head_weight(name, l), &[pair[1], pair[0]])?,
-                Tensor::load(w, &names::head_bias(name, l), &[pair[1]])?,
-            ));
+            let (rows, cols) = (pair[1], pair[0]);
+            let wname = names::head_weight(name, i + 1);
+            let b = Tensor::load(w, &names::head_bias(name, i + 1), &[rows])?;
+            let k = if i == 0 { 3 } else { cols };
+            let lw = if i == 0 {
+                let view = w.expect(&wname, &[rows, cols])?;
+                let (first, xyz): (W1, Option<Vec<f32>>) = match view.info.dtype {
+                    DType::F16 | DType::BF16 => {
+                        let bf16 = view.info.dtype == DType::BF16;
+                        let mut xyz = Vec::with_capacity(rows * 3);
+                        xyz.extend((0..rows * 3).map(|i| widen(&view.bytes[((i / 3) * cols + i % 3) * 2..], bf16)));
+                        (W1::Half { offset: view.info.offset, bf16, rows, cols }, Some(xyz))
+                    }
+                    _ => {
+                        let t = Tensor::load(w, &wname, &[rows, cols])?;
+                        let xyz = pack.then(|| {
+                            let st = Store::new(w);
+                            let all = st.get(&t);
+                            let mut xyz = Vec::with_capacity(rows * 3);
+                            xyz.extend((0..rows * 3).map(|i| all[(i / 3) * cols + i % 3]));
+                            xyz
+                        });
+                        (W1::F32(t), xyz)
+                    }
+                };
+                w1 = Some(first);
+                match xyz {
+                    // Only the three xyz columns are per point (a small copy).
+                    Some(xyz) if pack => LayerW::Packed(PackedMatrix::new(isa, rows, 3, &xyz, 3)),
+                    Some(xyz) => LayerW::Plain { w: Some(Tensor::owned(xyz, &[rows, 3])), k, lda: 3 },
+                    None => LayerW::Plain { w: None, k, lda: cols },
+                }
+            } else if pack {
+                let v: Cow<'_, [f32]> = w.f32(&wname, &[rows, cols])?;
+                LayerW::Packed(PackedMatrix::new(isa, rows, cols, &v, cols))
+            } else {
+                LayerW::Plain { w: Some(Tensor::load(w, &wname, &[rows, cols])?), k, lda: cols }
+            };
+            layers.push(Layer { w: lw, rows, b });
         }
-        Ok(Head { layers, act, latent, out })
+        let w1 = w1.expect("a head has at least one layer");
+        Ok(Head { w1, layers, act, latent, out })
     }
 
     /// Output values per point.
@@ -49,10 +136,32 @@ impl Head {
 
     /// Multiply-adds per point (excluding the once-per-image latent part).
     pub fn macs_per_point(&self) -> u64 {
-        self.layers.iter().enumerate().map(|(i, (w, _))| {
-            let (o, k) = (w.shape()[0], w.shape()[1]);
-            (o * if i == 0 { 3 } else { k }) as u64
-        }).sum()
+        let mut k = 3;
+        let mut total = 0u64;
+        for l in &self.layers {
+            total += (l.rows * k) as u64;
+            k = l.rows;
+        }
+        total
+    }
+
+    /// Bytes held beside the weights file: packed per-point weights and converted tensors.
+    pub fn prepared_bytes(&self) -> usize {
+        let w1 = match &self.w1 {
+            W1::F32(t) => t.owned_bytes(),
+            W1::Half { .. } => 0,
+        };
+        w1 + self
+            .layers
+            .iter()
+            .map(|l| {
+                l.b.owned_bytes()
+                    + match &l.w {
+                        LayerW::Plain { w, .. } => w.as_ref().map_or(0, Tensor::owned_bytes),
+                        LayerW::Packed(p) => p.heap_bytes(),
+                    }
+            })
+            .sum::<usize>()
     }
 
     /// The once-per-image part: `W1[:, 3:] z + b1`.
@@ -60,44 +169,122 @@ impl Head {
         if z.len() != self.latent {
             bail!(InvalidOptions, "latent has {} values, the head expects {}", z.len(), self.latent);
         }
-        let (w1, b1) = &self.layers[0];
-        let (m, k_in) = (w1.shape()[0], w1.shape()[1]);
-        let mut bias = st.get(b1).to_vec();
-        kernels::gemv(ctx, m, self.latent, &st.get(w1)[3..], k_in, z, &mut bias, true);
+        let mut bias = st.get(&self.layers[0].b).to_vec();
+        match &self.w1 {
+            W1::F32(t) => {
+                let (m, k_in) = (t.shape()[0], t.shape()[1]);
+                kernels::gemv(ctx, m, self.latent, &st.get(t)[3..], k_in, z, &mut bias, true);
+            }
+            &W1::Half { offset, bf16, rows, cols } => {
+                // Each output is the same lane-blocked dot product as on a converted matrix.
+                let mut block = vec![0f32; HALF_ROWS.min(rows) * self.latent];
+                for r0 in (0..rows).step_by(HALF_ROWS) {
+                    let n = HALF_ROWS.min(rows - r0);
+                    for r in 0..n {
+                        let src = &st.file[offset + ((r0 + r) * cols + 3) * 2..][..self.latent * 2];
+                        for (d, b) in block[r * self.latent..(r + 1) * self.latent].iter_mut().zip(src.chunks_exact(2)) {
+                            *d = widen(b, bf16);
+                        }
+                    }
+                    kernels::gemv(ctx, n, self.latent, &block, self.latent, z, &mut bias[r0..r0 + n], true);
+                }
+            }
+        }
         Ok(bias)
     }
 
     /// Evaluate the head at `points` with the precomputed [`Head::latent_bias`]; returns one row of
     /// `out_dim()` values per point.
     pub fn forward(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], points: &[[f32; 3]]) -> Vec<f32> {
-        let n_all = points.len();
-        let mut result = vec![0f32; n_all * self.out];
-        let max_w = self.layers.iter().map(|(w, _)| w.shape()[0]).max().unwrap_or(1);
-        let mut a = vec![0f32; max_w * CHUNK.min(n_all.max(1))];
-        let mut b = vec![0f32; max_w * CHUNK.min(n_all.max(1))];
-        let mut x = vec![0f32; 3 * CHUNK.min(n_all.max(1))];
-        for start in (0..n_all).step_by(CHUNK) {
-            let n = CHUNK.min(n_all - start);
-            for (j, p) in points[start..start + n].iter().enumerate() {
-                x[j] = p[0];
-                x[n + j] = p[1];
-                x[2 * n + j] = p[2];
+        let mut result = vec![0f32; points.len() * self.out];
+        let n_chunks = points.len().div_ceil(CHUNK);
+        let threads = if cfg!(feature = "std") { ctx.threads.max(1).min(n_chunks) } else { 1 };
+        if threads <= 1 {
+            // One worker (the kernels may still split each GEMM over ctx.threads).
+            let mut bufs = Buffers::new(self, points.len().min(CHUNK));
+            for (pts, res) in points.chunks(CHUNK).zip(result.chunks_mut(CHUNK * self.out)) {
+                self.chunk(st, ctx, s, &mut bufs, bias1, pts, res);
             }
-            let last = self.layers.len() - 1;
-            for (i, (w, bt)) in self.layers.iter().enumerate() {
-                let (m, k_full) = (w.shape()[0], w.shape()[1]);
-                let act = if i == last { self.act } else { Act::Relu };
-                let (src, k, bias) = if i == 0 { (&x[..3 * n], 3, bias1) } else { (&a[..k_full * n], k_full, st.get(bt)) };
-                let epi = Epilogue { bias: Some(bias), residual: None, act };
-                kernels::gemm(ctx, s, m, n, k, st.get(w), k_full, src, n, &mut b[..m * n], n, epi);
-                core::mem::swap(&mut a, &mut b);
-            }
-            for o in 0..self.out {
-                for j in 0..n {
-                    result[(start + j) * self.out + o] = a[o * n + j];
+            return result;
+        }
+        #[cfg(feature = "std")]
+        {
+            // Chunks are taken from a shared queue (the machine may be busy with other work), each
+            // run on one thread.
+            let one = Ctx { threads: 1, ..*ctx };
+            let queue = std::sync::Mutex::new(points.chunks(CHUNK).zip(result.chunks_mut(CHUNK * self.out)));
+            let work = |s: &mut Scratch| {
+                let mut bufs = Buffers::new(self, CHUNK);
+                loop {
+                    let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next();
+                    match next {
+                        Some((pts, res)) => self.chunk(st, &one, s, &mut bufs, bias1, pts, res),
+                        None => break,
+                    }
                 }
-            }
+            };
+            std::thread::scope(|scope| {
+                for _ in 1..threads {
+                    scope.spawn(|| work(&mut Scratch::new()));
+                }
+                work(s);
+            });
         }
         result
+    }
+
+    /// One chunk of at most [`CHUNK`] points through every layer; `res` gets its rows.
+    #[allow(clippy::too_many_arguments)]
+    fn chunk(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bufs: &mut Buffers, bias1: &[f32], pts: &[[f32; 3]], res: &mut [f32]) {
+        let n = pts.len();
+        let Buffers { x, a, b } = bufs;
+        for (j, p) in pts.iter().enumerate() {
+            x[j] = p[0];
+            x[n + j] = p[1];
+            x[2 * n + j] = p[2];
+        }
+        let last = self.layers.len() - 1;
+        let mut k_prev = 3;
+        for (i, l) in self.layers.iter().enumerate() {
+            let m = l.rows;
+            let act = if i == last { self.act } else { Act::Relu };
+            let bias = if i == 0 { bias1 } else { st.get(&l.b) };
+            let src: &[f32] = if i == 0 { &x[..3 * n] } else { &a[..k_prev * n] };
+            let epi = Epilogue { bias: Some(bias), residual: None, act };
+            let dst = &mut b[..m * n];
+            match &l.w {
+                LayerW::Packed(p) => kernels::gemm_packed(ctx, s, p, n, src, n, dst, n, epi),
+                LayerW::Plain { w, k, lda } => {
+                    let a = match (w, &self.w1) {
+                        (Some(t), _) => st.get(t),
+                        (None, W1::F32(t)) => st.get(t),
+                        (None, W1::Half { .. }) => unreachable!("a half-precision W1 always has its xyz columns converted"),
+                    };
+                    kernels::gemm(ctx, s, m, n, *k, a, *lda, src, n, dst, n, epi)
+                }
+            }
+            core::mem::swap(a, b);
+            k_prev = m;
+        }
+        for o in 0..self.out {
+            for j in 0..n {
+                res[j * self.out + o] = a[o * n + j];
+            }
+        }
+    }
+}
+
+/// One worker's activation buffers.
+struct Buffers {
+    x: Vec<f32>,
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl Buffers {
+    fn new(h: &Head, n: usize) -> Self {
+        let max_w = h.layers.iter().map(|l| l.rows).max().unwrap_or(1);
+        let n = n.max(1);
+        Buffers { x: vec![0f32; 3 * n], a: vec![0f32; max_w * n], b: vec![0f32; max_w * n] }
     }
 }

@@ -6,7 +6,7 @@ mod mlp;
 mod pointnet;
 mod resnet18;
 
-pub use mlp::Head;
+pub use mlp::{Head, CHUNK};
 pub use pointnet::PointNet;
 pub use resnet18::ResNet18;
 
@@ -15,6 +15,24 @@ use alloc::vec::Vec;
 
 use crate::error::Result;
 use crate::format::Weights;
+
+/// How much of the weights an engine prepares (packs or transforms) once at load, trading memory
+/// held next to the weights file for speed. Tensors stored as f16, bf16 or int8 are converted to
+/// f32 at load whatever the choice; packing them costs no more than that conversion.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum Packing {
+    /// Prepare where it pays for its memory: the 3x3 stride-1 convolutions that take Winograd
+    /// F(2x2,3x3), convolutions of at most 128 K parameters, every convolution whose tensor had
+    /// to be converted anyway, and the per-point part of the MLP heads. The other f32
+    /// convolutions (ResNet layers 3-4, strided) run in place on the file's bytes, where the
+    /// plain implicit-im2col GEMM is about as fast as the prepared one.
+    #[default]
+    Auto,
+    /// Prepare every convolution with its best algorithm ([`crate::kernels::ConvAlgo::auto`]).
+    All,
+    /// Prepare nothing: every layer runs on the weights as stored (least memory).
+    None,
+}
 
 /// Where a parameter's f32 values live.
 #[derive(Debug)]
@@ -56,6 +74,14 @@ impl Tensor {
     /// True when the values are borrowed from the weights file.
     pub fn is_borrowed(&self) -> bool {
         matches!(self.param, Param::File { .. })
+    }
+
+    /// Bytes of converted values held (0 when borrowed from the file).
+    pub fn owned_bytes(&self) -> usize {
+        match &self.param {
+            Param::File { .. } => 0,
+            Param::Owned(v) => v.capacity() * 4,
+        }
     }
 }
 

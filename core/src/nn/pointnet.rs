@@ -34,6 +34,11 @@ impl PointNet {
         })
     }
 
+    /// Bytes of converted tensors held (0 for an f32 file).
+    pub fn prepared_bytes(&self) -> usize {
+        self.convs.iter().chain(core::iter::once(&self.fc)).map(|(w, b)| w.owned_bytes() + b.owned_bytes()).sum()
+    }
+
     /// Encode a point cloud to the latent vector.
     pub fn forward(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, points: &[[f32; 3]]) -> Result<Vec<f32>> {
         let n = points.len();

@@ -2,18 +2,30 @@
 //! conv 7x7/2 + ReLU, max-pool 3/2, four stages of two basic blocks (64, 128, 256, 512 channels),
 //! global average pool (= the authors' AvgPool2d(7) at 224x224), fc -> latent.
 
+use alloc::borrow::Cow;
 use alloc::format;
 use alloc::vec;
 use alloc::vec::Vec;
 
-use super::{Store, Tensor};
+use super::{Packing, Store, Tensor};
 use crate::error::{bail, Result};
 use crate::format::Weights;
-use crate::kernels::{self, ConvShape, Ctx, Scratch};
+use crate::kernels::{self, ConvAlgo, ConvShape, ConvWeights, Ctx, Scratch};
+use crate::simd::Isa;
+
+/// A convolution's weights: as stored, or prepared once for the engine's ISA.
+#[derive(Debug)]
+enum ConvParam {
+    Plain(Tensor),
+    Prepared(ConvWeights),
+}
+
+/// Convolutions of at most this many parameters are always prepared under [`Packing::Auto`].
+const SMALL_CONV: usize = 128 * 1024;
 
 #[derive(Debug)]
 struct Conv {
-    w: Tensor,
+    w: ConvParam,
     b: Tensor,
     c_in: usize,
     c_out: usize,
@@ -23,29 +35,55 @@ struct Conv {
 }
 
 impl Conv {
-    fn load(w: &Weights<'_>, name: &str, c_in: usize, c_out: usize, k: usize, stride: usize, pad: usize) -> Result<Conv> {
-        Ok(Conv {
-            w: Tensor::load(w, &format!("{name}.weight"), &[c_out, c_in, k, k])?,
-            b: Tensor::load(w, &format!("{name}.bias"), &[c_out])?,
-            c_in,
-            c_out,
-            k,
-            stride,
-            pad,
-        })
+    /// Loads `name` and, per `packing`, prepares it for inputs of `h x h` pixels.
+    #[allow(clippy::too_many_arguments)]
+    fn load(w: &Weights<'_>, isa: Isa, packing: Packing, h: usize, name: &str, c_in: usize, c_out: usize, k: usize, stride: usize, pad: usize) -> Result<Conv> {
+        let wname = format!("{name}.weight");
+        let wshape = [c_out, c_in, k, k];
+        let shape = ConvShape { c_in, h, w: h, c_out, kh: k, kw: k, stride, pad };
+        let values = w.f32(&wname, &wshape)?;
+        let converted = matches!(values, Cow::Owned(_));
+        let prepare = match packing {
+            Packing::None => false,
+            Packing::All => true,
+            Packing::Auto => converted || values.len() <= SMALL_CONV || ConvAlgo::auto(&shape) == ConvAlgo::Winograd,
+        };
+        let param = if prepare {
+            ConvParam::Prepared(ConvWeights::new(isa, shape, &values))
+        } else {
+            drop(values);
+            ConvParam::Plain(Tensor::load(w, &wname, &wshape)?)
+        };
+        Ok(Conv { w: param, b: Tensor::load(w, &format!("{name}.bias"), &[c_out])?, c_in, c_out, k, stride, pad })
     }
 
     fn shape(&self, h: usize, w: usize) -> ConvShape {
         ConvShape { c_in: self.c_in, h, w, c_out: self.c_out, kh: self.k, kw: self.k, stride: self.stride, pad: self.pad }
     }
 
+    fn out_side(&self, h: usize) -> usize {
+        self.shape(h, h).out_h()
+    }
+
     /// Returns (output, out_h, out_w).
+    #[allow(clippy::too_many_arguments)]
     fn run(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, x: &[f32], h: usize, w: usize, residual: Option<&[f32]>, relu: bool) -> (Vec<f32>, usize, usize) {
         let shape = self.shape(h, w);
         let (oh, ow) = (shape.out_h(), shape.out_w());
         let mut out = vec![0f32; self.c_out * oh * ow];
-        kernels::conv2d(ctx, s, x, shape, st.get(&self.w), st.get(&self.b), residual, relu, &mut out);
+        match &self.w {
+            ConvParam::Plain(t) => kernels::conv2d(ctx, s, x, shape, st.get(t), st.get(&self.b), residual, relu, &mut out),
+            ConvParam::Prepared(p) => kernels::conv2d_prepared(ctx, s, x, shape, p, st.get(&self.b), residual, relu, &mut out),
+        }
         (out, oh, ow)
+    }
+
+    /// Bytes of prepared (packed or transformed) weights held beside the file.
+    fn prepared_bytes(&self) -> usize {
+        match &self.w {
+            ConvParam::Plain(t) => t.owned_bytes(),
+            ConvParam::Prepared(p) => p.heap_bytes(),
+        }
     }
 }
 
@@ -71,8 +109,14 @@ pub struct ResNet18 {
 impl ResNet18 {
     /// Load `encoder.*` for an input of `input_size` pixels, base width `width` (64 in the authors'
     /// model) and a `latent`-d output.
-    pub fn load(w: &Weights<'_>, input_size: usize, width: usize, latent: usize) -> Result<Self> {
-        let conv1 = Conv::load(w, "encoder.conv1", 3, width, 7, 2, 3)?;
+    pub fn load(w: &Weights<'_>, isa: Isa, packing: Packing, input_size: usize, width: usize, latent: usize) -> Result<Self> {
+        if input_size < 32 {
+            bail!(Config, "ResNet-18 needs an input of at least 32 pixels, got {}", input_size);
+        }
+        let conv1 = Conv::load(w, isa, packing, input_size, "encoder.conv1", 3, width, 7, 2, 3)?;
+        // Side after the stem and the 3x3/2 max-pool.
+        let s1 = conv1.out_side(input_size);
+        let mut h = (s1 + 2 - 3) / 2 + 1;
         let mut blocks = Vec::new();
         let mut c_in = width;
         for (li, c) in [width, 2 * width, 4 * width, 8 * width].into_iter().enumerate() {
@@ -80,19 +124,18 @@ impl ResNet18 {
             for b in 0..2 {
                 let stride = if b == 0 && layer > 1 { 2 } else { 1 };
                 let cin = if b == 0 { c_in } else { c };
-                let conv1 = Conv::load(w, &format!("encoder.layer{layer}.{b}.conv1"), cin, c, 3, stride, 1)?;
-                let conv2 = Conv::load(w, &format!("encoder.layer{layer}.{b}.conv2"), c, c, 3, 1, 1)?;
+                let conv1 = Conv::load(w, isa, packing, h, &format!("encoder.layer{layer}.{b}.conv1"), cin, c, 3, stride, 1)?;
+                let h_out = conv1.out_side(h);
+                let conv2 = Conv::load(w, isa, packing, h_out, &format!("encoder.layer{layer}.{b}.conv2"), c, c, 3, 1, 1)?;
                 let down = if b == 0 && (stride != 1 || cin != c) {
-                    Some(Conv::load(w, &format!("encoder.layer{layer}.0.downsample"), cin, c, 1, stride, 0)?)
+                    Some(Conv::load(w, isa, packing, h, &format!("encoder.layer{layer}.0.downsample"), cin, c, 1, stride, 0)?)
                 } else {
                     None
                 };
                 blocks.push(Block { conv1, conv2, down });
+                h = h_out;
             }
             c_in = c;
-        }
-        if input_size < 32 {
-            bail!(Config, "ResNet-18 needs an input of at least 32 pixels, got {}", input_size);
         }
         Ok(ResNet18 {
             conv1,
@@ -103,6 +146,23 @@ impl ResNet18 {
             width,
             input_size,
         })
+    }
+
+    /// Bytes held beside the weights file: prepared convolutions and converted tensors.
+    pub fn prepared_bytes(&self) -> usize {
+        let convs = core::iter::once(&self.conv1).chain(self.blocks.iter().flat_map(|b| [Some(&b.conv1), Some(&b.conv2), b.down.as_ref()]).flatten());
+        convs.map(|c| c.prepared_bytes() + c.b.owned_bytes()).sum::<usize>() + self.fc_w.owned_bytes() + self.fc_b.owned_bytes()
+    }
+
+    /// The algorithm of each convolution in forward order (`"plain"` for weights run as stored).
+    pub fn conv_algorithms(&self) -> Vec<&'static str> {
+        let convs = core::iter::once(&self.conv1).chain(self.blocks.iter().flat_map(|b| [Some(&b.conv1), Some(&b.conv2), b.down.as_ref()]).flatten());
+        convs
+            .map(|c| match &c.w {
+                ConvParam::Plain(_) => "plain",
+                ConvParam::Prepared(p) => p.algorithm(),
+            })
+            .collect()
     }
 
     /// Side of the square input.

@@ -1,0 +1,347 @@
+//! The Rust side of the performance harness (`bash bench/run.sh`, see docs/performance.md).
+//!
+//! ```text
+//! bench_engine prepare DIR
+//!     writes DIR/authors_f32.tmw and DIR/authors_f16.tmw (the authors' configuration with the
+//!     deterministic test weights, the same values tests/gen/detweights.py gives PyTorch) and
+//!     DIR/input.f32 (the 3x224x224 input of the encoder_full golden bundle)
+//! bench_engine time MODEL INPUT [--reps N] [--packing auto|all|none] [--isa NAME]
+//!     one JSON line: best-of-N wall and on-CPU milliseconds of the encoder on 1 and 2 threads,
+//!     the stage-1 deformation head on the 2562 template vertices, the full pipeline on 1 thread
+//!     (with its stages), the latent, the final face count and the measured FMA peak
+//! bench_engine rss MODEL INPUT [--packing P] [--threads T]
+//!     one JSON line: peak RSS (VmHWM) of a process that reads MODEL into memory, builds the
+//!     engine and reconstructs once, with the file size and the engine's prepared bytes
+//! ```
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use tmnet_lite::engine::Packing;
+use tmnet_lite::simd::{self, Isa, Simd, SimdOp};
+use tmnet_lite::{DType, Engine, EngineOptions, Head, ReconstructOptions, Weights};
+use tmnet_lite_tests::detweights::{svr_tmnet_state_dict, ArchCfg, TensorData, DEFAULT_SEED};
+use tmnet_lite_tests::golden::Bundle;
+use tmnet_lite_weights::{convert, ConvertOptions, SourceFormat, StateDict, Tensor};
+
+fn arg(args: &[String], key: &str) -> Option<String> {
+    args.iter().position(|a| a == key).and_then(|i| args.get(i + 1)).cloned()
+}
+
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+extern "C" {
+    fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+}
+
+/// `CLOCK_PROCESS_CPUTIME_ID` / `CLOCK_THREAD_CPUTIME_ID` of Linux.
+const PROCESS: i32 = 2;
+const THREAD: i32 = 3;
+
+/// On-CPU seconds of the process (all threads) or of the calling thread (nanosecond clocks; the
+/// machine is shared, so wall-clock times include waiting for a CPU and on-CPU times do not).
+fn cpu_secs(clock: i32) -> f64 {
+    let mut t = Timespec { tv_sec: 0, tv_nsec: 0 };
+    // Safety: `t` is a valid timespec (two i64 on the 64-bit Linux targets this runs on) that the
+    // call only writes.
+    let rc = unsafe { clock_gettime(clock, &mut t) };
+    if rc != 0 {
+        return 0.0;
+    }
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+fn thread_cpu_secs() -> f64 {
+    cpu_secs(THREAD)
+}
+
+fn process_cpu_secs() -> f64 {
+    cpu_secs(PROCESS)
+}
+
+/// Best wall ms and the on-CPU ms of that same run (thread time for 1 thread, process time else).
+#[derive(Clone, Copy)]
+struct Best {
+    wall_ms: f64,
+    cpu_ms: f64,
+}
+
+fn best_of(reps: usize, threads: usize, mut f: impl FnMut()) -> Best {
+    f(); // warm-up
+    let mut best = Best { wall_ms: f64::INFINITY, cpu_ms: f64::INFINITY };
+    for _ in 0..reps {
+        let (c0, t0) = (if threads == 1 { thread_cpu_secs() } else { process_cpu_secs() }, Instant::now());
+        f();
+        let wall = t0.elapsed().as_secs_f64() * 1e3;
+        let cpu = (if threads == 1 { thread_cpu_secs() } else { process_cpu_secs() } - c0) * 1e3;
+        if wall < best.wall_ms {
+            best.wall_ms = wall;
+        }
+        if cpu > 0.0 && cpu < best.cpu_ms {
+            best.cpu_ms = cpu;
+        }
+    }
+    best
+}
+
+/// 16 independent FMA chains per lane set: the FMA throughput of one core.
+struct Peak {
+    iters: usize,
+}
+
+impl SimdOp for Peak {
+    type Output = f32;
+
+    #[inline(always)]
+    fn eval<S: Simd>(self, s: S) -> f32 {
+        let mut acc = [s.splat(0.0); 16];
+        let (a, b) = (s.splat(0.999_999), s.splat(1e-7));
+        for _ in 0..self.iters {
+            for v in acc.iter_mut() {
+                *v = s.fma(*v, a, b);
+            }
+        }
+        let mut t = s.zero();
+        for v in acc {
+            t = s.add(t, v);
+        }
+        s.reduce_add(t)
+    }
+}
+
+fn lanes(isa: Isa) -> usize {
+    match isa {
+        Isa::Avx512 => 16,
+        Isa::Avx2 => 8,
+        _ => 4,
+    }
+}
+
+/// Best of 20 short runs, GFLOP/s of one thread.
+fn fma_peak(isa: Isa) -> f64 {
+    let iters = 1_000_000;
+    let b = best_of(20, 1, || {
+        black_box(simd::dispatch(isa, Peak { iters: black_box(iters) }));
+    });
+    (iters * 16 * lanes(isa) * 2) as f64 / (b.wall_ms * 1e-3) / 1e9
+}
+
+fn packing(args: &[String]) -> Packing {
+    match arg(args, "--packing").as_deref() {
+        None | Some("auto") => Packing::Auto,
+        Some("all") => Packing::All,
+        Some("none") => Packing::None,
+        Some(o) => panic!("--packing auto|all|none, not {o}"),
+    }
+}
+
+fn read_f32(path: &str) -> Vec<f32> {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+fn prepare(dir: &str) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut sd = StateDict::new(SourceFormat::Safetensors);
+    for t in svr_tmnet_state_dict(DEFAULT_SEED, &ArchCfg::FULL) {
+        let tensor = match &t.data {
+            TensorData::F32(v) => Tensor::from_f32(&t.shape, v),
+            TensorData::I64(v) => Tensor::from_i64(&t.shape, v),
+        };
+        sd.push(t.name.clone(), tensor).unwrap();
+    }
+    for (tag, dtype) in [("f32", DType::F32), ("f16", DType::F16)] {
+        let (bytes, _) = convert(&sd, &ConvertOptions { dtype: Some(dtype), ..ConvertOptions::default() }).unwrap();
+        std::fs::write(format!("{dir}/authors_{tag}.tmw"), &bytes).unwrap();
+    }
+    let input = Bundle::load("encoder_full").f32("input");
+    let raw: Vec<u8> = input.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(format!("{dir}/input.f32"), raw).unwrap();
+    println!("wrote {dir}/authors_f32.tmw, {dir}/authors_f16.tmw, {dir}/input.f32");
+}
+
+fn engine<'w>(bytes: &'w [u8], isa: Option<Isa>, threads: usize, packing: Packing) -> Engine<'w> {
+    Engine::with_packing(Weights::from_bytes(bytes).unwrap(), EngineOptions { isa, threads, clock: None }, packing).unwrap()
+}
+
+fn json_f(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "null".into()
+    }
+}
+
+fn time(args: &[String]) {
+    let (model, input) = (&args[2], &args[3]);
+    let reps: usize = arg(args, "--reps").map_or(5, |v| v.parse().expect("--reps N"));
+    let isa = arg(args, "--isa").map(|n| Isa::from_name(&n).expect("unknown --isa"));
+    let pk = packing(args);
+    let bytes = std::fs::read(model).unwrap();
+    let x = read_f32(input);
+    let e1 = engine(&bytes, isa, 1, pk);
+    let e2 = engine(&bytes, isa, 2, pk);
+    let z = e1.encode_tensor(&x).unwrap();
+    assert_eq!(z, e2.encode_tensor(&x).unwrap(), "2 threads must give the latent of 1 thread bit for bit");
+
+    let enc1 = best_of(reps, 1, || {
+        black_box(e1.encode_tensor(&x).unwrap());
+    });
+    let enc2 = best_of(reps, 2, || {
+        black_box(e2.encode_tensor(&x).unwrap());
+    });
+    let (v0, _) = e1.template();
+    let v0 = v0.to_vec();
+    let head1 = best_of(reps, 1, || {
+        black_box(e1.head(Head::Deform1, &z, &v0).unwrap());
+    });
+    let head2 = best_of(reps, 2, || {
+        black_box(e2.head(Head::Deform1, &z, &v0).unwrap());
+    });
+    let opts = ReconstructOptions::default();
+    let mut best_total = f64::INFINITY;
+    let mut best_cpu = f64::INFINITY;
+    let mut best_t = None;
+    let mut faces = 0;
+    let mut pipe_reps = 0;
+    for _ in 0..reps.div_ceil(2).max(2) {
+        let (c0, t0) = (thread_cpu_secs(), Instant::now());
+        let z = e1.encode_tensor(&x).unwrap();
+        let enc = t0.elapsed().as_secs_f64() * 1e3;
+        let r = e1.reconstruct_latent(&z, &opts).unwrap();
+        let total = t0.elapsed().as_secs_f64() * 1e3;
+        let cpu = (thread_cpu_secs() - c0) * 1e3;
+        faces = r.mesh.faces.len();
+        pipe_reps += 1;
+        if cpu > 0.0 {
+            best_cpu = best_cpu.min(cpu);
+        }
+        if total < best_total {
+            best_total = total;
+            let mut t = r.timings;
+            t.encoder_ms = enc;
+            best_t = Some((t, r.stats));
+        }
+    }
+    let (t, st) = best_t.unwrap();
+    let nv = v0.len() as f64;
+    let hm = |h: Head| e1.head_macs_per_point(h) as f64;
+    let stages = [
+        ("encoder", t.encoder_ms, e1.encoder_macs() as f64),
+        ("deform1", t.deform1_ms, hm(Head::Deform1) * nv),
+        ("sample1", t.sample1_ms, 0.0),
+        ("estimate1", t.estimate1_ms, hm(Head::Estimate1) * opts.num_samples.unwrap_or(10_000) as f64),
+        ("prune1", t.prune1_ms, 0.0),
+        ("deform2", t.deform2_ms, hm(Head::Deform2) * nv),
+        ("sample2", t.sample2_ms, 0.0),
+        ("estimate2", t.estimate2_ms, hm(Head::Estimate2) * 10_000.0),
+        ("prune2", t.prune2_ms, 0.0),
+        ("refine", t.refine_ms, hm(Head::Refine) * st.refined_vertices as f64),
+    ];
+    let stage_json: Vec<String> = stages.iter().map(|(n, ms, macs)| format!("{{\"name\":\"{n}\",\"ms\":{},\"macs\":{macs}}}", json_f(*ms))).collect();
+    let peak = fma_peak(e1.isa());
+    let z_json: Vec<String> = z.iter().map(|v| format!("{v:e}")).collect();
+    println!(
+        "{{\"isa\":\"{}\",\"kernel\":\"{}\",\"packing\":\"{pk:?}\",\"reps\":{reps},\"pipeline_reps\":{pipe_reps},\"fma_peak_gflops\":{},\
+\"encoder_macs\":{},\"head_macs_per_point\":{},\"vertices\":{},\
+\"enc1\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\"enc2\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\
+\"head1\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\"head2\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\
+\"pipeline\":{{\"wall_ms\":{},\"cpu_ms\":{},\"stages\":[{}]}},\"faces\":{faces},\"refined\":{},\"algorithms\":\"{}\",\"z\":[{}]}}",
+        e1.isa().name(),
+        tmnet_lite::kernels::kernel_name(e1.isa()),
+        json_f(peak),
+        e1.encoder_macs(),
+        e1.head_macs_per_point(Head::Deform1),
+        v0.len(),
+        json_f(enc1.wall_ms),
+        json_f(enc1.cpu_ms),
+        json_f(enc2.wall_ms),
+        json_f(enc2.cpu_ms),
+        json_f(head1.wall_ms),
+        json_f(head1.cpu_ms),
+        json_f(head2.wall_ms),
+        json_f(head2.cpu_ms),
+        json_f(best_total),
+        json_f(best_cpu),
+        stage_json.join(","),
+        st.refined_vertices,
+        e1.encoder_algorithms().join(" "),
+        z_json.join(",")
+    );
+}
+
+/// Peak resident set (VmHWM) in bytes.
+fn vm_hwm() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<u64>().ok()))
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn rss(args: &[String]) {
+    let (model, input) = (&args[2], &args[3]);
+    let pk = packing(args);
+    let threads: usize = arg(args, "--threads").map_or(1, |v| v.parse().expect("--threads T"));
+    let x = read_f32(input);
+    let base = vm_hwm();
+    let bytes = std::fs::read(model).unwrap();
+    let file = bytes.len();
+    let e = engine(&bytes, None, threads, pk);
+    let after_load = vm_hwm();
+    let n = e.config().input_size;
+    // Another model's input size: a synthetic image of its size instead.
+    let x = if x.len() == 3 * n * n { x } else { (0..3 * n * n).map(|i| ((i * 31 % 97) as f32 / 48.5) - 1.0).collect() };
+    let z = e.encode_tensor(&x).unwrap();
+    let r = e.reconstruct_latent(&z, &ReconstructOptions::default()).unwrap();
+    let peak = vm_hwm();
+    println!(
+        "{{\"model\":\"{model}\",\"packing\":\"{pk:?}\",\"threads\":{threads},\"file_bytes\":{file},\"prepared_bytes\":{},\"hwm_before_bytes\":{base},\"hwm_after_load_bytes\":{after_load},\"hwm_peak_bytes\":{peak},\"faces\":{}}}",
+        e.prepared_bytes(),
+        r.mesh.faces.len()
+    );
+}
+
+/// Encoder with a reused scratch vs a fresh one (on-CPU ms, best of --reps).
+fn profile(args: &[String]) {
+    use tmnet_lite::kernels::{Ctx, Scratch};
+    use tmnet_lite::nn::{ResNet18, Store};
+    let (model, input) = (&args[2], &args[3]);
+    let reps: usize = arg(args, "--reps").map_or(20, |v| v.parse().expect("--reps N"));
+    let pk = packing(args);
+    let bytes = std::fs::read(model).unwrap();
+    let w = Weights::from_bytes(&bytes).unwrap();
+    let x = read_f32(input);
+    let isa = simd::detect();
+    let net = ResNet18::load(&w, isa, pk, 224, 64, 1024).unwrap();
+    let st = Store::new(&w);
+    let ctx = Ctx::with(isa, 1);
+    let mut s = Scratch::new();
+    for round in 0..3 {
+        let fresh = best_of(reps, 1, || {
+            black_box(net.forward(&st, &ctx, &mut Scratch::new(), &x).unwrap());
+        });
+        let reused = best_of(reps, 1, || {
+            black_box(net.forward(&st, &ctx, &mut s, &x).unwrap());
+        });
+        println!("round {round}: fresh scratch {:.2} ms wall / {:.2} ms cpu, reused {:.2} / {:.2}", fresh.wall_ms, fresh.cpu_ms, reused.wall_ms, reused.cpu_ms);
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    match args.get(1).map(String::as_str) {
+        Some("prepare") => prepare(args.get(2).expect("prepare DIR")),
+        Some("time") if args.len() >= 4 => time(&args),
+        Some("rss") if args.len() >= 4 => rss(&args),
+        Some("profile") if args.len() >= 4 => profile(&args),
+        _ => {
+            eprintln!("usage: bench_engine prepare DIR | time MODEL INPUT [--reps N] [--packing P] [--isa I] | rss MODEL INPUT [--packing P] [--threads T]");
+            std::process::exit(2);
+        }
+    }
+}
