@@ -185,6 +185,10 @@ pub struct ExportArgs {
     /// (precise BN, encoder then heads in inference order; 0: keep the training EMA).
     #[arg(long, default_value_t = 50)]
     pub recalibrate: usize,
+    /// Pruning thresholds written into the model (default: the run's), e.g. chosen on the val
+    /// split with `tmnet-lite eval --tau-sweep`.
+    #[arg(long, value_name = "T1,T2", value_delimiter = ',')]
+    pub tau: Option<Vec<f32>>,
     /// Worker threads (for the recalibration).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -320,11 +324,19 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 ExportDType::Bf16 => tmnet_lite::DType::BF16,
             };
             let desc = format!("tmnet-lite-train: {} steps ({:.1} h), stages trained {}", state.global_step, state.elapsed_s / 3600.0, state.stages_trained);
-            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, cfg.tau, dtype, &desc)?;
+            let tau = match a.tau.as_deref() {
+                None => cfg.tau,
+                Some([t1, t2]) if t1.is_finite() && t2.is_finite() && *t1 >= 0.0 && *t2 >= 0.0 => [*t1, *t2],
+                Some(t) => bail!("--tau needs two non-negative thresholds, got {t:?}"),
+            };
+            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &desc)?;
             if let Some(p) = a.out.parent() {
                 std::fs::create_dir_all(p)?;
             }
-            std::fs::write(&a.out, &bytes)?;
+            // Written beside the target and renamed: never a half-written model.
+            let tmp = a.out.with_extension("tmw.partial");
+            std::fs::write(&tmp, &bytes)?;
+            std::fs::rename(&tmp, &a.out)?;
             println!("wrote {} ({} bytes, {} stages, step {})", a.out.display(), bytes.len(), stages, state.global_step);
             Ok(())
         }

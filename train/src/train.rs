@@ -385,9 +385,17 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                 bail!("loss is {lv} at stage {} step {}", st.kind.name(), state.step);
             }
             let tb = Instant::now();
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            // Subnet 3 trains only the refinement head, which acts on boundary vertices: a batch
+            // whose pruned meshes have no open boundary carries no gradient. Count the step (the
+            // schedule and the data order stay fixed) but leave the weights and Adam alone.
+            let no_signal = st.kind == StageKind::Subnet3 && metrics.iter().any(|m| m.0 == "pairs" && m.1 == 0.0);
+            if no_signal {
+                pb.println(format!("  {} step {}: no boundary vertex in the batch, nothing to train", st.kind.name(), state.step + 1));
+            } else {
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(lr, model, grads);
+            }
             let tb1 = tb.elapsed().as_secs_f64();
-            model = optim.step(lr, model, grads);
             if std::env::var_os("TMNET_PROFILE").is_some() {
                 eprintln!("  backward {tb1:.3}s, optimizer {:.3}s", tb.elapsed().as_secs_f64() - tb1);
             }
