@@ -55,13 +55,14 @@ pub struct ImageView<'a> {
 }
 
 impl<'a> ImageView<'a> {
-    /// A tightly packed RGBA8 image.
+    /// A tightly packed RGBA8 image. Any `width` is accepted here (the stride saturates, so a width
+    /// from untrusted input cannot overflow); [`ImageView::validate`] rejects what is unusable.
     pub fn rgba(data: &'a [u8], width: usize, height: usize) -> Self {
-        ImageView { data, width, height, stride: width * 4, format: PixelFormat::Rgba8 }
+        ImageView { data, width, height, stride: width.saturating_mul(4), format: PixelFormat::Rgba8 }
     }
-    /// A tightly packed RGB8 image.
+    /// A tightly packed RGB8 image (the stride saturates as in [`ImageView::rgba`]).
     pub fn rgb(data: &'a [u8], width: usize, height: usize) -> Self {
-        ImageView { data, width, height, stride: width * 3, format: PixelFormat::Rgb8 }
+        ImageView { data, width, height, stride: width.saturating_mul(3), format: PixelFormat::Rgb8 }
     }
 
     /// Check the geometry against the buffer; every error says what is wrong.
