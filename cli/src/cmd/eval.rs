@@ -155,6 +155,18 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
         columns,
         model.name
     ));
+    // Every column's options, the same for every view.
+    let base = crate::cmd::reconstruct_options(&a.pipeline, false)?;
+    let mut runs: Vec<(String, tmnet_lite::pipeline::ReconstructOptions)> = columns
+        .iter()
+        .map(|c| {
+            let (stages, prune) = c.plan(cfg.stages);
+            (c.label().to_string(), tmnet_lite::pipeline::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
+        })
+        .collect();
+    for &t in &a.tau_sweep {
+        runs.push((format!("tau={t}"), tmnet_lite::pipeline::ReconstructOptions { tau: Some([t, t * ratio]), prune: true, ..base.clone() }));
+    }
     let mut items = Vec::new();
     let mut gt = GroundTruth::new();
     let mut failures = 0usize;
@@ -170,17 +182,6 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
             let iv = ImageView::rgb(framed.rgb.as_raw(), n, n);
             let id = if n_views > 1 { format!("{}#{v}", s.id) } else { s.id.clone() };
             ui.start(std::path::Path::new(&id));
-            let base = crate::cmd::reconstruct_options(&a.pipeline, false)?;
-            let mut runs: Vec<(String, tmnet_lite::pipeline::ReconstructOptions)> = columns
-                .iter()
-                .map(|c| {
-                    let (stages, prune) = c.plan(cfg.stages);
-                    (c.label().to_string(), tmnet_lite::pipeline::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
-                })
-                .collect();
-            for &t in &a.tau_sweep {
-                runs.push((format!("tau={t}"), tmnet_lite::pipeline::ReconstructOptions { tau: Some([t, t * ratio]), prune: true, ..base.clone() }));
-            }
             // One encoding per view, shared by every column.
             let z = engine.encode_image(&iv).map_err(|e| from_core(e, &id))?;
             for (label, opts) in &runs {
