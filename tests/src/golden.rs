@@ -4,14 +4,15 @@
 //!
 //! Bundles: `encoder_full`, `encoder_small`, `encoder_small_adaptive`, `heads_full`, `heads_small`
 //! (tests/gen/make_golden.py), `pipeline_full`, `pipeline_small`, `prune_cases`, `template`
-//! (tests/gen/reference_pipeline.py). Contents: tests/gen/README.md.
+//! (tests/gen/reference_pipeline.py), `ae_small` (tests/gen/make_golden_ae.py). Contents: tests/gen/README.md.
 
 use crate::checksums::sha256_hex;
 use serde::Deserialize;
 use std::path::Path;
 
 /// Every committed bundle.
-pub const BUNDLES: [&str; 9] = [
+pub const BUNDLES: [&str; 10] = [
+    "ae_small",
     "encoder_full",
     "encoder_small",
     "encoder_small_adaptive",

@@ -1,0 +1,103 @@
+//! `tmnet-lite train` end to end (builds with `--features train` only; CI runs it with
+//! `cargo test -p tmnet-lite-cli --features train --test train_smoke`): a tiny staged run on the
+//! built-in procedural data lowers its Chamfer loss, is killed with SIGKILL once checkpoints exist,
+//! resumes from the last one with the same schedule (no duplicated or missing log row), exports to
+//! the compact format, and the exported model reconstructs a bundled example image through
+//! `tmnet-lite reconstruct`.
+#![cfg(feature = "train")]
+
+mod common;
+
+use std::path::Path;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+fn log_rows(run: &Path) -> Vec<(usize, String, f64)> {
+    let text = std::fs::read_to_string(run.join("log.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let ci = header.iter().position(|h| *h == "cd").unwrap();
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[1].to_string(), f[ci].parse().unwrap())
+        })
+        .collect()
+}
+
+fn checkpoint_step(run: &Path) -> Option<usize> {
+    let s = std::fs::read_to_string(run.join("ckpt/state.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&s).ok()?;
+    v["global_step"].as_u64().map(|x| x as usize)
+}
+
+#[test]
+fn train_kill_resume_export_reconstruct() {
+    let d = tempdir("train-smoke");
+    let run = d.join("run");
+    let run_s = run.to_str().unwrap();
+    #[rustfmt::skip]
+    let tiny = [
+        "--data", "synthetic:6", "--schedule", "subnet1:40@2e-3,subnet2:6,subnet3:4",
+        "--batch", "4", "--input-size", "64", "--latent", "32", "--head-widths", "48,32,16",
+        "--gt-points", "600", "--samples", "600", "--prune-samples", "1500",
+        "--ckpt-every", "8", "--val-shapes", "2", "--val-every", "20", "--threads", "2",
+    ];
+
+    // 1. Start; SIGKILL once a checkpoint past step 16 exists.
+    let mut child = bin().args(["train", "start", "--run-dir", run_s]).args(tiny).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let t0 = Instant::now();
+    while !checkpoint_step(&run).is_some_and(|s| s >= 16) {
+        if let Some(st) = child.try_wait().unwrap() {
+            panic!("trainer exited before it was killed: {st}");
+        }
+        assert!(t0.elapsed() < Duration::from_secs(900), "no checkpoint at step 16 after 15 minutes");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let killed_at = checkpoint_step(&run).unwrap();
+    assert!((16..50).contains(&killed_at), "checkpoint at {killed_at}");
+
+    // 2. Resume with the stored schedule to the end.
+    let o = run(&["train", "resume", "--run-dir", run_s, "--threads", "2"]);
+    assert!(o.status.success(), "resume failed: {}", stderr(&o));
+    let rows = log_rows(&run);
+    let steps: Vec<usize> = rows.iter().map(|r| r.0).collect();
+    assert_eq!(steps, (1..=50).collect::<Vec<_>>(), "log rows must continue exactly after the checkpoint");
+    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("ckpt/state.json")).unwrap()).unwrap();
+    assert_eq!(state["done"], true);
+    assert_eq!(state["stages_trained"], 3);
+    let kinds: Vec<&str> = rows.iter().map(|r| r.1.as_str()).collect();
+    assert_eq!(kinds.iter().filter(|k| **k == "subnet1").count(), 40);
+    assert_eq!(kinds.iter().filter(|k| **k == "subnet3").count(), 4);
+
+    // 3. Subnet 1's Chamfer fell (first five steps vs last five), across the kill.
+    let s1: Vec<f64> = rows.iter().filter(|r| r.1 == "subnet1").map(|r| r.2).collect();
+    let first = s1[..5].iter().sum::<f64>() / 5.0;
+    let last = s1[s1.len() - 5..].iter().sum::<f64>() / 5.0;
+    eprintln!("subnet-1 Chamfer: first five steps {first:.4e}, last five {last:.4e}; killed at step {killed_at}");
+    assert!(last < 0.8 * first, "subnet-1 Chamfer did not decrease: {first} -> {last}");
+
+    // 4. Export, inspect, reconstruct a bundled example with the exported model.
+    let model = d.join("tiny.tmw");
+    let o = run(&["train", "export", "--dtype", "f16", "--run-dir", run_s, "--out", model.to_str().unwrap()]);
+    assert!(o.status.success(), "export failed: {}", stderr(&o));
+    let o = run(&["inspect", model.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "inspect failed: {}", stderr(&o));
+    let info: serde_json::Value = serde_json::from_str(stdout(&o).lines().next().unwrap()).unwrap();
+    assert_eq!(info["config"]["input_size"], 64, "{info}");
+    assert_eq!(info["loadable"], true, "{info}");
+    let mesh = d.join("chair.obj");
+    let img = examples().into_iter().find(|p| p.ends_with("chair.png")).expect("examples/images/chair.png");
+    let o = run(&["reconstruct", img.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", mesh.to_str().unwrap()]);
+    assert!(o.status.success(), "reconstruct failed: {}", stderr(&o));
+    let (models, _) = tobj::load_obj(&mesh, &tobj::GPU_LOAD_OPTIONS).unwrap();
+    let faces: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+    assert!(faces >= 16, "{faces} faces");
+    let o = run(&["train", "plot", "--run-dir", run_s]);
+    assert!(o.status.success(), "plot failed: {}", stderr(&o));
+    assert!(run.join("loss.png").is_file());
+}

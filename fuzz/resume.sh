@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Resume fuzz targets from their committed corpora, one after another, with the flags of
+# docs/security.md, and print each run's final libFuzzer statistics.
+#
+#   bash fuzz/resume.sh weights=1500 checkpoint=1500 ...   # target=seconds
+#   bash fuzz/resume.sh all=300                            # every target, 300 s each
+#
+# Logs: $FUZZ_LOG_DIR (default ~/.cache/tmnet-lite/logs/fuzz), one file per target and run.
+# Needs nightly and cargo-fuzz (`cargo install cargo-fuzz`). Crashes land in fuzz/artifacts/.
+set -euo pipefail
+cd "$(dirname "$0")"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/tmnet-lite/target-fuzz}"
+log_dir="${FUZZ_LOG_DIR:-$HOME/.cache/tmnet-lite/logs/fuzz}"
+mkdir -p "$log_dir"
+
+flags_for() {
+    case "$1" in
+        weights) echo "-max_len=32768" ;;
+        checkpoint | safetensors) echo "-max_len=131072" ;;
+        image) echo "-max_len=4096" ;;
+        pipeline) echo "-max_len=2048 -len_control=0" ;;
+        *) echo "unknown target '$1' (weights, checkpoint, safetensors, image, pipeline)" >&2; return 1 ;;
+    esac
+}
+
+jobs=()
+for arg in "$@"; do
+    t="${arg%%=*}" s="${arg#*=}"
+    if [ "$t" = all ]; then
+        for x in weights checkpoint safetensors image pipeline; do jobs+=("$x=$s"); done
+    else
+        flags_for "$t" >/dev/null
+        jobs+=("$arg")
+    fi
+done
+[ ${#jobs[@]} -gt 0 ] || { sed -n 2,9p "$0"; exit 2; }
+
+# The large seeds are not committed (docs/security.md): write them back first.
+cargo +nightly run -q --release --bin make-seeds
+cargo +nightly fuzz build
+
+for job in "${jobs[@]}"; do
+    t="${job%%=*}" s="${job#*=}"
+    log="$log_dir/$t-$(date -u +%Y%m%dT%H%M%S).log"
+    echo "== $t for $s s -> $log"
+    # shellcheck disable=SC2046
+    cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$s" -timeout=10 -rss_limit_mb=2048 \
+        $(flags_for "$t") -print_final_stats=1 >"$log" 2>&1 || { echo "   $t stopped with status $? (see $log)"; }
+    grep -E "^(stat::number_of_executed_units|stat::average_exec_per_sec|stat::new_units_added|stat::peak_rss_mb)|Done [0-9]+ runs|cov: " "$log" | tail -n 5 | sed 's/^/   /'
+    ls "artifacts/$t" 2>/dev/null | sed 's/^/   artifact: /' || true
+done
