@@ -29,6 +29,7 @@ fn run(args: &[String]) -> Result<String, String> {
             isa,
             threads: num(2)? as usize,
             clock: None,
+            ..Default::default()
         },
     )
     .map_err(|e| e.to_string())?;

@@ -192,6 +192,7 @@ unsafe fn engine_options(p: *const tmnet_engine_options) -> FfiResult<EngineOpti
         isa,
         threads: o.threads as usize,
         clock: None,
+        ..Default::default()
     })
 }
 

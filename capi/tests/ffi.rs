@@ -137,6 +137,7 @@ fn the_mesh_is_the_engines() {
             isa: Some(Isa::Generic),
             threads: 1,
             clock: None,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -234,6 +235,7 @@ fn options_map_to_the_engine() {
             isa: None,
             threads: 1,
             clock: None,
+            ..Default::default()
         },
     )
     .unwrap();

@@ -7,12 +7,21 @@
 //! unprepared `conv2d` / `gemm` entry points; `TMNET_ISA` restricts to one ISA).
 //!
 //! Convolution GFLOP/s count the direct-convolution FLOPs (2 * MACs), also for Winograd.
+//!
+//! On x86-64 hosts with AVX512-BF16 the rows named `bf16 ...` put the opt-in bf16 head path next
+//! to the f32 one (avx512) in the same run: the per-chunk GEMMs of the default model's heads
+//! (latent 512, 256-128-64) and of the authors' (latent 1024, 1027-513-256) at n = 480 points,
+//! then a whole head forward over 10 000 points, with the f32 / bf16 time ratio (> 1: bf16 is
+//! faster). Times are on-CPU per run for 1 thread (the machine is often shared), best wall
+//! otherwise.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use tmnet_lite::kernels::{self, Act, ConvShape, Ctx, Epilogue, Scratch};
 use tmnet_lite::simd::{self, Isa, Simd, SimdOp};
+#[cfg(target_arch = "x86_64")]
+use tmnet_lite::{config::names, nn, DType, Packing, Precision, Weights, WeightsWriter};
 
 /// On-CPU time of the calling thread in seconds (Linux `schedstat`), if the kernel exposes it.
 /// The machine this runs on is often shared, so wall-clock times include waiting for a CPU;
@@ -163,6 +172,149 @@ fn print_row(isa: Isa, threads: usize, name: &str, flops: f64, t: &Timing) {
         t.best * 1e3,
         t.median * 1e3
     );
+}
+
+/// The time a ratio is taken from: on-CPU for 1 thread when available, else best wall.
+#[cfg(target_arch = "x86_64")]
+fn ratio_secs(t: &Timing, threads: usize) -> f64 {
+    match t.cpu {
+        Some(c) if threads == 1 => c,
+        _ => t.best,
+    }
+}
+
+/// The heads of the default model and of the authors': (name, latent, hidden widths).
+#[cfg(target_arch = "x86_64")]
+const HEAD_CONFIGS: [(&str, usize, [usize; 3]); 2] = [("default", 512, [256, 128, 64]), ("authors", 1024, [1027, 513, 256])];
+
+/// Head weights only (the tensors [`nn::Head::load_with`] reads) for `latent` and `widths`,
+/// scaled like a trained layer (ReLU-preserving variance).
+#[cfg(target_arch = "x86_64")]
+fn head_weights(latent: usize, widths: &[usize], seed: &mut u64) -> Vec<u8> {
+    let mut w = WeightsWriter::new();
+    for (h, head) in names::HEADS.iter().enumerate() {
+        let mut dims = vec![3 + latent];
+        dims.extend_from_slice(widths);
+        dims.push(names::HEAD_OUT[h]);
+        for l in 0..dims.len() - 1 {
+            let scale = (6.0 / dims[l] as f32).sqrt();
+            let v: Vec<f32> = rand_vec(dims[l + 1] * dims[l], seed).iter().map(|x| x * scale).collect();
+            w.f32(&names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], &v, DType::F32).unwrap();
+            w.f32(&names::head_bias(head, l + 1), &[dims[l + 1]], &rand_vec(dims[l + 1], seed), DType::F32).unwrap();
+        }
+    }
+    w.to_bytes()
+}
+
+/// f32 (avx512, packed) vs bf16: the heads' per-chunk GEMMs and whole head forwards.
+#[cfg(target_arch = "x86_64")]
+fn bf16_rows(budget: Duration, thread_counts: &[usize], keep: &dyn Fn(&str) -> bool, seed: &mut u64) {
+    if !simd::bf16_available() || !Isa::Avx512.is_available() {
+        println!("# bf16: skipped, this host has no AVX512-BF16");
+        return;
+    }
+    let mut shapes = Vec::new();
+    for (cfg, _, w) in HEAD_CONFIGS {
+        // Layers 2.. of a head at one chunk (layer 1's xyz part stays f32); out 3 = deform.
+        shapes.push((format!("{cfg} {}x480x{}", w[1], w[0]), w[1], 480, w[0]));
+        shapes.push((format!("{cfg} {}x480x{}", w[2], w[1]), w[2], 480, w[1]));
+        shapes.push((format!("{cfg} 3x480x{}", w[2]), 3, 480, w[2]));
+    }
+    let heads = [("estimate1", 1, Act::Sigmoid), ("deform1", 3, Act::Tanh)];
+    let forward_name = |cfg: &str, head: &str| format!("{cfg} {head} forward 10000 pts");
+    let wanted = |name: &str| keep(&format!("bf16 {name}"));
+    let any = shapes.iter().any(|s| wanted(&s.0)) || HEAD_CONFIGS.iter().any(|c| heads.iter().any(|h| wanted(&forward_name(c.0, h.0))));
+    if !any {
+        return;
+    }
+    println!("#");
+    println!(
+        "# bf16 vs f32 (f32: {}, bf16: {}); times: on-CPU per run for 1 thread, best wall otherwise",
+        kernels::kernel_name(Isa::Avx512),
+        kernels::BF16_KERNEL_NAME
+    );
+    println!(
+        "{:<4} {:<34} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "thr", "bf16 shape (C = A[m x k] B[k x n])", "f32 ms", "bf16 ms", "f32 GF/s", "bf16 GF/s", "f32/bf16"
+    );
+    for &threads in thread_counts {
+        let ctx = Ctx { isa: Isa::Avx512, threads };
+        let mut scratch = Scratch::new();
+        for (name, m, n, k) in &shapes {
+            let (m, n, k) = (*m, *n, *k);
+            if !wanted(name) {
+                continue;
+            }
+            let a = rand_vec(m * k, seed);
+            let b = rand_vec(k * n, seed);
+            let bias = rand_vec(m, seed);
+            let mut c = vec![0.0; m * n];
+            let epi = Epilogue { bias: Some(&bias), residual: None, act: Act::Relu };
+            let p32 = kernels::PackedMatrix::new(Isa::Avx512, m, k, &a, k);
+            let p16 = kernels::Bf16Matrix::new(m, k, &a, k).expect("bf16 available");
+            let t32 = time_it(budget, || {
+                kernels::gemm_packed(&ctx, &mut scratch, &p32, n, &b, n, &mut c, n, epi);
+                black_box(&c);
+            });
+            let t16 = time_it(budget, || {
+                kernels::gemm_bf16(&ctx, &mut scratch, &p16, n, &b, n, &mut c, n, epi);
+                black_box(&c);
+            });
+            let flops = 2.0 * (m * n * k) as f64;
+            let (s32, s16) = (ratio_secs(&t32, threads), ratio_secs(&t16, threads));
+            println!(
+                "{:<4} {:<34} {:>9.3} {:>9.3} {:>9.1} {:>9.1} {:>9.2}",
+                threads,
+                name,
+                s32 * 1e3,
+                s16 * 1e3,
+                flops / s32 / 1e9,
+                flops / s16 / 1e9,
+                s32 / s16
+            );
+        }
+        // Whole head forwards over 10 000 points (the two estimators of the pipeline each run
+        // one): every layer, the f32 xyz part, epilogues, chunking.
+        for (cfg, latent, widths) in HEAD_CONFIGS {
+            if !heads.iter().any(|h| wanted(&forward_name(cfg, h.0))) {
+                continue;
+            }
+            let bytes = head_weights(latent, &widths, seed);
+            let w = Weights::from_bytes(&bytes).unwrap();
+            let st = nn::Store::new(&w);
+            let z = rand_vec(latent, seed);
+            let pts: Vec<[f32; 3]> = rand_vec(3 * 10_000, seed).chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+            for (head, out, act) in heads {
+                let name = forward_name(cfg, head);
+                if !wanted(&name) {
+                    continue;
+                }
+                let load = |p| nn::Head::load_with(&w, Isa::Avx512, Packing::Auto, p, head, latent, &widths, out, act).unwrap();
+                let (h32, h16) = (load(Precision::F32), load(Precision::Bf16));
+                let bias = h32.latent_bias(&st, &ctx, &z).unwrap();
+                let t32 = time_it(budget, || {
+                    black_box(h32.forward(&st, &ctx, &mut scratch, &bias, &pts));
+                });
+                let t16 = time_it(budget, || {
+                    black_box(h16.forward(&st, &ctx, &mut scratch, &bias, &pts));
+                });
+                let (r32, r16) = (h32.forward(&st, &ctx, &mut scratch, &bias, &pts), h16.forward(&st, &ctx, &mut scratch, &bias, &pts));
+                let dmax = r32.iter().zip(&r16).fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+                let flops = 2.0 * (h32.macs_per_point() * 10_000) as f64;
+                let (s32, s16) = (ratio_secs(&t32, threads), ratio_secs(&t16, threads));
+                println!(
+                    "{:<4} {:<34} {:>9.3} {:>9.3} {:>9.1} {:>9.1} {:>9.2}   max |bf16 - f32| {dmax:.1e}",
+                    threads,
+                    name,
+                    s32 * 1e3,
+                    s16 * 1e3,
+                    flops / s32 / 1e9,
+                    flops / s16 / 1e9,
+                    s32 / s16
+                );
+            }
+        }
+    }
 }
 
 fn main() {
@@ -321,6 +473,8 @@ fn main() {
             }
         }
     }
+    #[cfg(target_arch = "x86_64")]
+    bf16_rows(budget, &thread_counts, &keep, &mut seed);
     for &(isa, threads, ms) in &summary {
         if let Some(&(_, _, one)) = summary.iter().find(|&&(i, t, _)| i == isa && t == 1) {
             println!(

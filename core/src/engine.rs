@@ -7,7 +7,7 @@ use crate::error::{bail, err, Result};
 use crate::format::Weights;
 use crate::kernels::{Act, Ctx, Scratch};
 use crate::nn::{self, PointNet, ResNet18, Store};
-pub use crate::nn::Packing;
+pub use crate::nn::{Packing, Precision};
 use crate::pipeline::{self, ReconstructOptions, Reconstruction};
 use crate::preprocess::{self, ImageView};
 use crate::simd::{self, Isa};
@@ -24,6 +24,11 @@ pub struct EngineOptions {
     pub threads: usize,
     /// Clock for timings; `None` uses `std::time::Instant` where available, else reports zeros.
     pub clock: Option<Clock>,
+    /// Arithmetic of the per-point MLP heads ([`Precision::F32`] by default). [`Precision::Bf16`]
+    /// is opt-in reduced precision for x86-64 CPUs with AVX512-BF16 on the [`Isa::Avx512`]
+    /// kernels; elsewhere (or with another `isa` forced) [`Engine::new`] returns an
+    /// `InvalidOptions` error.
+    pub precision: Precision,
 }
 
 /// The five MLP heads.
@@ -92,6 +97,7 @@ pub struct Engine<'w> {
     pub(crate) template: Template,
     pub(crate) ctx: Ctx,
     pub(crate) clock: Option<Clock>,
+    precision: Precision,
     /// Kernel scratch buffers kept between encoder calls (one per concurrent caller), so a call
     /// does not re-grow and re-fault them.
     #[cfg(feature = "std")]
@@ -153,6 +159,19 @@ impl<'w> Engine<'w> {
             Some(i) => i,
             None => simd::detect(),
         };
+        if opts.precision == Precision::Bf16 {
+            if !simd::bf16_available() {
+                bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16 (and AVX-512F/BW/VL), which this machine lacks");
+            }
+            if isa != Isa::Avx512 {
+                bail!(
+                    InvalidOptions,
+                    "precision bf16 runs only with the avx512 instruction set, but '{}' was chosen{}",
+                    isa.name(),
+                    if opts.isa.is_some() { "" } else { " (TMNET_ISA)" }
+                );
+            }
+        }
         let threads = if opts.threads == 0 { default_threads() } else { opts.threads.min(64) };
         let encoder = match cfg.encoder {
             EncoderKind::ResNet18 => Encoder::Image(ResNet18::load(&weights, isa, packing, cfg.input_size, cfg.encoder_width, cfg.latent)?),
@@ -172,7 +191,7 @@ impl<'w> Engine<'w> {
                 Head::Estimate1 | Head::Estimate2 => Act::Sigmoid,
                 _ => Act::Tanh,
             };
-            heads[h.index()] = Some(nn::Head::load(&weights, isa, packing, h.name(), cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
+            heads[h.index()] = Some(nn::Head::load_with(&weights, isa, packing, opts.precision, h.name(), cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
         }
         let template = match cfg.template {
             TemplateKind::Sphere2562 => {
@@ -189,6 +208,7 @@ impl<'w> Engine<'w> {
             template,
             ctx: Ctx { isa, threads },
             clock: opts.clock.or_else(default_clock),
+            precision: opts.precision,
             #[cfg(feature = "std")]
             scratch: std::sync::Mutex::new(Vec::new()),
         })
@@ -207,6 +227,11 @@ impl<'w> Engine<'w> {
     /// The instruction set the kernels use.
     pub fn isa(&self) -> Isa {
         self.ctx.isa
+    }
+
+    /// The arithmetic of the per-point MLP heads.
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// Kernel worker threads.
@@ -470,6 +495,63 @@ mod tests {
         let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
         assert!(e.prepared_bytes() > 0);
         assert_eq!(e.encoder_algorithms().len(), 20);
+    }
+
+    #[test]
+    fn bf16_heads_track_f32_and_reconstruct() {
+        let bytes = model();
+        let x = input();
+        let mk = |precision, isa, threads| {
+            Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa, threads, precision, ..Default::default() })
+        };
+        // bf16 with any other instruction set is a typed error, on every host.
+        for isa in [Isa::Avx2, Isa::Generic] {
+            let e = mk(Precision::Bf16, Some(isa), 1).unwrap_err();
+            assert_eq!(e.kind(), crate::ErrorKind::InvalidOptions, "{e}");
+            assert!(e.message().contains("bf16"), "{e}");
+        }
+        if !simd::bf16_available() {
+            let e = mk(Precision::Bf16, None, 1).unwrap_err();
+            assert_eq!(e.kind(), crate::ErrorKind::InvalidOptions, "{e}");
+            assert!(e.message().contains("AVX512-BF16"), "{e}");
+            std::eprintln!("bf16_heads_track_f32_and_reconstruct: bf16 part skipped, this host has no AVX512-BF16");
+            return;
+        }
+        let e32 = mk(Precision::F32, Some(Isa::Avx512), 1).unwrap();
+        let e16 = mk(Precision::Bf16, Some(Isa::Avx512), 1).unwrap();
+        assert_eq!((e32.precision(), e16.precision()), (Precision::F32, Precision::Bf16));
+        // The encoder stays f32.
+        let z = e32.encode_tensor(&x).unwrap();
+        assert!(z == e16.encode_tensor(&x).unwrap());
+        let pts: Vec<[f32; 3]> = (0..3 * nn::CHUNK + 37).map(|i| [(i % 13) as f32 * 0.1 - 0.6, (i % 7) as f32 * 0.2 - 0.6, (i % 5) as f32 * 0.3 - 0.6]).collect();
+        let e16x2 = mk(Precision::Bf16, Some(Isa::Avx512), 2).unwrap();
+        for h in Head::ALL {
+            let (a, b) = (e32.head(h, &z, &pts).unwrap(), e16.head(h, &z, &pts).unwrap());
+            let d = a.iter().zip(&b).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+            let mean = a.iter().zip(&b).map(|(p, q)| (p - q).abs() as f64).sum::<f64>() / a.len() as f64;
+            std::eprintln!("bf16 vs f32, head {}: max |diff| {d:.2e}, mean {mean:.2e}", h.name());
+            // Measured on this model: max 1.4e-3 (the tanh heads), mean 2.5e-4.
+            assert!(d < 5e-3 && mean < 1e-3, "{}: bf16 head differs from f32 by {d} (mean {mean})", h.name());
+            assert!(b == e16x2.head(h, &z, &pts).unwrap(), "bf16 {}: 2 threads differ from 1", h.name());
+        }
+        // Whole reconstructions: valid meshes; with thresholds that prune nothing, the faces of
+        // f32. (tau (0.5, 0.3) sits right at this random model's estimator outputs, so pruning
+        // there flips with the rounding: f32 keeps 17 faces, bf16 none; only validity is checked.)
+        for tau in [[0.5, 0.3], [5.0, 5.0], [10.0, 10.0]] {
+            let opts = ReconstructOptions { tau: Some(tau), ..Default::default() };
+            let (r16, r32) = (e16.reconstruct_latent(&z, &opts).unwrap(), e32.reconstruct_latent(&z, &opts).unwrap());
+            r16.mesh.validate().unwrap();
+            std::eprintln!("tau {tau:?}: bf16 {} faces, f32 {} faces", r16.mesh.faces.len(), r32.mesh.faces.len());
+            if tau[0] >= 10.0 {
+                assert!(!r16.mesh.faces.is_empty() && r16.mesh.faces == r32.mesh.faces);
+                let d = r16.mesh.positions.iter().flatten().zip(r32.mesh.positions.iter().flatten()).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+                std::eprintln!("  max vertex |diff| {d:.2e}");
+                assert!(d < 1e-2, "bf16 vertices differ from f32 by {d}");
+            }
+        }
+        // Packed bf16 head weights take half the bytes of packed f32 (the first layers' xyz
+        // columns stay f32).
+        assert!(e16.prepared_bytes() < e32.prepared_bytes(), "{} vs {}", e16.prepared_bytes(), e32.prepared_bytes());
     }
 
     #[test]

@@ -26,7 +26,7 @@ pub mod simd;
 pub mod topology;
 
 pub use config::ModelConfig;
-pub use engine::{Engine, EngineOptions, Head, Packing};
+pub use engine::{Engine, EngineOptions, Head, Packing, Precision};
 pub use mesh::Mesh;
 pub use pipeline::{ReconstructOptions, Reconstruction, StageKind, StageMesh, Stats, Timings};
 pub use simd::Isa;

@@ -25,7 +25,7 @@ fn main() {
         sd.push(t.name.clone(), tensor).unwrap();
     }
     let (bytes, _) = convert(&sd, &ConvertOptions::default()).unwrap();
-    let engine = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa, threads, clock: None }).unwrap();
+    let engine = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa, threads, clock: None, ..Default::default() }).unwrap();
     let input = Bundle::load("encoder_full").f32("input");
     println!("isa {} ({}), threads {}, runs {} (best of)", engine.isa().name(), tmnet_lite::kernels::kernel_name(engine.isa()), engine.threads(), runs);
 

@@ -165,7 +165,7 @@ fn prepare(dir: &str) {
 }
 
 fn engine<'w>(bytes: &'w [u8], isa: Option<Isa>, threads: usize, packing: Packing) -> Engine<'w> {
-    Engine::with_packing(Weights::from_bytes(bytes).unwrap(), EngineOptions { isa, threads, clock: None }, packing).unwrap()
+    Engine::with_packing(Weights::from_bytes(bytes).unwrap(), EngineOptions { isa, threads, clock: None, ..Default::default() }, packing).unwrap()
 }
 
 fn json_f(v: f64) -> String {

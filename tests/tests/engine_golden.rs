@@ -40,7 +40,7 @@ fn engines(bytes: &[u8]) -> Vec<(Isa, Engine<'_>)> {
         .into_iter()
         .map(|isa| {
             let w = Weights::from_bytes(bytes).unwrap();
-            (isa, Engine::new(w, EngineOptions { isa: Some(isa), threads: 2, clock: None }).unwrap())
+            (isa, Engine::new(w, EngineOptions { isa: Some(isa), threads: 2, clock: None, ..Default::default() }).unwrap())
         })
         .collect()
 }

@@ -48,7 +48,7 @@ fn pointnet_and_deform1_match_pytorch_on_every_isa() {
     let v0 = Bundle::load("template").f32x3("V0");
     let v1_ref = g.f32("V1");
     for isa in tmnet_lite::simd::available() {
-        let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa: Some(isa), threads: 2, clock: None }).unwrap();
+        let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa: Some(isa), threads: 2, clock: None, ..Default::default() }).unwrap();
         let z = e.encode_points(&pts).unwrap();
         let err = rel_err(&z, &z_ref);
         assert!(err <= 1e-4, "{}: z relative error {err}", isa.name());

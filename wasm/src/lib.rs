@@ -228,6 +228,7 @@ fn engine_options(o: &JsValue) -> Result<EngineOptions, JsValue> {
         isa: None,
         threads: 1,
         clock: Some(clock),
+        ..Default::default()
     };
     if let Some(v) = field(o, "isa") {
         let name = v.as_string().ok_or_else(|| {

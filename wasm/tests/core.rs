@@ -280,6 +280,7 @@ fn random_model_reconstructs_the_same_on_every_isa() {
                 isa: Some(isa),
                 threads: 1,
                 clock: None,
+                ..Default::default()
             },
         )
         .unwrap();

@@ -18,6 +18,7 @@ fn reconstruct(isa: Option<Isa>) -> (MeshFile, tmnet_lite::Reconstruction) {
             isa,
             threads: 1,
             clock: None,
+            ..Default::default()
         },
     )
     .unwrap();

@@ -102,7 +102,7 @@ struct Run {
 type Base = (Vec<[f32; 3]>, Vec<[f32; 3]>);
 
 fn run(w: Weights<'_>, input: &CompareInput<'_>, o: &CompareOptions) -> Result<Run> {
-    let e = Engine::new(w, EngineOptions { isa: None, threads: o.threads.max(1), clock: None })?;
+    let e = Engine::new(w, EngineOptions { isa: None, threads: o.threads.max(1), clock: None, ..Default::default() })?;
     let z = match input {
         CompareInput::Image(img) => e.encode_image(img)?,
         CompareInput::Tensor(x) => e.encode_tensor(x)?,

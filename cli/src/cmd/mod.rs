@@ -34,7 +34,7 @@ pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
     let (weights, source) = model::load(a.model.as_deref())?;
     let (major, minor) = weights.version();
     let checksum = format!("{:016x}", weights.checksum());
-    let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None })
+    let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None, ..Default::default() })
         .map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
     let cfg = engine.config();
     let path = match &source {

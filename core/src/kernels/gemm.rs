@@ -214,7 +214,7 @@ impl<const MR: usize, const NV: usize> SimdOp for TileOp<'_, MR, NV> {
 const PREFETCH_FLOATS: usize = 1280;
 
 /// Largest accumulator tile in floats (MR <= 8, NV <= 3, LANES <= 16).
-const ACC_MAX: usize = 8 * 3 * 16;
+pub(super) const ACC_MAX: usize = 8 * 3 * 16;
 
 /// # Safety
 /// The [`Tile`] contract with `t.rows == MR`, `t.cols <= NV * S::LANES`.
@@ -263,13 +263,26 @@ unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile
             unsafe { s.store(bp.add((r * NV + j) * l), *v) };
         }
     }
+    // Safety: the MR x (NV * l) values were written just above (the `Tile` contract holds).
+    unsafe { store_acc::<S, MR, NV>(s, t, bp) }
+}
+
+/// Stores the spilled `MR x (NV * LANES)` accumulators at `bp` (row stride `NV * LANES`) to C,
+/// with the epilogue: the store of every micro-kernel (f32 here, bf16 in `bf16.rs`).
+///
+/// # Safety
+/// The [`Tile`] contract with `t.rows == MR`, `t.cols <= NV * S::LANES`; `bp` holds the
+/// `MR x (NV * LANES)` accumulators.
+#[inline(always)]
+pub(super) unsafe fn store_acc<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile, bp: *const f32) {
+    let l = S::LANES;
     // Full tiles with no transcendental activation (the bulk of the work): a lean unrolled
     // store with the same operations, in the same order, as `store_tile`.
     let simple_act = t.epi.is_none_or(|e| matches!(e.act, Act::None | Act::Relu));
     if t.cols == NV * l && simple_act {
         for r in 0..MR {
             // Safety: full tile: rows r < MR = t.rows and columns < NV * l = t.cols are in C,
-            // the residual and the bias (contract); the spill buffer holds MR x NV vectors.
+            // the residual and the bias (contract); `bp` holds MR x NV vectors (caller).
             unsafe {
                 let crow = t.c.add(r * t.ldc);
                 let bias = match t.epi {
@@ -299,8 +312,8 @@ unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile
         }
         return;
     }
-    // Safety: the MR x (NV * l) values were written just above; stores stay inside rows <
-    // t.rows, columns < t.cols (contract).
+    // Safety: the caller's MR x (NV * l) values; stores stay inside rows < t.rows, columns <
+    // t.cols (contract).
     unsafe { store_tile(s, t, bp, NV * l) }
 }
 
@@ -310,7 +323,7 @@ unsafe fn micro_kernel<S: Simd, const MR: usize, const NV: usize>(s: S, t: &Tile
 /// # Safety
 /// The [`Tile`] contract; `acc` holds `t.rows` rows of at least `t.cols` floats.
 #[inline(always)]
-unsafe fn store_tile<S: Simd>(s: S, t: &Tile, acc: *const f32, ld: usize) {
+pub(super) unsafe fn store_tile<S: Simd>(s: S, t: &Tile, acc: *const f32, ld: usize) {
     let l = S::LANES;
     for r in 0..t.rows {
         // Safety: r < rows, so row r of C / the residual / bias are in bounds (contract).
@@ -548,7 +561,7 @@ fn lanes_nr<S: Kernel>(_: S) -> (usize, usize, usize) {
 /// A raw pointer that may cross to a worker thread.
 #[cfg(feature = "std")]
 #[derive(Clone, Copy)]
-struct SendPtr<T>(T);
+pub(super) struct SendPtr<T>(pub(super) T);
 // Safety: used only to hand disjoint parts of C (and read-only inputs) to scoped worker threads;
 // the driver guarantees no two threads touch the same element.
 #[cfg(feature = "std")]
@@ -583,7 +596,7 @@ impl GemmArgs {
 }
 
 /// Floats of C one N block may cover when K takes several blocks (1 MB, half a typical L2).
-const C_BLOCK_FLOATS: usize = 256 * 1024;
+pub(super) const C_BLOCK_FLOATS: usize = 256 * 1024;
 
 /// Runs the blocked loop nest on rows `m0..m1` (`m0` a multiple of the panel height) and
 /// columns `n0..n1` (`n0` a multiple of NR).
@@ -680,7 +693,7 @@ unsafe fn gemm_block<S: Kernel>(
 }
 
 /// How a problem is split over threads.
-enum Split {
+pub(super) enum Split {
     /// Column ranges (multiples of NR).
     N(alloc::vec::Vec<(usize, usize)>),
     /// Row ranges (multiples of MR).
@@ -692,7 +705,7 @@ fn chunks(units: usize, t: usize) -> impl Iterator<Item = (usize, usize)> {
     (0..t).map(move |i| (i * units / t, (i + 1) * units / t)).filter(|(a, b)| b > a)
 }
 
-fn plan_split(m: usize, n: usize, k: usize, mr: usize, nr: usize, lanes: usize, t: usize) -> Split {
+pub(super) fn plan_split(m: usize, n: usize, k: usize, mr: usize, nr: usize, lanes: usize, t: usize) -> Split {
     let one = || Split::N(alloc::vec![(0, n)]);
     // Below ~2 MFLOP the spawn costs more than it saves.
     if t <= 1 || m * n * k < (1 << 20) {

@@ -679,3 +679,225 @@ fn gemm_epilogue_act_equals_act_inplace() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// bf16 GEMM (x86-64 AVX512-BF16, opt-in).
+
+/// `x` rounded to bf16 (nearest even) and back, as the `half` crate does it.
+#[cfg(target_arch = "x86_64")]
+fn bf16_round(x: f32) -> f32 {
+    half::bf16::from_f32(x).to_f32()
+}
+
+/// Whether the bf16 tests can run here (prints a note when they cannot).
+#[cfg(target_arch = "x86_64")]
+fn bf16_or_skip(test: &str) -> bool {
+    let ok = simd::bf16_available();
+    #[cfg(feature = "std")]
+    if !ok {
+        std::eprintln!("{test}: skipped, this host has no AVX512-BF16");
+    }
+    let _ = test;
+    ok
+}
+
+#[cfg(target_arch = "x86_64")]
+impl GemmCase {
+    fn run_bf16(&self, a: &Bf16Matrix, threads: usize, scratch: &mut Scratch) -> Vec<f32> {
+        let mut c = vec![f32::from_bits(0x7fc0_1234); (self.m - 1) * self.ldc + self.n];
+        gemm_bf16(&ctx(Isa::Avx512, threads), scratch, a, self.n, &self.b, self.ldb, &mut c, self.ldc, self.epi());
+        c
+    }
+
+    /// Checks the bf16 GEMM against [`reference::gemm`] on A and B rounded to bf16 (nearest
+    /// even), which sums in f64 and rounds once; returns the largest `|got - want| / scale` over
+    /// the elements without a transcendental activation.
+    ///
+    /// Bound: products of two bf16 are exact in f32, so the kernel's error is that of summing k
+    /// exact terms in f32 (two roundings per `VDPBF16PS`, one more per extra K block, then the
+    /// bias and the residual), at most `(k + blocks + 2) u S` with `u = 2^-24` and `S` the sum of
+    /// the terms' magnitudes; the reference adds `3 u S` of its own (its f32 rounding, bias,
+    /// residual). tanh and sigmoid have slopes <= 1 and are within a few ULP of the exact value
+    /// (the `1e-6 |want|` term). Asserted: `(k + 8) u S + 1e-6 |want|`.
+    fn check_bf16(&self, scratch: &mut Scratch) -> f64 {
+        let a = Bf16Matrix::new(self.m, self.k, &self.a, self.lda).expect("bf16 available");
+        assert_eq!((a.rows(), a.cols()), (self.m, self.k));
+        let got = self.run_bf16(&a, 1, scratch);
+        let ar: Vec<f32> = self.a.iter().map(|&v| bf16_round(v)).collect();
+        let br: Vec<f32> = self.b.iter().map(|&v| bf16_round(v)).collect();
+        let mut want = vec![f32::from_bits(0x7fc0_1234); got.len()];
+        reference::gemm(self.m, self.n, self.k, &ar, self.lda, &br, self.ldb, &mut want, self.ldc, self.epi());
+        let scale = gemm_scale(self.m, self.n, self.k, &ar, self.lda, &br, self.ldb, self.ldc, &self.epi());
+        let what = alloc::format!(
+            "bf16 gemm m={} n={} k={} lda={} ldb={} ldc={} bias={} res={} act={:?}",
+            self.m,
+            self.n,
+            self.k,
+            self.lda,
+            self.ldb,
+            self.ldc,
+            self.bias.is_some(),
+            self.res.is_some(),
+            self.act
+        );
+        let gamma = (self.k + 8) as f64 * (2.0f64).powi(-24);
+        let mut worst = 0.0f64;
+        for i in 0..self.m {
+            for j in 0..self.n {
+                let e = i * self.ldc + j;
+                let (g, w) = (got[e] as f64, want[e] as f64);
+                let tol = gamma * scale[e] + 1e-6 * w.abs() + 1e-30;
+                let d = (g - w).abs();
+                assert!(d <= tol, "{what}: ({i},{j}): got {g}, want {w} (|diff| {d} > tol {tol})");
+                // The ratio of the accumulation alone (tanh / sigmoid add their ULP to it).
+                if scale[e] > 0.0 && matches!(self.act, Act::None | Act::Relu) {
+                    worst = worst.max(d / scale[e]);
+                }
+            }
+            if i + 1 < self.m {
+                let gap = i * self.ldc + self.n..(i + 1) * self.ldc;
+                assert!(got[gap].iter().all(|v| v.to_bits() == 0x7fc0_1234), "{what}: wrote between rows");
+            }
+        }
+        worst
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn bf16_gemm_random_small_shapes() {
+    if !bf16_or_skip("bf16_gemm_random_small_shapes") {
+        return;
+    }
+    let mut rng = Rng::new(21);
+    let mut scratch = Scratch::new();
+    let mut worst = 0.0f64;
+    for i in 0..400 {
+        let (m, n, k) = (rng.range(1, 70), rng.range(1, 70), rng.range(1, 70));
+        // k = 1, 2 and odd k often; every epilogue in turn.
+        let k = [k, 1, 2, k | 1][i % 4];
+        let strided = rng.bool();
+        let mut case = GemmCase::random(&mut rng, m, n, k, strided);
+        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][(i / 4) % 4];
+        worst = worst.max(case.check_bf16(&mut scratch));
+    }
+    #[cfg(feature = "std")]
+    std::eprintln!("bf16 small shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn bf16_gemm_block_boundaries_and_large_shapes() {
+    if !bf16_or_skip("bf16_gemm_block_boundaries_and_large_shapes") {
+        return;
+    }
+    // Straddling MR = 8, NR = 48, the 16-lane vectors, the K block of 256 pairs (k = 512) and NC =
+    // 960; k = 0 (epilogue only) and k = 3; the heads' layers.
+    let mut rng = Rng::new(22);
+    let shapes = [
+        (1, 1, 1),
+        (8, 48, 512),
+        (9, 49, 513),
+        (7, 47, 511),
+        (8, 16, 2),
+        (15, 17, 1025),
+        (3, 961, 3),
+        (13, 200, 0),
+        (17, 1000, 64),
+        (256, 480, 512),
+        (128, 480, 256),
+        (3, 480, 256),
+        (1027, 40, 1027),
+    ];
+    let mut scratch = Scratch::new();
+    let mut worst = 0.0f64;
+    for (i, &(m, n, k)) in shapes.iter().enumerate() {
+        let mut case = GemmCase::random(&mut rng, m, n, k, i % 2 == 1);
+        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][i % 4];
+        worst = worst.max(case.check_bf16(&mut scratch));
+    }
+    #[cfg(feature = "std")]
+    std::eprintln!("bf16 large shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn bf16_gemm_threads_bit_exact() {
+    if !bf16_or_skip("bf16_gemm_threads_bit_exact") {
+        return;
+    }
+    let mut rng = Rng::new(23);
+    let mut scratch = Scratch::new();
+    for &(m, n, k) in &[(256, 480, 512), (1027, 100, 65), (3, 2562, 256), (40, 50, 600)] {
+        let case = GemmCase::random(&mut rng, m, n, k, true);
+        let a = Bf16Matrix::new(m, k, &case.a, case.lda).unwrap();
+        let one = case.run_bf16(&a, 1, &mut scratch);
+        for t in [2, 3] {
+            let many = case.run_bf16(&a, t, &mut scratch);
+            assert!(one.iter().zip(&many).all(|(x, y)| x.to_bits() == y.to_bits()), "bf16 {m}x{n}x{k}: {t} threads differ from 1");
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn bf16_gemm_rounds_both_operands_to_nearest_even() {
+    if !bf16_or_skip("bf16_gemm_rounds_both_operands_to_nearest_even") {
+        return;
+    }
+    // With k = 1 and the other operand 1.0 each output is one operand rounded to bf16 (one exact
+    // product plus the zero partner of the odd k): B's rounding (VCVTNE2PS2BF16) and A's (the
+    // half crate, at load) must both be round-to-nearest-even, ties included.
+    let ulp = 1.0 / 128.0; // of bf16 at 1
+    let mut vals = vec![1.0 + ulp / 2.0, 1.0 + 1.5 * ulp, -(1.0 + ulp / 2.0), 3.0 + 0.49 * ulp, 1e30, -7.5e-3, 0.0, -0.0];
+    let mut rng = Rng::new(24);
+    vals.extend((0..90).map(|_| rng.f32() * 10.0));
+    let n = vals.len();
+    let mut s = Scratch::new();
+    let ones = vec![1.0f32; n];
+    // C (1 x n) = [1] * B.
+    let one = Bf16Matrix::new(1, 1, &[1.0], 1).unwrap();
+    let mut c = vec![0.0; n];
+    gemm_bf16(&ctx(Isa::Avx512, 1), &mut s, &one, n, &vals, n, &mut c, n, Epilogue::default());
+    // (`==`: a -0.0 operand gives +0.0, the zero accumulator plus -0.0, as in the f32 GEMM.)
+    for (g, &v) in c.iter().zip(&vals) {
+        assert!(*g == bf16_round(v), "B rounding of {v}: got {g}, want {}", bf16_round(v));
+    }
+    // C (n x 1) = A * [1].
+    let a = Bf16Matrix::new(n, 1, &vals, 1).unwrap();
+    let mut c = vec![0.0; n];
+    gemm_bf16(&ctx(Isa::Avx512, 1), &mut s, &a, 1, &ones, 1, &mut c, 1, Epilogue::default());
+    for (g, &v) in c.iter().zip(&vals) {
+        assert!(*g == bf16_round(v), "A rounding of {v}: got {g}, want {}", bf16_round(v));
+    }
+    assert_eq!(bf16_round(1.0 + ulp / 2.0), 1.0);
+    assert_eq!(bf16_round(1.0 + 1.5 * ulp), 1.0 + 2.0 * ulp);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn bf16_matrix_exists_exactly_when_the_host_has_avx512_bf16() {
+    let a = Bf16Matrix::new(3, 5, &[0.5; 15], 5);
+    assert_eq!(a.is_some(), simd::bf16_available());
+    if let Some(a) = a {
+        // 8 rows (one panel) x 3 pairs x 4 bytes.
+        assert_eq!(a.heap_bytes(), 8 * 3 * 4);
+    }
+    #[cfg(feature = "std")]
+    assert_eq!(
+        simd::bf16_available(),
+        std::is_x86_feature_detected!("avx512bf16") && std::is_x86_feature_detected!("avx512bw") && Isa::Avx512.is_available()
+    );
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+#[should_panic(expected = "`b` has")]
+fn bf16_gemm_panics_on_short_b() {
+    let Some(a) = Bf16Matrix::new(4, 5, &[0.0; 20], 5) else {
+        panic!("`b` has (skipped: no AVX512-BF16)");
+    };
+    let b = vec![0.0; 5 * 6 - 1];
+    let mut c = vec![0.0; 4 * 6];
+    gemm_bf16(&Ctx::new(), &mut Scratch::new(), &a, 6, &b, 6, &mut c, 6, Epilogue::default());
+}

@@ -9,12 +9,16 @@
 //! L2/L3 caches while the packed weights stream past them. With more than one thread, whole chunks
 //! are handed to the workers; each chunk is computed the same way on any worker, so the result is
 //! bit-identical to one thread.
+//!
+//! With [`Precision::Bf16`] (x86-64 AVX512-BF16 only) every layer after the first runs the bf16
+//! GEMM ([`kernels::gemm_bf16`]) on weights rounded and packed at load; the first layer's three
+//! xyz columns (k = 3, where bf16 would save nothing) and the latent bias stay f32.
 
 use alloc::borrow::Cow;
 use alloc::vec;
 use alloc::vec::Vec;
 
-use super::{Packing, Store, Tensor};
+use super::{Packing, Precision, Store, Tensor};
 use crate::config::names;
 use crate::error::{bail, Result};
 use crate::format::{DType, Weights};
@@ -31,6 +35,9 @@ enum LayerW {
     Plain { w: Option<Tensor>, k: usize, lda: usize },
     /// Packed once for the engine's ISA.
     Packed(PackedMatrix),
+    /// Rounded to bf16 and packed once ([`Precision::Bf16`]).
+    #[cfg(target_arch = "x86_64")]
+    Bf16(kernels::Bf16Matrix),
 }
 
 #[derive(Debug)]
@@ -78,6 +85,27 @@ impl Head {
     /// packing the per-point weights for `isa` unless `packing` is [`Packing::None`].
     #[allow(clippy::too_many_arguments)]
     pub fn load(w: &Weights<'_>, isa: Isa, packing: Packing, name: &str, latent: usize, widths: &[usize], out: usize, act: Act) -> Result<Head> {
+        Self::load_with(w, isa, packing, Precision::F32, name, latent, widths, out, act)
+    }
+
+    /// [`Head::load`] with a choice of [`Precision`]: with [`Precision::Bf16`] the layers after
+    /// the first are rounded to bf16 and packed (whatever `packing`); an `InvalidOptions` error
+    /// when this host cannot run the bf16 kernel.
+    #[allow(clippy::too_many_arguments)]
+    pub fn load_with(
+        w: &Weights<'_>,
+        isa: Isa,
+        packing: Packing,
+        precision: Precision,
+        name: &str,
+        latent: usize,
+        widths: &[usize],
+        out: usize,
+        act: Act,
+    ) -> Result<Head> {
+        if precision == Precision::Bf16 && !crate::simd::bf16_available() {
+            bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16 (and AVX-512F/BW/VL), which this machine lacks");
+        }
         let mut dims = vec![3 + latent];
         dims.extend_from_slice(widths);
         dims.push(out);
@@ -117,6 +145,9 @@ impl Head {
                     Some(xyz) => LayerW::Plain { w: Some(Tensor::owned(xyz, &[rows, 3])), k, lda: 3 },
                     None => LayerW::Plain { w: None, k, lda: cols },
                 }
+            } else if precision == Precision::Bf16 {
+                let v: Cow<'_, [f32]> = w.f32(&wname, &[rows, cols])?;
+                bf16_layer(rows, cols, &v)?
             } else if pack {
                 let v: Cow<'_, [f32]> = w.f32(&wname, &[rows, cols])?;
                 LayerW::Packed(PackedMatrix::new(isa, rows, cols, &v, cols))
@@ -159,6 +190,8 @@ impl Head {
                     + match &l.w {
                         LayerW::Plain { w, .. } => w.as_ref().map_or(0, Tensor::owned_bytes),
                         LayerW::Packed(p) => p.heap_bytes(),
+                        #[cfg(target_arch = "x86_64")]
+                        LayerW::Bf16(p) => p.heap_bytes(),
                     }
             })
             .sum::<usize>()
@@ -254,6 +287,8 @@ impl Head {
             let dst = &mut b[..m * n];
             match &l.w {
                 LayerW::Packed(p) => kernels::gemm_packed(ctx, s, p, n, src, n, dst, n, epi),
+                #[cfg(target_arch = "x86_64")]
+                LayerW::Bf16(p) => kernels::gemm_bf16(ctx, s, p, n, src, n, dst, n, epi),
                 LayerW::Plain { w, k, lda } => {
                     let a = match (w, &self.w1) {
                         (Some(t), _) => st.get(t),
@@ -271,6 +306,22 @@ impl Head {
                 res[j * self.out + o] = a[o * n + j];
             }
         }
+    }
+}
+
+/// A per-point layer in bf16 (the host was checked by [`Head::load_with`]).
+fn bf16_layer(rows: usize, cols: usize, v: &[f32]) -> Result<LayerW> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        match kernels::Bf16Matrix::new(rows, cols, v, cols) {
+            Some(m) => Ok(LayerW::Bf16(m)),
+            None => bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16, which this machine lacks"),
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (rows, cols, v);
+        bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16 (this build is not for x86-64)")
     }
 }
 

@@ -34,6 +34,37 @@ pub enum Packing {
     None,
 }
 
+/// The arithmetic of the per-point MLP heads.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum Precision {
+    /// f32 everywhere (the reference).
+    #[default]
+    F32,
+    /// Opt-in reduced precision, x86-64 CPUs with AVX512-BF16 only: every per-point head layer
+    /// but the first one's three xyz columns rounds its weights (once, at load) and its input
+    /// activations (per call) to bf16 and accumulates the products in f32; bias, activation and
+    /// everything else (encoder, the heads' once-per-image latent part) stay f32. The head
+    /// weights are converted to packed bf16 at load whatever the [`Packing`] (half the bytes of
+    /// packed f32).
+    Bf16,
+}
+
+impl Precision {
+    /// Stable lower-case name: `f32`, `bf16`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        }
+    }
+
+    /// Parses a name written by [`Precision::name`] (ASCII case-insensitive, blanks ignored).
+    pub fn from_name(s: &str) -> Option<Precision> {
+        let s = s.trim();
+        [Precision::F32, Precision::Bf16].into_iter().find(|p| p.name().eq_ignore_ascii_case(s))
+    }
+}
+
 /// Where a parameter's f32 values live.
 #[derive(Debug)]
 enum Param {

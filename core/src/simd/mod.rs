@@ -12,6 +12,10 @@
 //!   token for an [`Isa`] value at run time.
 //! * [`math`] holds vector `exp`, `tanh` and `sigmoid` written against the trait.
 //!
+//! The opt-in bf16 head path has its own token, [`Avx512Bf16`] (x86-64 only), with the few pair
+//! operations (`VCVTNE2PS2BF16`, `VDPBF16PS`) the bf16 GEMM of [`crate::kernels`] is built from;
+//! [`bf16_available`] tells whether this host can run it.
+//!
 //! wasm `simd128` is compile-time only (a `+simd128` build or not); NEON is always present on
 //! aarch64.
 
@@ -30,7 +34,7 @@ pub use generic::Generic;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub use wasm32::Simd128;
 #[cfg(target_arch = "x86_64")]
-pub use x86::{Avx2, Avx512};
+pub use x86::{Avx2, Avx512, Avx512Bf16, Bf16Op, Bf16Pairs};
 
 use alloc::vec::Vec;
 
@@ -154,6 +158,20 @@ pub fn best() -> Isa {
 /// Every ISA this host can run, best first; always ends with [`Isa::Generic`].
 pub fn available() -> Vec<Isa> {
     ALL.into_iter().filter(|isa| isa.is_available()).collect()
+}
+
+/// Whether this host can run the bf16 GEMM: x86-64 with AVX512-BF16 (and the AVX-512F/BW/VL it is
+/// used with). Run-time detection with `std`; without it AVX-512F must be enabled at compile time
+/// and the rest is read from CPUID. Always false on other architectures.
+pub fn bf16_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        x86::has_avx512_bf16()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// A computation written once for every ISA.

@@ -1,4 +1,5 @@
-//! x86-64 tokens: AVX2+FMA (8 lanes) and AVX-512F (16 lanes).
+//! x86-64 tokens: AVX2+FMA (8 lanes), AVX-512F (16 lanes), and AVX512-BF16 for the opt-in bf16
+//! GEMM ([`Avx512Bf16`], with its own [`Bf16Op`] entry point).
 
 use core::arch::x86_64::*;
 
@@ -28,6 +29,62 @@ pub(super) fn has_avx512f() -> bool {
     {
         cfg!(all(target_feature = "avx512f", target_feature = "avx2", target_feature = "fma"))
     }
+}
+
+/// Whether AVX512-BF16 is usable together with the AVX-512F/BW/VL the bf16 kernels also use.
+///
+/// With `std` this is run-time detection (CPUID and the OS's XSAVE state, cached by std). Without
+/// `std`, AVX-512F itself is a compile-time property (a build that enables it assumes the OS
+/// keeps the zmm state), so only the extensions on top of it are read from CPUID, once.
+#[inline]
+pub(super) fn has_avx512_bf16() -> bool {
+    #[cfg(feature = "std")]
+    {
+        has_avx512f()
+            && std::is_x86_feature_detected!("avx512bw")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        has_avx512f() && cpuid_bf16_cached()
+    }
+}
+
+/// CPUID: AVX512BW (leaf 7.0 EBX bit 30), AVX512VL (leaf 7.0 EBX bit 31) and AVX512_BF16 (leaf
+/// 7.1 EAX bit 5), each unless the build enables it already. Cached: CPUID is slow, and traps
+/// to the hypervisor in a virtual machine.
+#[cfg(not(feature = "std"))]
+fn cpuid_bf16_cached() -> bool {
+    use core::sync::atomic::{AtomicU8, Ordering};
+    static CACHE: AtomicU8 = AtomicU8::new(0);
+    if cfg!(all(target_feature = "avx512bw", target_feature = "avx512vl", target_feature = "avx512bf16")) {
+        return true;
+    }
+    match CACHE.load(Ordering::Relaxed) {
+        1 => return false,
+        2 => return true,
+        _ => {}
+    }
+    // `__cpuid` / `__cpuid_count` are safe functions in newer Rust and `unsafe` ones in older.
+    #[allow(unused_unsafe)]
+    // Safety: CPUID exists on every x86-64 CPU; it only reads identification registers, and leaf
+    // 7 is queried only when the maximum basic leaf reaches it.
+    let yes = unsafe {
+        let max_leaf = __cpuid(0).eax;
+        if max_leaf < 7 {
+            false
+        } else {
+            let l7 = __cpuid_count(7, 0);
+            let bw = l7.ebx & (1 << 30) != 0;
+            let vl = l7.ebx & (1 << 31) != 0;
+            // Leaf 7 EAX is the highest sub-leaf.
+            let bf16 = l7.eax >= 1 && __cpuid_count(7, 1).eax & (1 << 5) != 0;
+            bw && vl && bf16
+        }
+    };
+    CACHE.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
+    yes
 }
 
 /// Token for [`Isa::Avx2`] (AVX2 + FMA, 8 lanes).
@@ -343,5 +400,131 @@ unsafe impl Simd for Avx512 {
             let od = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
             (_mm512_permutex2var_ps(a, ev, b), _mm512_permutex2var_ps(a, od, b))
         }
+    }
+}
+
+/// Token for AVX512-BF16 (with AVX-512F/BW/VL): the proof that bf16 dot products can run.
+///
+/// Unlike the [`Simd`] tokens it does not stand for a whole [`Isa`]: it only offers the few pair
+/// operations the bf16 GEMM needs, next to the [`Avx512`] token it implies ([`Avx512Bf16::f32`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Avx512Bf16(());
+
+/// 32 bf16 values in one zmm register as 16 pairs: 32-bit lane `i` holds element `2i` in its low
+/// half and element `2i + 1` in its high half (the operand layout of `VDPBF16PS`).
+#[derive(Clone, Copy, Debug)]
+pub struct Bf16Pairs(__m512i);
+
+/// A computation run with [`Avx512Bf16::vectorize`] (the bf16 twin of [`SimdOp`]).
+pub trait Bf16Op {
+    /// What the computation returns.
+    type Output;
+    /// Runs the computation with the bf16 and AVX-512 operations of `s`.
+    fn eval(self, s: Avx512Bf16) -> Self::Output;
+}
+
+/// Reinterprets 32 packed bf16 as the intrinsics' bf16 vector type.
+#[inline(always)]
+fn as_bh(v: __m512i) -> __m512bh {
+    // Safety: both are 64-byte plain SIMD vectors with no invalid bit patterns; this moves no
+    // data and executes no instruction.
+    unsafe { core::mem::transmute::<__m512i, __m512bh>(v) }
+}
+
+impl Avx512Bf16 {
+    /// The token, if the running CPU (and OS) support AVX512-BF16, AVX512BW, AVX512VL and
+    /// AVX-512F with AVX2+FMA.
+    #[inline]
+    pub fn try_new() -> Option<Self> {
+        has_avx512_bf16().then_some(Avx512Bf16(()))
+    }
+
+    /// The AVX-512F token this one implies (for the f32 side: epilogue, loads, stores).
+    #[inline(always)]
+    pub fn f32(self) -> Avx512 {
+        Avx512(())
+    }
+
+    /// Runs `op.eval(self)` inside a function compiled with AVX512-BF16, AVX512BW/VL, AVX-512F,
+    /// AVX2 and FMA.
+    #[inline(always)]
+    pub fn vectorize<Op: Bf16Op>(self, op: Op) -> Op::Output {
+        #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512bf16,avx2,fma")]
+        #[inline]
+        unsafe fn imp<Op: Bf16Op>(s: Avx512Bf16, op: Op) -> Op::Output {
+            op.eval(s)
+        }
+        // Safety: the token proves every enabled feature is available.
+        unsafe { imp(self, op) }
+    }
+
+    /// All pairs zero.
+    #[inline(always)]
+    pub fn zero_pairs(self) -> Bf16Pairs {
+        // Safety: AVX-512F available (token).
+        Bf16Pairs(unsafe { _mm512_setzero_si512() })
+    }
+
+    /// Rounds `lo` and `hi` to bf16 (round to nearest even, `VCVTNE2PS2BF16`; NaN stays NaN)
+    /// and interleaves them: pair `i` is `(lo[i], hi[i])`.
+    #[inline(always)]
+    pub fn round_pairs(self, lo: __m512, hi: __m512) -> Bf16Pairs {
+        // Word `j` of the result takes word `IDX[j]` of `[bf16(lo) ; bf16(hi)]`.
+        const IDX: [u16; 32] = {
+            let mut t = [0u16; 32];
+            let mut i = 0;
+            while i < 16 {
+                t[2 * i] = i as u16;
+                t[2 * i + 1] = 16 + i as u16;
+                i += 1;
+            }
+            t
+        };
+        // Safety: AVX512-BF16 and AVX512BW available (token); the index load reads the 64 bytes
+        // of `IDX`.
+        unsafe {
+            let both = _mm512_cvtne2ps_pbh(hi, lo); // words 0..16 = bf16(lo), 16..32 = bf16(hi)
+            let idx = _mm512_loadu_si512(IDX.as_ptr() as *const _);
+            Bf16Pairs(_mm512_permutexvar_epi16(idx, core::mem::transmute::<__m512bh, __m512i>(both)))
+        }
+    }
+
+    /// Loads 16 pairs (64 bytes, no alignment needed).
+    ///
+    /// # Safety
+    /// `p` must be valid for reading 16 `u32`s.
+    #[inline(always)]
+    pub unsafe fn load_pairs(self, p: *const u32) -> Bf16Pairs {
+        // Safety: the caller guarantees 64 readable bytes; AVX-512F available (token).
+        Bf16Pairs(unsafe { _mm512_loadu_si512(p as *const _) })
+    }
+
+    /// Stores 16 pairs (64 bytes, no alignment needed).
+    ///
+    /// # Safety
+    /// `p` must be valid for writing 16 `u32`s.
+    #[inline(always)]
+    pub unsafe fn store_pairs(self, p: *mut u32, v: Bf16Pairs) {
+        // Safety: the caller guarantees 64 writable bytes; AVX-512F available (token).
+        unsafe { _mm512_storeu_si512(p as *mut _, v.0) }
+    }
+
+    /// One pair (a `u32` as written by [`Bf16Pairs`] packing) in every lane.
+    ///
+    /// # Safety
+    /// `p` must be valid for reading one `u32`.
+    #[inline(always)]
+    pub unsafe fn broadcast_pair(self, p: *const u32) -> Bf16Pairs {
+        // Safety: the caller guarantees `p` is readable; AVX-512F available (token).
+        Bf16Pairs(unsafe { _mm512_set1_epi32(*p as i32) })
+    }
+
+    /// `acc[i] + a.hi[i] * b.hi[i] + a.lo[i] * b.lo[i]` per lane (`VDPBF16PS`: the products are
+    /// exact in f32, each addition rounds to nearest even; denormal inputs and results are
+    /// flushed to zero).
+    #[inline(always)]
+    pub fn dot_pairs(self, acc: __m512, a: Bf16Pairs, b: Bf16Pairs) -> __m512 {
+        // Safety: AVX512-BF16 available (token).
+        unsafe { _mm512_dpbf16_ps(acc, as_bh(a.0), as_bh(b.0)) }
     }
 }

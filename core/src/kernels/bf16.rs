@@ -1,0 +1,437 @@
+//! Opt-in bf16 GEMM for x86-64 CPUs with AVX512-BF16: `C = act(A * B + bias + residual)` with A
+//! and B rounded to bf16 (round to nearest even) and every product accumulated in f32.
+//!
+//! * A (the layer weights, `m x k`) is rounded and packed once ([`Bf16Matrix`]): k in pairs (an
+//!   odd k gets a zero partner), panels of [`MR`] rows, each pair one `u32` (element `2p` low,
+//!   `2p + 1` high), K blocks of [`k_block`]`(KCP, k / 2)` pairs one after the other, like the f32
+//!   [`super::PackedMatrix`].
+//! * B (the activations, points along n) is rounded per call into panels of [`NR`] columns: for
+//!   each pair of k rows, 16 columns per zmm register, each 32-bit lane holding the two k of one
+//!   column ([`Avx512Bf16::round_pairs`]).
+//! * Micro-kernel: `MR x NV` zmm accumulators (8 rows x 48 columns, 24 registers); per pair of k,
+//!   NV loads of B, one 32-bit broadcast of the A pair per row and `MR * NV` `VDPBF16PS`.
+//!   The products of two bf16 are exact in f32, so only the accumulation rounds (in f32, as the
+//!   f32 kernels do).
+//! * The epilogue (previous C for K blocks after the first, bias, residual, activation) is the
+//!   f32 kernels' own store (`store_acc`), on the accumulators in f32.
+//!
+//! Loop nest, threading (split along N or M at panel boundaries, so every element is computed
+//! the same way on any thread count) and edge handling (an instantiation per row count and panel
+//! width; lanes past `n` are zero in the packed panel, computed and not stored) follow `gemm.rs`.
+//!
+//! Throughput note: `VDPBF16PS` does 32 multiply-adds per instruction, twice an f32 FMA, but how
+//! many issue per cycle depends on the core (two on AMD Zen 4 / Zen 5, which makes this about
+//! twice the f32 kernel there; Intel Sapphire Rapids issues about one every two cycles, so this
+//! kernel is *slower* than the f32 one there). `core/benches/kernels.rs` measures both.
+
+use alloc::vec::Vec;
+
+use super::gemm::{k_block, plan_split, store_acc, EpiRaw, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
+use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
+use crate::simd::{Avx512, Avx512Bf16, Bf16Op, Simd};
+
+/// Rows of the micro-kernel (and of a packed A panel).
+pub(crate) const MR: usize = 8;
+/// Vectors (of 16 columns) per micro-kernel row.
+const NV: usize = 3;
+/// f32 lanes per vector.
+const L: usize = 16;
+/// Columns per B panel.
+const NR: usize = NV * L;
+/// Nominal K block in pairs (512 k: an 8-row A micro-panel of 8 KB stays in L1, a B block of
+/// `KCP x NC` pairs in L2).
+const KCP: usize = 256;
+/// N block (a multiple of NR).
+const NC: usize = 20 * NR;
+/// How far ahead (in `u32` of each packed stream, 4 KB) the micro-kernel prefetches.
+const PREFETCH_WORDS: usize = 1024;
+
+/// Name of the bf16 micro-kernel.
+pub const KERNEL_NAME: &str = "avx512bf16-gemm-bf16-8x48";
+
+/// An `m x k` matrix (layer weights) rounded to bf16 and packed once for [`gemm_bf16`]. Holding
+/// one proves that the host can run the bf16 kernel.
+#[derive(Clone, Debug)]
+pub struct Bf16Matrix {
+    s: Avx512Bf16,
+    m: usize,
+    k: usize,
+    data: Vec<u32>,
+}
+
+/// The pair `(x[2p], x[2p + 1])` of a row as one `u32` (a missing partner is zero), each value
+/// rounded to bf16 to nearest even.
+#[inline]
+fn pair(row: &[f32], p: usize) -> u32 {
+    let lo = half::bf16::from_f32(row[2 * p]).to_bits() as u32;
+    let hi = row.get(2 * p + 1).map_or(0, |&v| half::bf16::from_f32(v).to_bits() as u32);
+    lo | (hi << 16)
+}
+
+impl Bf16Matrix {
+    /// Rounds row-major `a` (`m x k`, row stride `lda`) to bf16 and packs it, or `None` when this
+    /// host cannot run the bf16 kernel ([`crate::simd::bf16_available`]). Panics when `a` is too
+    /// short or `lda < k`.
+    pub fn new(m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
+        let s = Avx512Bf16::try_new()?;
+        assert!(lda >= k, "tmnet-lite Bf16Matrix: lda ({lda}) < k ({k})");
+        if m > 0 && k > 0 {
+            check_len("a", a.len(), (m - 1) * lda + k);
+        }
+        let kp = k.div_ceil(2);
+        let m_pad = m.div_ceil(MR) * MR;
+        let mut data = alloc::vec![0u32; m_pad * kp];
+        let kcp = k_block(KCP, kp);
+        let mut pc = 0;
+        while pc < kp {
+            let kcb = kcp.min(kp - pc);
+            for q in 0..m.div_ceil(MR) {
+                let panel = &mut data[pc * m_pad + q * kcb * MR..][..kcb * MR];
+                for r in 0..MR.min(m - q * MR) {
+                    let row = &a[(q * MR + r) * lda..][..k];
+                    for p in 0..kcb {
+                        panel[p * MR + r] = pair(row, pc + p);
+                    }
+                }
+            }
+            pc += kcb;
+        }
+        Some(Bf16Matrix { s, m, k, data })
+    }
+
+    /// Rows (`m`).
+    pub fn rows(&self) -> usize {
+        self.m
+    }
+
+    /// Columns (`k`).
+    pub fn cols(&self) -> usize {
+        self.k
+    }
+
+    /// Bytes of packed data held (2 per element, k rounded up to even, m to [`MR`]).
+    pub fn heap_bytes(&self) -> usize {
+        self.data.capacity() * 4
+    }
+}
+
+/// A validated problem as raw parts.
+#[derive(Clone, Copy)]
+struct Args {
+    m: usize,
+    n: usize,
+    k: usize,
+    /// Pairs of k (`ceil(k / 2)`).
+    kp: usize,
+    /// Packed A (see [`Bf16Matrix`]).
+    a: *const u32,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+    bias: *const f32,
+    res: *const f32,
+    act: Act,
+}
+
+/// One bf16 micro-tile: packed A and B panels for `kcp` pairs, and where (and how) to store.
+struct BTile {
+    kcp: usize,
+    /// The A micro-panel: `kcp` steps of [`MR`] pairs (the tile reads the first `rows`).
+    a: *const u32,
+    /// The B panel: `kcp` steps of `nv * 16` pairs.
+    b: *const u32,
+    /// C, the epilogue and the tile's shape (its A / B fields are unused).
+    out: Tile,
+}
+
+/// Rounds `B[2 p0.., j0..j0 + nc]` (`kcp` pairs of rows; row `k` and beyond read as zero) into
+/// panels of [`NR`] columns, the last one rounded up to 16 (zero columns). Panel `q` starts at
+/// `dst + q * kcp * NR`; pair step `p` of a panel of width `pw` at `+ p * pw`.
+struct PackB {
+    b: *const f32,
+    ldb: usize,
+    k: usize,
+    p0: usize,
+    kcp: usize,
+    j0: usize,
+    nc: usize,
+    dst: *mut u32,
+}
+
+impl Bf16Op for PackB {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval(self, s: Avx512Bf16) {
+        let f = s.f32();
+        let mut q = 0;
+        while q * NR < self.nc {
+            let w = (self.nc - q * NR).min(NR);
+            let nvec = w.div_ceil(L);
+            let pw = nvec * L;
+            // Safety: the driver validated B for rows 0..k and columns j0..j0 + nc, and sized
+            // `dst` for kcp x (nc rounded to panels); rows past k are never read (zero instead)
+            // and the last partial vector of a row is a masked load of its `cols` columns.
+            unsafe {
+                let mut d = self.dst.add(q * self.kcp * NR);
+                for p in 0..self.kcp {
+                    let r0 = 2 * (self.p0 + p);
+                    let src0 = self.b.add(r0 * self.ldb + self.j0 + q * NR);
+                    let has1 = r0 + 1 < self.k;
+                    for v in 0..nvec {
+                        let cols = (w - v * L).min(L);
+                        let load = |p: *const f32| if cols == L { f.load(p) } else { f.load_partial(p, cols) };
+                        let x0 = load(src0.add(v * L));
+                        let x1 = if has1 { load(src0.add(self.ldb + v * L)) } else { f.zero() };
+                        s.store_pairs(d.add(v * L), s.round_pairs(x0, x1));
+                    }
+                    d = d.add(pw);
+                }
+            }
+            q += 1;
+        }
+    }
+}
+
+/// A tile bound to a micro-kernel shape (`R` rows, `V` vectors); built only by [`run_tile`].
+struct TileOp<'a, const R: usize, const V: usize>(&'a BTile);
+
+impl<const R: usize, const V: usize> Bf16Op for TileOp<'_, R, V> {
+    type Output = ();
+
+    #[inline(always)]
+    fn eval(self, s: Avx512Bf16) {
+        // Safety: `run_tile` picks R == rows and V == the panel width; its caller guarantees
+        // the tile's contract.
+        unsafe { micro_kernel::<R, V>(s, self.0) }
+    }
+}
+
+/// Runs a tile with the instantiation for its row count (1..=MR) and panel width (1..=NV).
+///
+/// # Safety
+/// `t.a` holds `t.kcp` steps of `MR` pairs (rows `< t.out.rows` read), `t.b` `t.kcp` steps of
+/// `nv * 16` pairs; `t.out` satisfies the [`Tile`] contract with `t.out.cols <= nv * 16`,
+/// `1 <= t.out.rows <= MR`, `1 <= nv <= NV`.
+unsafe fn run_tile(s: Avx512Bf16, nv: usize, t: &BTile) {
+    macro_rules! by_rows {
+        ($v:expr) => {
+            match t.out.rows {
+                1 => s.vectorize(TileOp::<1, { $v }>(t)),
+                2 => s.vectorize(TileOp::<2, { $v }>(t)),
+                3 => s.vectorize(TileOp::<3, { $v }>(t)),
+                4 => s.vectorize(TileOp::<4, { $v }>(t)),
+                5 => s.vectorize(TileOp::<5, { $v }>(t)),
+                6 => s.vectorize(TileOp::<6, { $v }>(t)),
+                7 => s.vectorize(TileOp::<7, { $v }>(t)),
+                _ => s.vectorize(TileOp::<MR, { $v }>(t)),
+            }
+        };
+    }
+    match nv {
+        1 => by_rows!(1),
+        2 => by_rows!(2),
+        _ => by_rows!(NV),
+    }
+}
+
+/// # Safety
+/// As [`run_tile`] with `t.out.rows == R` and panel width `V`.
+#[inline(always)]
+unsafe fn micro_kernel<const R: usize, const V: usize>(s: Avx512Bf16, t: &BTile) {
+    let f: Avx512 = s.f32();
+    let mut acc = [[f.zero(); V]; R];
+    let (mut a, mut b) = (t.a, t.b);
+    for _ in 0..t.kcp {
+        // Hints only (never fault): the next A panel and B a page ahead.
+        f.prefetch(b.wrapping_add(PREFETCH_WORDS) as *const f32);
+        f.prefetch(a.wrapping_add(PREFETCH_WORDS) as *const f32);
+        // Safety: `b` walks kcp steps of V * 16 pairs and `a` kcp steps of MR pairs, of which
+        // rows r < R are read (contract).
+        unsafe {
+            let mut bv = [s.zero_pairs(); V];
+            for (j, v) in bv.iter_mut().enumerate() {
+                *v = s.load_pairs(b.add(j * L));
+            }
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = s.broadcast_pair(a.add(r));
+                for (x, bj) in row.iter_mut().zip(&bv) {
+                    *x = s.dot_pairs(*x, av, *bj);
+                }
+            }
+            a = a.add(MR);
+            b = b.add(V * L);
+        }
+    }
+    let mut buf = core::mem::MaybeUninit::<[f32; ACC_MAX]>::uninit();
+    let bp = buf.as_mut_ptr() as *mut f32;
+    for (r, row) in acc.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            // Safety: (r * V + j) * 16 + 16 <= MR * NV * 16 = ACC_MAX.
+            unsafe { f.store(bp.add((r * V + j) * L), *v) };
+        }
+    }
+    // Safety: R x V vectors were written just above; `t.out` satisfies the `Tile` contract with
+    // rows == R and cols <= V * 16 (caller).
+    unsafe { store_acc::<Avx512, R, V>(f, &t.out, bp) }
+}
+
+/// The blocked loop nest on rows `m0..m1` (`m0` a multiple of [`MR`]) and columns `n0..n1` (`n0`
+/// a multiple of [`NR`]).
+///
+/// # Safety
+/// `g` describes valid memory for the whole problem, and no other thread accesses the part of C
+/// in these rows and columns.
+unsafe fn gemm_block(s: Avx512Bf16, buf: &mut AlignedBuf, g: &Args, (m0, m1): (usize, usize), (n0, n1): (usize, usize)) {
+    let kcp_max = k_block(KCP, g.kp);
+    let nc_fit = (C_BLOCK_FLOATS / (m1 - m0).max(1)) / NR * NR;
+    let nc_max = NC.min(nc_fit.max(NR)).min((n1 - n0).div_ceil(NR) * NR);
+    let m_pad = g.m.div_ceil(MR) * MR;
+    // Pairs and floats have the same size and alignment: the f32 scratch holds the pairs.
+    let pack = buf.get(kcp_max * nc_max).as_mut_ptr() as *mut u32;
+    let mut jc = n0;
+    while jc < n1 {
+        let nc = nc_max.min(n1 - jc);
+        let mut pc = 0;
+        loop {
+            let kcp = kcp_max.min(g.kp - pc);
+            let (first, last) = (pc == 0, pc + kcp >= g.kp);
+            s.vectorize(PackB { b: g.b, ldb: g.ldb, k: g.k, p0: pc, kcp, j0: jc, nc, dst: pack });
+            for ir in (m0..m1).step_by(MR) {
+                let rows = MR.min(m1 - ir);
+                for q in 0..nc.div_ceil(NR) {
+                    let j = q * NR;
+                    let cols = NR.min(nc - j);
+                    // Safety: rows ir..ir + rows < m1, columns jc + j..jc + j + cols <= n1, pairs
+                    // pc..pc + kcp <= kp: every offset is inside the validated problem, the
+                    // packed A (block pc, panel ir / MR) and the packed B block.
+                    unsafe {
+                        let epi = last.then(|| EpiRaw {
+                            bias: if g.bias.is_null() { g.bias } else { g.bias.add(ir) },
+                            res: if g.res.is_null() { g.res } else { g.res.add(ir * g.ldc + jc + j) },
+                            ldr: g.ldc,
+                            act: g.act,
+                        });
+                        let t = BTile {
+                            kcp,
+                            a: g.a.add(pc * m_pad + ir / MR * kcp * MR),
+                            b: pack.add(q * kcp * NR),
+                            out: Tile {
+                                kc: 0,
+                                a: core::ptr::null(),
+                                a_rs: 0,
+                                a_ks: 0,
+                                rows,
+                                b: core::ptr::null(),
+                                c: g.c.add(ir * g.ldc + jc + j),
+                                ldc: g.ldc,
+                                cols,
+                                load_c: !first,
+                                epi,
+                            },
+                        };
+                        run_tile(s, cols.div_ceil(L), &t);
+                    }
+                }
+            }
+            pc += kcp;
+            if pc >= g.kp {
+                break;
+            }
+        }
+        jc += nc;
+    }
+}
+
+/// Runs a validated problem on up to `threads` threads (split as the f32 GEMM splits).
+///
+/// # Safety
+/// `g` describes valid memory for the whole problem.
+unsafe fn gemm_split(s: Avx512Bf16, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Args) {
+    let (ranges, by_n) = match plan_split(g.m, g.n, g.k, MR, NR, L, threads) {
+        Split::N(r) => (r, true),
+        Split::M(r) => (r, false),
+    };
+    if pack.len() < ranges.len() {
+        pack.resize_with(ranges.len(), AlignedBuf::default);
+    }
+    let part = |i: usize| if by_n { ((0, g.m), ranges[i]) } else { (ranges[i], (0, g.n)) };
+    if ranges.len() == 1 {
+        let (mr, nr) = part(0);
+        // Safety: the whole problem on this thread.
+        unsafe { gemm_block(s, &mut pack[0], g, mr, nr) };
+        return;
+    }
+    #[cfg(feature = "std")]
+    {
+        let gp = super::gemm::SendPtr(*g);
+        std::thread::scope(|scope| {
+            let mut bufs = pack.iter_mut();
+            let first = bufs.next().expect("one buffer per range");
+            for (i, buf) in bufs.enumerate().take(ranges.len() - 1) {
+                let (mr, nr) = part(i + 1);
+                scope.spawn(move || {
+                    let g = gp;
+                    // Safety: the ranges are disjoint, so each thread writes its own part of C;
+                    // A, B, bias and residual are only read.
+                    unsafe { gemm_block(s, buf, &g.0, mr, nr) }
+                });
+            }
+            let (mr, nr) = part(0);
+            // Safety: as above; range 0 belongs to this thread.
+            unsafe { gemm_block(s, first, g, mr, nr) };
+        });
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        for (i, buf) in pack.iter_mut().enumerate().take(ranges.len()) {
+            let (mr, nr) = part(i);
+            // Safety: sequential; the ranges cover the problem.
+            unsafe { gemm_block(s, buf, g, mr, nr) };
+        }
+    }
+}
+
+/// [`super::gemm_packed`] in bf16: `C[m x n] = act(A * B + bias + residual)`, `m x k` taken from
+/// `a`; B is rounded to bf16 (nearest even) as it is packed, products accumulate in f32 and the
+/// epilogue runs in f32. `k == 0` gives `act(bias + residual)`.
+///
+/// Panics when a slice is too short for its shape and stride.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_bf16(ctx: &Ctx, s: &mut Scratch, a: &Bf16Matrix, n: usize, b: &[f32], ldb: usize, c: &mut [f32], ldc: usize, epi: Epilogue) {
+    let (m, k) = (a.m, a.k);
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(ldb >= n, "tmnet-lite gemm_bf16: ldb ({ldb}) < n ({n})");
+    assert!(ldc >= n, "tmnet-lite gemm_bf16: ldc ({ldc}) < n ({n})");
+    if k > 0 {
+        check_len("b", b.len(), (k - 1) * ldb + n);
+    }
+    check_len("c", c.len(), (m - 1) * ldc + n);
+    if let Some(bias) = epi.bias {
+        check_len("bias", bias.len(), m);
+    }
+    if let Some(r) = epi.residual {
+        check_len("residual", r.len(), (m - 1) * ldc + n);
+    }
+    let g = Args {
+        m,
+        n,
+        k,
+        kp: k.div_ceil(2),
+        a: a.data.as_ptr(),
+        b: b.as_ptr(),
+        ldb,
+        c: c.as_mut_ptr(),
+        ldc,
+        bias: epi.bias.map_or(core::ptr::null(), |b| b.as_ptr()),
+        res: epi.residual.map_or(core::ptr::null(), |r| r.as_ptr()),
+        act: epi.act,
+    };
+    // Safety: `a` holds ceil(m / MR) panels of ceil(k / 2) pairs in the layout the driver reads;
+    // the other slices were checked above; `c` is exclusively borrowed. The token in `a` proves
+    // AVX512-BF16.
+    unsafe { gemm_split(a.s, ctx.thread_count(), &mut s.pack, &g) }
+}
