@@ -536,10 +536,20 @@ mod tests {
         }
         // Whole reconstructions: valid meshes; with thresholds that prune nothing, the faces of
         // f32. (tau (0.5, 0.3) sits right at this random model's estimator outputs, so pruning
-        // there flips with the rounding: f32 keeps 17 faces, bf16 none; only validity is checked.)
+        // there flips with the rounding: f32 keeps 17 faces, bf16 none, which is a DegenerateMesh
+        // error; only validity is checked.)
         for tau in [[0.5, 0.3], [5.0, 5.0], [10.0, 10.0]] {
             let opts = ReconstructOptions { tau: Some(tau), ..Default::default() };
-            let (r16, r32) = (e16.reconstruct_latent(&z, &opts).unwrap(), e32.reconstruct_latent(&z, &opts).unwrap());
+            let r32 = e32.reconstruct_latent(&z, &opts).unwrap();
+            let r16 = match e16.reconstruct_latent(&z, &opts) {
+                Ok(r) => r,
+                // Pruning every face is a typed error, not an empty mesh.
+                Err(e) if tau[0] < 1.0 && e.kind() == crate::ErrorKind::DegenerateMesh => {
+                    std::eprintln!("tau {tau:?}: bf16 pruned every face ({e}); f32 kept {} faces", r32.mesh.faces.len());
+                    continue;
+                }
+                Err(e) => panic!("bf16 reconstruction at tau {tau:?}: {e}"),
+            };
             r16.mesh.validate().unwrap();
             std::eprintln!("tau {tau:?}: bf16 {} faces, f32 {} faces", r16.mesh.faces.len(), r32.mesh.faces.len());
             if tau[0] >= 10.0 {
@@ -552,6 +562,25 @@ mod tests {
         // Packed bf16 head weights take half the bytes of packed f32 (the first layers' xyz
         // columns stay f32).
         assert!(e16.prepared_bytes() < e32.prepared_bytes(), "{} vs {}", e16.prepared_bytes(), e32.prepared_bytes());
+    }
+
+    #[test]
+    fn pruning_every_face_is_a_typed_error_not_an_empty_mesh() {
+        let bytes = model();
+        let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
+        let z = e.encode_tensor(&input()).unwrap();
+        // tau 0 with a sample on every live face: every face's error (a sigmoid, > 0) exceeds
+        // the threshold.
+        let all = ReconstructOptions { tau: Some([0.0, 0.0]), min_samples_per_face: 1, ..Default::default() };
+        let err = match e.reconstruct_latent(&z, &all) {
+            Ok(r) => panic!("expected an error, got a mesh of {} faces", r.mesh.faces.len()),
+            Err(err) => err,
+        };
+        assert_eq!(err.kind(), crate::ErrorKind::DegenerateMesh, "{err}");
+        assert!(err.message().contains("removed every face"), "{err}");
+        // Without pruning the same model gives the whole deformed template.
+        let r = e.reconstruct_latent(&z, &ReconstructOptions { prune: false, ..Default::default() }).unwrap();
+        assert_eq!(r.mesh.faces.len(), e.template().1.len());
     }
 
     #[test]

@@ -289,7 +289,17 @@ pub fn estimate_and_prune(
     let before = alive.iter().filter(|&&a| a).count();
     prune::prune(alive, &face_errors, tau);
     prune::cleanup(faces, alive);
-    let pruned = before - alive.iter().filter(|&&a| a).count();
+    let after = alive.iter().filter(|&&a| a).count();
+    if after == 0 && before > 0 {
+        // The authors' code would go on with an empty mesh; an empty OBJ is no answer.
+        bail!(
+            DegenerateMesh,
+            "topology modification at stage {} removed every face (every estimated error exceeds tau {}): the model's estimator does not fit this input; raise tau or reconstruct without pruning",
+            stage,
+            tau
+        );
+    }
+    let pruned = before - after;
     let c3 = engine.now();
     Ok(PruneOutcome { pruned, face_errors, sample_ms: c1 - c0, estimate_ms: c2 - c1, prune_ms: c3 - c2 })
 }

@@ -213,10 +213,7 @@ fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Pat
     let t_start = Instant::now();
     let (rec, image, points, mut warnings, t_decoded, t_framed) = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
     let t_rec = Instant::now();
-    if rec.mesh.faces.is_empty() {
-        warnings.push("every face was pruned: the mesh is empty (try --no-prune or a larger --tau)".into());
-        ctx.ui.warn(&format!("{}: {}", input.display(), warnings.last().unwrap()));
-    }
+    // (A pipeline whose pruning removes every face is an error of the core, never an empty mesh.)
     finish(ctx, input, out, fmt, rec, image, points, warnings, [t_start, t_decoded, t_framed, t_rec])
 }
 
