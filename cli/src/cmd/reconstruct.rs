@@ -211,7 +211,7 @@ fn expand(template: &Path, input: &Path, index: usize) -> PathBuf {
 
 fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Path, fmt: Format) -> CliResult<Report> {
     let t_start = Instant::now();
-    let (rec, image, points, mut warnings, t_decoded, t_framed) = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
+    let (rec, image, points, warnings, t_decoded, t_framed) = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
     let t_rec = Instant::now();
     // (A pipeline whose pruning removes every face is an error of the core, never an empty mesh.)
     finish(ctx, input, out, fmt, rec, image, points, warnings, [t_start, t_decoded, t_framed, t_rec])
