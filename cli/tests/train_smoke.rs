@@ -36,8 +36,8 @@ fn checkpoint_step(run: &Path) -> Option<usize> {
 #[test]
 fn train_kill_resume_export_reconstruct() {
     let d = tempdir("train-smoke");
-    let run = d.join("run");
-    let run_s = run.to_str().unwrap();
+    let run_dir = d.join("run");
+    let run_s = run_dir.to_str().unwrap();
     #[rustfmt::skip]
     let tiny = [
         "--data", "synthetic:6", "--schedule", "subnet1:40@2e-3,subnet2:6,subnet3:4",
@@ -49,7 +49,7 @@ fn train_kill_resume_export_reconstruct() {
     // 1. Start; SIGKILL once a checkpoint past step 16 exists.
     let mut child = bin().args(["train", "start", "--run-dir", run_s]).args(tiny).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
-    while !checkpoint_step(&run).is_some_and(|s| s >= 16) {
+    while !checkpoint_step(&run_dir).is_some_and(|s| s >= 16) {
         if let Some(st) = child.try_wait().unwrap() {
             panic!("trainer exited before it was killed: {st}");
         }
@@ -58,16 +58,16 @@ fn train_kill_resume_export_reconstruct() {
     }
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
-    let killed_at = checkpoint_step(&run).unwrap();
+    let killed_at = checkpoint_step(&run_dir).unwrap();
     assert!((16..50).contains(&killed_at), "checkpoint at {killed_at}");
 
     // 2. Resume with the stored schedule to the end.
     let o = run(&["train", "resume", "--run-dir", run_s, "--threads", "2"]);
     assert!(o.status.success(), "resume failed: {}", stderr(&o));
-    let rows = log_rows(&run);
+    let rows = log_rows(&run_dir);
     let steps: Vec<usize> = rows.iter().map(|r| r.0).collect();
     assert_eq!(steps, (1..=50).collect::<Vec<_>>(), "log rows must continue exactly after the checkpoint");
-    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("ckpt/state.json")).unwrap()).unwrap();
+    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("ckpt/state.json")).unwrap()).unwrap();
     assert_eq!(state["done"], true);
     assert_eq!(state["stages_trained"], 3);
     let kinds: Vec<&str> = rows.iter().map(|r| r.1.as_str()).collect();
@@ -92,12 +92,19 @@ fn train_kill_resume_export_reconstruct() {
     assert_eq!(info["loadable"], true, "{info}");
     let mesh = d.join("chair.obj");
     let img = examples().into_iter().find(|p| p.ends_with("chair.png")).expect("examples/images/chair.png");
-    let o = run(&["reconstruct", img.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", mesh.to_str().unwrap()]);
+    // 50 steps do not make a useful error estimator, so the mesh is the deformation without
+    // pruning (every template face); with pruning, a model whose estimates exceed tau everywhere
+    // must give a typed error, not an empty mesh.
+    let o = run(&["reconstruct", img.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", mesh.to_str().unwrap(), "--no-prune"]);
     assert!(o.status.success(), "reconstruct failed: {}", stderr(&o));
     let (models, _) = tobj::load_obj(&mesh, &tobj::GPU_LOAD_OPTIONS).unwrap();
     let faces: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
-    assert!(faces >= 16, "{faces} faces");
+    assert_eq!(faces, 5120);
+    let pruned = d.join("pruned.obj");
+    let o = run(&["reconstruct", img.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", pruned.to_str().unwrap(), "--tau", "0,0", "--min-samples-per-face", "1"]);
+    assert!(!o.status.success() && stderr(&o).contains("removed every face"), "tau 0 must remove every face: {}", stderr(&o));
+    assert!(!pruned.exists(), "no output file on error");
     let o = run(&["train", "plot", "--run-dir", run_s]);
     assert!(o.status.success(), "plot failed: {}", stderr(&o));
-    assert!(run.join("loss.png").is_file());
+    assert!(run_dir.join("loss.png").is_file());
 }

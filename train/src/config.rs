@@ -55,6 +55,29 @@ impl StageKind {
     }
 }
 
+/// What the network reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InputKind {
+    /// Rendered views through the ResNet-18 (single-view reconstruction).
+    #[default]
+    Image,
+    /// Point clouds sampled from the ground truth through the PointNet (the paper's shape
+    /// autoencoding, TMNet-AE): every subnet's latent comes from the PointNet instead.
+    Points,
+}
+
+impl InputKind {
+    /// Parse `image` / `points`.
+    pub fn parse(s: &str) -> Result<Self> {
+        Ok(match s {
+            "image" | "images" | "svr" => InputKind::Image,
+            "points" | "point" | "ae" => InputKind::Points,
+            o => bail!("unknown input '{o}' (image, points)"),
+        })
+    }
+}
+
 /// One stage of the schedule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Stage {
@@ -181,6 +204,16 @@ pub struct RunConfig {
     /// when subnet 2 starts (0: keep the training EMA).
     #[serde(default = "default_recalibrate_at_subnet2")]
     pub recalibrate_at_subnet2: usize,
+    /// Images (SVR) or point clouds (TMNet-AE).
+    #[serde(default)]
+    pub input: InputKind,
+    /// Points per input cloud when `input` is `points` (the paper: 2500).
+    #[serde(default = "default_input_points")]
+    pub input_points: usize,
+}
+
+fn default_input_points() -> usize {
+    2500
 }
 
 fn default_recalibrate_at_subnet2() -> usize {

@@ -59,14 +59,21 @@ pub fn evaluate_core(run: &RunDir, weights: &std::path::Path, split: &str, per_c
     let src = open_source(&cfg, split)?;
     let shapes = Shapes::new(src.clone());
     let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
+    let points_in = cfg.input == crate::config::InputKind::Points;
     for i in select(src.as_ref(), per_category) {
-        let img = src.load_view(i, 0)?;
-        let view = tmnet_lite::preprocess::ImageView::rgba(&img.data, img.width, img.height);
         let base = tmnet_lite::pipeline::ReconstructOptions { prune: false, tau, ..Default::default() };
         let full = tmnet_lite::pipeline::ReconstructOptions { tau, ..Default::default() };
-        let a = engine.reconstruct(&view, &base).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let b = engine.reconstruct(&view, &full).map_err(|e| anyhow::anyhow!("{e}"))?;
         let gt = shapes.get(i)?;
+        let (a, b) = if points_in {
+            let cloud = crate::steps::fixed_cloud(&gt, cfg.input_points, cfg.seed, i);
+            (engine.reconstruct_points(&cloud, &base), engine.reconstruct_points(&cloud, &full))
+        } else {
+            let img = src.load_view(i, 0)?;
+            let view = tmnet_lite::preprocess::ImageView::rgba(&img.data, img.width, img.height);
+            (engine.reconstruct(&view, &base), engine.reconstruct(&view, &full))
+        };
+        let a = a.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let b = b.map_err(|e| anyhow::anyhow!("{e}"))?;
         let seed = 0xc0ffee ^ i as u64;
         let d = crate::infer::mesh_chamfer(&a.mesh.positions, &a.mesh.faces, &gt, points, seed) as f64;
         let f = crate::infer::mesh_chamfer(&b.mesh.positions, &b.mesh.faces, &gt, points, seed) as f64;
@@ -98,11 +105,24 @@ pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, t
     let s = cfg.arch.input_size;
     let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
     for chunk in sel.chunks(8) {
-        let mut imgs = Vec::new();
-        for &i in chunk {
-            imgs.extend(shapes.image(i, 0, s)?);
-        }
-        let rec = crate::infer::reconstruct(&model, &imgs, s, &geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0xe7a1, &dev);
+        let input = match cfg.input {
+            crate::config::InputKind::Image => {
+                let mut imgs = Vec::new();
+                for &i in chunk {
+                    imgs.extend(shapes.image(i, 0, s)?);
+                }
+                crate::infer::Input::Images(imgs, s)
+            }
+            crate::config::InputKind::Points => {
+                let mut clouds = Vec::new();
+                for &i in chunk {
+                    let gt = shapes.get(i)?;
+                    clouds.push(crate::steps::fixed_cloud(&gt, cfg.input_points, cfg.seed, i));
+                }
+                crate::infer::Input::Clouds(clouds)
+            }
+        };
+        let rec = crate::infer::reconstruct(&model, &input, &geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0xe7a1, &dev);
         for (&i, r) in chunk.iter().zip(&rec) {
             let gt = shapes.get(i)?;
             let seed = 0xc0ffee ^ i as u64;

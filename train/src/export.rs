@@ -3,12 +3,13 @@
 
 use anyhow::{anyhow, Result};
 use burn::nn::BatchNorm;
-use tmnet_lite::config::names;
+use tmnet_lite::config::{names, EncoderKind};
 use tmnet_lite::format::{DType, MetaValue};
 use tmnet_lite::{ModelConfig, WeightsWriter};
 
+use crate::config::InputKind;
 use crate::loss::to_vec;
-use crate::model::{Arch, Conv, Head, TmNet};
+use crate::model::{Arch, Conv, Head, PointLayer, TmNet};
 
 /// Folded `(scale, shift)` of a batch norm in eval mode.
 fn bn_fold(bn: &BatchNorm) -> (Vec<f32>, Vec<f32>) {
@@ -82,15 +83,46 @@ pub fn model_config(arch: &Arch, stages: usize, tau: [f32; 2]) -> ModelConfig {
     c
 }
 
-/// Serialize `model` (eval-mode statistics) to compact-format bytes.
-pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: DType, description: &str) -> Result<Vec<u8>> {
-    let cfg = model_config(arch, stages, tau);
+/// A PointNet layer as (`weight [out, in]`, `bias [out]`) with its BN folded.
+fn fold_point_layer(l: &PointLayer) -> (Vec<f32>, [usize; 2], Vec<f32>) {
+    let [i, o] = l.w.val().dims();
+    let (s, t) = bn_fold(&l.bn);
+    let w = to_vec(l.w.val());
+    let b = to_vec(l.b.val());
+    let mut wt = vec![0f32; w.len()];
+    for r in 0..i {
+        for c in 0..o {
+            wt[c * i + r] = w[r * o + c] * s[c];
+        }
+    }
+    (wt, [o, i], (0..o).map(|c| s[c] * b[c] + t[c]).collect())
+}
+
+/// Serialize `model` (eval-mode statistics) to compact-format bytes: an image model (ResNet
+/// encoder), or with `input` points a TMNet-AE model (PointNet encoder, `pointnet.*`).
+pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: DType, description: &str, input: InputKind) -> Result<Vec<u8>> {
+    let mut cfg = model_config(arch, stages, tau);
+    if input == InputKind::Points {
+        cfg.encoder = EncoderKind::PointNet;
+        cfg.name = "tmnet-lite-ae".into();
+    }
     cfg.validate().map_err(|e| anyhow!("{e}"))?;
     let mut w = WeightsWriter::new();
     w.meta_all(&cfg.to_metadata());
     w.meta("description", MetaValue::Str(description.into()));
     w.meta("source", MetaValue::Str("tmnet-lite-train (burn 0.22, Flex backend)".into()));
     let e = anyhow_fmt;
+    if input == InputKind::Points {
+        let pn = model.pointnet.as_ref().ok_or_else(|| anyhow!("a points run's checkpoint has no PointNet"))?;
+        let layers = pn.layers.iter().enumerate().map(|(k, l)| (format!("pointnet.conv{}", k + 1), l)).chain(std::iter::once(("pointnet.fc".to_string(), &pn.fc)));
+        for (name, l) in layers {
+            let (lw, shape, lb) = fold_point_layer(l);
+            w.f32(&format!("{name}.weight"), &shape, &lw, dtype).map_err(e)?;
+            w.f32(&format!("{name}.bias"), &[shape[0]], &lb, dtype).map_err(e)?;
+        }
+        write_heads(&mut w, model, stages, dtype)?;
+        return Ok(w.to_bytes());
+    }
     let enc = &model.encoder;
     let (cw, cd, cb) = fold_conv(&enc.conv1, &enc.bn1);
     w.f32("encoder.conv1.weight", &cd, &cw, dtype).map_err(e)?;
@@ -122,6 +154,11 @@ pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: D
     }
     w.f32("encoder.fc.weight", &[fout, fin], &ft, dtype).map_err(e)?;
     w.f32("encoder.fc.bias", &[fout], &to_vec(enc.fc_b.val()), dtype).map_err(e)?;
+    write_heads(&mut w, model, stages, dtype)?;
+    Ok(w.to_bytes())
+}
+
+fn write_heads(w: &mut WeightsWriter, model: &TmNet, stages: usize, dtype: DType) -> Result<()> {
     let used_heads = match stages {
         1 => 2,
         2 => 4,
@@ -129,11 +166,11 @@ pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: D
     };
     for (hi, h) in model.heads.iter().enumerate().take(used_heads) {
         for (li, (lw, shape, lb)) in fold_head(h).into_iter().enumerate() {
-            w.f32(&names::head_weight(names::HEADS[hi], li + 1), &shape, &lw, dtype).map_err(e)?;
-            w.f32(&names::head_bias(names::HEADS[hi], li + 1), &[shape[0]], &lb, dtype).map_err(e)?;
+            w.f32(&names::head_weight(names::HEADS[hi], li + 1), &shape, &lw, dtype).map_err(anyhow_fmt)?;
+            w.f32(&names::head_bias(names::HEADS[hi], li + 1), &[shape[0]], &lb, dtype).map_err(anyhow_fmt)?;
         }
     }
-    Ok(w.to_bytes())
+    Ok(())
 }
 
 fn anyhow_fmt(e: tmnet_lite::Error) -> anyhow::Error {

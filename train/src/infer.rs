@@ -28,13 +28,33 @@ pub struct Recon {
     pub v3: Vec<[f32; 3]>,
 }
 
-/// Run the pipeline up to `stages` (1..=3) on preprocessed images `[B, 3, S, S]` (flat).
-pub fn reconstruct(model: &TmNet, images: &[f32], size: usize, geo: &Geo, stages: usize, tau: [f32; 2], samples: usize, seed: u64, dev: &Device) -> Vec<Recon> {
-    let plane = 3 * size * size;
-    let b = images.len() / plane;
+/// What a batch of reconstructions reads.
+#[derive(Debug, Clone)]
+pub enum Input {
+    /// Preprocessed images `[B, 3, S, S]` (flat) and their side `S`.
+    Images(Vec<f32>, usize),
+    /// Point clouds of equal size (TMNet-AE, through the PointNet).
+    Clouds(Vec<Vec<[f32; 3]>>),
+}
+
+/// Run the pipeline up to `stages` (1..=3) on a batch of inputs.
+pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: [f32; 2], samples: usize, seed: u64, dev: &Device) -> Vec<Recon> {
     let n = geo.n();
-    let x: Tensor<4> = t2(images.to_vec(), b, plane, dev).reshape([b, 3, size, size]);
-    let z = model.encoder.forward(x);
+    let (b, z) = match input {
+        Input::Images(images, size) => {
+            let plane = 3 * size * size;
+            let b = images.len() / plane;
+            let x: Tensor<4> = t2(images.to_vec(), b, plane, dev).reshape([b, 3, *size, *size]);
+            (b, model.encoder.forward(x))
+        }
+        Input::Clouds(clouds) => {
+            let pn = model.pointnet.as_ref().expect("point-cloud input needs a model with a PointNet");
+            let m = clouds[0].len();
+            let flat: Vec<f32> = clouds.iter().flat_map(|c| c.iter().flatten().copied()).collect();
+            let x: Tensor<3> = t2(flat, clouds.len() * m, 3, dev).reshape([clouds.len(), m, 3]);
+            (clouds.len(), pn.forward(x))
+        }
+    };
     let d1 = model.head(HeadId::Deform1);
     let mut rep = Vec::with_capacity(b * n * 3);
     for _ in 0..b {

@@ -28,7 +28,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 
-pub use config::{RunConfig, Stage, StageKind};
+pub use config::{InputKind, RunConfig, Stage, StageKind};
 pub use model::{Arch, TmNet};
 
 /// `tmnet-lite train ...`
@@ -133,6 +133,13 @@ pub struct StartArgs {
     /// Log a line every N steps (when no progress bar is shown).
     #[arg(long, default_value_t = 10)]
     pub log_every: usize,
+    /// What the network reads: `image` (the ResNet on rendered views) or `points` (the PointNet on
+    /// clouds of `--input-points` GT points: TMNet-AE).
+    #[arg(long, default_value = "image")]
+    pub input: String,
+    /// Points per input cloud with `--input points`.
+    #[arg(long, default_value_t = 2500)]
+    pub input_points: usize,
     /// Overwrite an existing run directory's configuration (dangerous).
     #[arg(long)]
     pub force: bool,
@@ -267,7 +274,12 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
         val_shapes: a.val_shapes,
         log_every: a.log_every,
         recalibrate_at_subnet2: a.recalibrate_at_subnet2,
+        input: config::InputKind::parse(&a.input)?,
+        input_points: a.input_points,
     };
+    if cfg.input == config::InputKind::Points && !(16..=1 << 20).contains(&cfg.input_points) {
+        bail!("--input-points must be in 16..=1048576");
+    }
     export::model_config(&cfg.arch, 3, cfg.tau).validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     if cfg.batch < 2 {
         bail!("--batch must be at least 2 (batch norm)");
@@ -315,7 +327,11 @@ pub fn run(args: TrainArgs) -> Result<()> {
             if ck.is_none() {
                 bail!("{} has no checkpoint", a.run_dir.display());
             }
-            let model = if a.recalibrate > 0 { train::recalibrate(model, &cfg, a.recalibrate)? } else { model };
+            let points = cfg.input == config::InputKind::Points;
+            if points && a.recalibrate > 0 {
+                eprintln!("note: --recalibrate is for image models (it runs the ResNet); a points run keeps its training statistics");
+            }
+            let model = if a.recalibrate > 0 && !points { train::recalibrate(model, &cfg, a.recalibrate)? } else { model };
             let _ = &dev;
             let stages = a.stages.unwrap_or(state.stages_trained.max(1));
             let dtype = match a.dtype {
@@ -329,7 +345,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 Some([t1, t2]) if t1.is_finite() && t2.is_finite() && *t1 >= 0.0 && *t2 >= 0.0 => [*t1, *t2],
                 Some(t) => bail!("--tau needs two non-negative thresholds, got {t:?}"),
             };
-            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &desc)?;
+            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &desc, cfg.input)?;
             if let Some(p) = a.out.parent() {
                 std::fs::create_dir_all(p)?;
             }

@@ -63,6 +63,43 @@ fn stack_pts(items: &[Vec<[f32; 3]>], dev: &Device) -> Tensor<3> {
     t2(v, items.len() * n, 3, dev).reshape([items.len(), n, 3])
 }
 
+/// The input cloud of TMNet-AE for one item: `n` GT points drawn without replacement by `rng`.
+pub fn input_cloud(gt: &ShapeData, n: usize, rng: &mut SmallRng) -> Vec<[f32; 3]> {
+    geom::subset(gt.points.len(), n, rng).iter().map(|&i| gt.points[i as usize]).collect()
+}
+
+/// The fixed input cloud of shape `shape` (frozen stages, validation, evaluation): the same
+/// points every time the shape is seen, so cached latents stay valid.
+pub fn fixed_cloud(gt: &ShapeData, n: usize, seed: u64, shape: usize) -> Vec<[f32; 3]> {
+    input_cloud(gt, n, &mut SmallRng::seed_from_u64(mix(seed ^ 0xc10d ^ (shape as u64) << 20)))
+}
+
+/// Latents of a batch: the ResNet on its images, or (TMNet-AE) the PointNet on per-item clouds
+/// (fresh random subsets while the encoder trains, the shape's fixed cloud otherwise).
+pub fn batch_latent(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device, fresh: bool) -> Tensor<2> {
+    let bsz = batch.items.len();
+    match cfg.input {
+        crate::config::InputKind::Image => {
+            let s = cfg.arch.input_size;
+            let x: Tensor<4> = t2(batch.images.clone(), bsz, 3 * s * s, dev).reshape([bsz, 3, s, s]);
+            model.encoder.forward(x)
+        }
+        crate::config::InputKind::Points => {
+            let pn = model.pointnet.as_ref().expect("a points run has a PointNet");
+            let clouds: Vec<Vec<[f32; 3]>> = (0..bsz)
+                .map(|b| {
+                    if fresh {
+                        input_cloud(&batch.shapes[b], cfg.input_points, &mut rng_for(cfg.seed, batch.step, b, 8))
+                    } else {
+                        fixed_cloud(&batch.shapes[b], cfg.input_points, cfg.seed, batch.items[b].0)
+                    }
+                })
+                .collect();
+            pn.forward(stack_pts(&clouds, dev))
+        }
+    }
+}
+
 /// Latent and stage-1 vertices of one (shape, view) under the frozen encoder/deform1.
 #[derive(Debug, Clone)]
 pub struct Frozen {
@@ -78,18 +115,28 @@ pub struct Frozen {
 pub type FrozenCache = HashMap<(usize, usize), Arc<Frozen>>;
 
 /// Encoder + deform1 (+ deform2) in eval mode for the items of `batch` missing from `cache`.
-pub fn fill_frozen(cache: &mut FrozenCache, frozen: &TmNet, batch: &Batch, geo: &Geo, size: usize, need_v2: bool, dev: &Device) {
+/// With `cfg.input` points, the latent comes from the frozen PointNet on each shape's fixed cloud.
+pub fn fill_frozen(cache: &mut FrozenCache, frozen: &TmNet, batch: &Batch, geo: &Geo, cfg: &RunConfig, need_v2: bool, dev: &Device) {
+    let (size, points, n_points, seed) = (cfg.arch.input_size, cfg.input == crate::config::InputKind::Points, cfg.input_points, cfg.seed);
     let missing: Vec<usize> = (0..batch.items.len())
         .filter(|&j| cache.get(&batch.items[j]).is_none_or(|f| need_v2 && f.v2.is_none()))
         .collect();
     if missing.is_empty() {
         return;
     }
-    let plane = 3 * size * size;
-    let imgs: Vec<f32> = missing.iter().flat_map(|&j| batch.images[j * plane..(j + 1) * plane].iter().copied()).collect();
     let m = missing.len();
-    let x: Tensor<4> = t2(imgs, m, plane, dev).reshape([m, 3, size, size]);
-    let z = frozen.encoder.forward(x);
+    let z = match &frozen.pointnet {
+        Some(pn) if points => {
+            let clouds: Vec<Vec<[f32; 3]>> = missing.iter().map(|&j| fixed_cloud(&batch.shapes[j], n_points, seed, batch.items[j].0)).collect();
+            pn.forward(stack_pts(&clouds, dev))
+        }
+        _ => {
+            let plane = 3 * size * size;
+            let imgs: Vec<f32> = missing.iter().flat_map(|&j| batch.images[j * plane..(j + 1) * plane].iter().copied()).collect();
+            let x: Tensor<4> = t2(imgs, m, plane, dev).reshape([m, 3, size, size]);
+            frozen.encoder.forward(x)
+        }
+    };
     let d1 = frozen.head(HeadId::Deform1);
     let v1 = d1.forward(repeat_pts(&geo.v, m, dev), d1.latent_term(z.clone())).tanh();
     let v2 = need_v2.then(|| {
@@ -162,8 +209,8 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
     let s = cfg.arch.input_size;
     let prof = std::env::var_os("TMNET_PROFILE").is_some();
     let t0 = std::time::Instant::now();
-    let x: Tensor<4> = t2(batch.images.clone(), bsz, 3 * s * s, dev).reshape([bsz, 3, s, s]);
-    let z = model.encoder.forward(x);
+    let _ = s;
+    let z = batch_latent(model, batch, cfg, dev, true);
     if prof {
         let _ = to_vec(z.clone().detach());
         eprintln!("  encoder fwd {:.3}s", t0.elapsed().as_secs_f64());
@@ -507,11 +554,13 @@ pub fn trainable(kind: crate::config::StageKind) -> (bool, Vec<usize>) {
 }
 
 /// Freeze everything a stage does not train (frozen parts also stop updating BN statistics).
-pub fn configure(model: TmNet, kind: crate::config::StageKind) -> TmNet {
+/// In a points run (`points`), the PointNet takes the image encoder's place: it trains wherever the
+/// encoder would, and the ResNet stays frozen.
+pub fn configure(model: TmNet, kind: crate::config::StageKind, points: bool) -> TmNet {
     let (enc, heads) = trainable(kind);
-    let encoder = if enc { model.encoder.unfreeze() } else { model.encoder.freeze() };
+    let encoder = if enc && !points { model.encoder.unfreeze() } else { model.encoder.freeze() };
     let heads = model.heads.into_iter().enumerate().map(|(i, h)| if heads.contains(&i) { h.unfreeze() } else { h.freeze() }).collect();
-    let ae = kind == crate::config::StageKind::Ae;
-    let pointnet = model.pointnet.map(|p| if ae { p.unfreeze() } else { p.freeze() });
+    let pn_trains = kind == crate::config::StageKind::Ae || (points && enc);
+    let pointnet = model.pointnet.map(|p| if pn_trains { p.unfreeze() } else { p.freeze() });
     TmNet { encoder, heads, pointnet }
 }

@@ -100,7 +100,7 @@ impl RunDir {
 
 /// Load the network of the latest checkpoint (or a fresh one) and its state.
 pub fn load_model(run: &RunDir, cfg: &RunConfig, dev: &Device) -> Result<(TmNet, State, Option<PathBuf>)> {
-    let ae = cfg.schedule.iter().any(|s| s.kind == StageKind::Ae);
+    let ae = cfg.schedule.iter().any(|s| s.kind == StageKind::Ae) || cfg.input == crate::config::InputKind::Points;
     let model = TmNet::with_pointnet(&cfg.arch, cfg.seed, ae, dev);
     match run.latest_ckpt() {
         Some(d) => {
@@ -239,11 +239,24 @@ pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages:
     let mut cdf = 0f64;
     let eval = model.valid();
     for chunk in sel.chunks(8) {
-        let mut imgs = Vec::new();
-        for &i in chunk {
-            imgs.extend(val.image(i, 0, s)?);
-        }
-        let rec = crate::infer::reconstruct(&eval, &imgs, s, geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0x7a1, dev);
+        let input = match cfg.input {
+            crate::config::InputKind::Image => {
+                let mut imgs = Vec::new();
+                for &i in chunk {
+                    imgs.extend(val.image(i, 0, s)?);
+                }
+                crate::infer::Input::Images(imgs, s)
+            }
+            crate::config::InputKind::Points => {
+                let mut clouds = Vec::new();
+                for &i in chunk {
+                    let gt = val.get(i)?;
+                    clouds.push(steps::fixed_cloud(&gt, cfg.input_points, cfg.seed, i));
+                }
+                crate::infer::Input::Clouds(clouds)
+            }
+        };
+        let rec = crate::infer::reconstruct(&eval, &input, geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0x7a1, dev);
         for (&i, r) in chunk.iter().zip(&rec) {
             let gt = val.get(i)?;
             cd1 += crate::infer::mesh_chamfer(&r.v1, &geo.f, &gt, 2500, cfg.seed ^ i as u64) as f64;
@@ -325,17 +338,21 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
     while state.stage < cfg.schedule.len() {
         let si = state.stage;
         let st = cfg.schedule[si].clone();
-        if st.kind == StageKind::Subnet2 && state.step == 0 && cfg.recalibrate_at_subnet2 > 0 {
+        let points = cfg.input == crate::config::InputKind::Points;
+        if points && st.kind == StageKind::Pretrain {
+            bail!("SVR pretraining trains the image encoder: it has no place in a points run");
+        }
+        if st.kind == StageKind::Subnet2 && state.step == 0 && cfg.recalibrate_at_subnet2 > 0 && !points {
             // From here on the encoder and the stage-1 heads are frozen and run in eval mode:
             // give them precise batch-norm statistics first (the EMA of subnet 1 lags behind the
             // weights), so stage 2 trains on the latents and V1 that inference will produce.
             model = recalibrate(model, &cfg, cfg.recalibrate_at_subnet2)?;
         }
-        model = steps::configure(model, st.kind);
+        model = steps::configure(model, st.kind, points);
         if st.kind == StageKind::Subnet2 && state.step == 0 {
             // The authors alias estimate2 to estimate: start stage 2's estimator from stage 1's.
             model.heads[3] = copy_head(&model.heads[1], &dev);
-            model = steps::configure(model, st.kind);
+            model = steps::configure(model, st.kind, points);
         }
         let mut optim: ModuleOptimizer = AdamConfig::new().init();
         if state.step > 0 {
@@ -371,7 +388,7 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                 StageKind::Ae => steps::autoencoder(&model, &batch, &cfg, &dev),
                 StageKind::Subnet2 | StageKind::Subnet3 => {
                     let need_v2 = st.kind == StageKind::Subnet3;
-                    steps::fill_frozen(&mut cache, &frozen, &batch, &geo, cfg.arch.input_size, need_v2, &plain);
+                    steps::fill_frozen(&mut cache, &frozen, &batch, &geo, &cfg, need_v2, &plain);
                     let fr: Vec<_> = batch.items.iter().map(|k| cache[k].clone()).collect();
                     if need_v2 {
                         steps::subnet3(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain)

@@ -32,7 +32,7 @@ fn trainer_forward_matches_core_engine() {
     }
     model = model.valid();
     let plain = Device::flex();
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "equivalence test").unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "equivalence test", tmnet_lite_train::InputKind::Image).unwrap();
     let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let engine = Engine::new(weights, EngineOptions::default()).unwrap();
 
@@ -65,4 +65,40 @@ fn trainer_forward_matches_core_engine() {
         let d = max_abs_diff(&a, &b);
         assert!(d <= 1e-4, "{hid:?}: trainer and core differ by {d}");
     }
+}
+
+#[test]
+fn trainer_pointnet_matches_core_engine() {
+    // TMNet-AE: the PointNet (3-64-128-1024, max, fc + BN + ReLU) exported as `pointnet.*`.
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512] };
+    let dev = Device::flex().autodiff();
+    let mut model = TmNet::with_pointnet(&arch, 11, true, &dev);
+    let cloud = |k: usize, n: usize| -> Vec<[f32; 3]> {
+        (0..n).map(|i| [((i * 7 + k) as f32 * 0.137).sin() * 0.5, ((i * 3 + k) as f32 * 0.071).cos() * 0.4, ((i % 17) as f32) / 17.0 - 0.5]).collect()
+    };
+    for k in 0..3 {
+        let c: Vec<[f32; 3]> = (0..4).flat_map(|b| cloud(k * 4 + b, 300)).collect();
+        let p: Tensor<3> = t_pts(&c, &dev).reshape([4, 300, 3]);
+        let _ = model.pointnet.as_ref().unwrap().forward(p);
+    }
+    model = model.valid();
+    let plain = Device::flex();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 1, [0.1, 0.05], tmnet_lite::DType::F32, "equivalence test", tmnet_lite_train::InputKind::Points).unwrap();
+    let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    let cfg = tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap();
+    assert_eq!(cfg.encoder, tmnet_lite::config::EncoderKind::PointNet);
+    let engine = Engine::new(weights, EngineOptions::default()).unwrap();
+    let pts = cloud(99, 2500);
+    let z_train = to_vec(model.pointnet.as_ref().unwrap().forward(t_pts(&pts, &plain).reshape([1, 2500, 3])));
+    let z_core = engine.encode_points(&pts).unwrap();
+    let scale = z_train.iter().fold(0f32, |m, v| m.max(v.abs()));
+    assert!(z_train.iter().filter(|v| **v > 0.0).count() > 4, "degenerate latent");
+    let dz = max_abs_diff(&z_train, &z_core);
+    assert!(dz <= 1e-4 * scale.max(1.0), "PointNet latent differs by {dz} (max |z| {scale})");
+    let v0: Vec<[f32; 3]> = engine.template().0.to_vec();
+    let z = Tensor::<2>::from_data(burn::tensor::TensorData::new(z_train.clone(), [1, arch.latent]), &plain);
+    let h = model.head(HeadId::Deform1);
+    let a = to_vec(h.forward(t_pts(&v0, &plain).reshape([1, v0.len(), 3]), h.latent_term(z)).tanh());
+    let b = engine.head(Head::Deform1, &z_core, &v0).unwrap();
+    assert!(max_abs_diff(&a, &b) <= 1e-4, "deform1 differs by {}", max_abs_diff(&a, &b));
 }
