@@ -11,8 +11,9 @@
 //! On x86-64 hosts with AVX512-BF16 the rows named `bf16 ...` put the opt-in bf16 head path next
 //! to the f32 one (avx512) in the same run: the per-chunk GEMMs of the default model's heads
 //! (latent 512, 256-128-64) and of the authors' (latent 1024, 1027-513-256) at n = 480 points,
-//! then a whole head forward over 10 000 points, with the f32 / bf16 time ratio (> 1: bf16 is
-//! faster). Times are on-CPU per run for 1 thread (the machine is often shared), best wall
+//! then a whole head forward over 10 000 points, with the f32 / bf16 time ratios (> 1: bf16 is
+//! faster) for the AVX512-BF16 kernel and, where the process may use AMX tiles, the AMX-BF16
+//! one. Times are on-CPU per run for 1 thread (the machine is often shared), best wall
 //! otherwise.
 
 use std::hint::black_box;
@@ -206,9 +207,11 @@ fn head_weights(latent: usize, widths: &[usize], seed: &mut u64) -> Vec<u8> {
     w.to_bytes()
 }
 
-/// f32 (avx512, packed) vs bf16: the heads' per-chunk GEMMs and whole head forwards.
+/// f32 (avx512, packed) vs bf16 on AVX512-BF16 and (where the process may use the tiles) on
+/// AMX-BF16: the heads' per-chunk GEMMs and whole head forwards.
 #[cfg(target_arch = "x86_64")]
 fn bf16_rows(budget: Duration, thread_counts: &[usize], keep: &dyn Fn(&str) -> bool, seed: &mut u64) {
+    use kernels::Bf16Kernel;
     if !simd::bf16_available() || !Isa::Avx512.is_available() {
         println!("# bf16: skipped, this host has no AVX512-BF16");
         return;
@@ -227,16 +230,38 @@ fn bf16_rows(budget: Duration, thread_counts: &[usize], keep: &dyn Fn(&str) -> b
     if !any {
         return;
     }
+    let amx = Bf16Kernel::AmxBf16.is_available();
+    let kinds: Vec<Bf16Kernel> = [Bf16Kernel::Avx512Bf16, Bf16Kernel::AmxBf16].into_iter().filter(|k| k.is_available()).collect();
     println!("#");
     println!(
         "# bf16 vs f32 (f32: {}, bf16: {}); times: on-CPU per run for 1 thread, best wall otherwise",
         kernels::kernel_name(Isa::Avx512),
-        kernels::BF16_KERNEL_NAME
+        kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
     );
+    if !amx {
+        println!("# amx: not usable here (CPU, OS state or tile permission); its columns are '-'");
+    }
     println!(
-        "{:<4} {:<34} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "thr", "bf16 shape (C = A[m x k] B[k x n])", "f32 ms", "bf16 ms", "f32 GF/s", "bf16 GF/s", "f32/bf16"
+        "{:<4} {:<34} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "thr", "bf16 shape (C = A[m x k] B[k x n])", "f32 ms", "avx16 ms", "amx ms", "f32 GF/s", "avx16 GF/s", "amx GF/s", "f32/avx16", "f32/amx"
     );
+    let row = |threads: usize, name: &str, flops: f64, s32: f64, s16: &[f64], extra: &str| {
+        let (avx, amx) = (s16[0], s16.get(1).copied());
+        let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".to_string(), f);
+        println!(
+            "{:<4} {:<34} {:>9.3} {:>9.3} {:>9} {:>9.1} {:>9.1} {:>9} {:>9.2} {:>9}{extra}",
+            threads,
+            name,
+            s32 * 1e3,
+            avx * 1e3,
+            opt(amx, &|v| format!("{:.3}", v * 1e3)),
+            flops / s32 / 1e9,
+            flops / avx / 1e9,
+            opt(amx, &|v| format!("{:.1}", flops / v / 1e9)),
+            s32 / avx,
+            opt(amx, &|v| format!("{:.2}", s32 / v)),
+        );
+    };
     for &threads in thread_counts {
         let ctx = Ctx { isa: Isa::Avx512, threads };
         let mut scratch = Scratch::new();
@@ -251,27 +276,21 @@ fn bf16_rows(budget: Duration, thread_counts: &[usize], keep: &dyn Fn(&str) -> b
             let mut c = vec![0.0; m * n];
             let epi = Epilogue { bias: Some(&bias), residual: None, act: Act::Relu };
             let p32 = kernels::PackedMatrix::new(Isa::Avx512, m, k, &a, k);
-            let p16 = kernels::Bf16Matrix::new(m, k, &a, k).expect("bf16 available");
             let t32 = time_it(budget, || {
                 kernels::gemm_packed(&ctx, &mut scratch, &p32, n, &b, n, &mut c, n, epi);
                 black_box(&c);
             });
-            let t16 = time_it(budget, || {
-                kernels::gemm_bf16(&ctx, &mut scratch, &p16, n, &b, n, &mut c, n, epi);
-                black_box(&c);
-            });
+            let mut s16 = Vec::new();
+            for &kind in &kinds {
+                let p16 = kernels::Bf16Matrix::with_kernel(kind, m, k, &a, k).expect("bf16 kernel available");
+                let t16 = time_it(budget, || {
+                    kernels::gemm_bf16(&ctx, &mut scratch, &p16, n, &b, n, &mut c, n, epi);
+                    black_box(&c);
+                });
+                s16.push(ratio_secs(&t16, threads));
+            }
             let flops = 2.0 * (m * n * k) as f64;
-            let (s32, s16) = (ratio_secs(&t32, threads), ratio_secs(&t16, threads));
-            println!(
-                "{:<4} {:<34} {:>9.3} {:>9.3} {:>9.1} {:>9.1} {:>9.2}",
-                threads,
-                name,
-                s32 * 1e3,
-                s16 * 1e3,
-                flops / s32 / 1e9,
-                flops / s16 / 1e9,
-                s32 / s16
-            );
+            row(threads, name, flops, ratio_secs(&t32, threads), &s16, "");
         }
         // Whole head forwards over 10 000 points (the two estimators of the pipeline each run
         // one): every layer, the f32 xyz part, epilogues, chunking.
@@ -290,28 +309,33 @@ fn bf16_rows(budget: Duration, thread_counts: &[usize], keep: &dyn Fn(&str) -> b
                     continue;
                 }
                 let load = |p| nn::Head::load_with(&w, Isa::Avx512, Packing::Auto, p, head, latent, &widths, out, act).unwrap();
-                let (h32, h16) = (load(Precision::F32), load(Precision::Bf16));
+                let h32 = load(Precision::F32);
                 let bias = h32.latent_bias(&st, &ctx, &z).unwrap();
                 let t32 = time_it(budget, || {
                     black_box(h32.forward(&st, &ctx, &mut scratch, &bias, &pts));
                 });
-                let t16 = time_it(budget, || {
-                    black_box(h16.forward(&st, &ctx, &mut scratch, &bias, &pts));
-                });
-                let (r32, r16) = (h32.forward(&st, &ctx, &mut scratch, &bias, &pts), h16.forward(&st, &ctx, &mut scratch, &bias, &pts));
-                let dmax = r32.iter().zip(&r16).fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+                let r32 = h32.forward(&st, &ctx, &mut scratch, &bias, &pts);
+                let (mut s16, mut dmax) = (Vec::new(), 0f32);
+                for &kind in &kinds {
+                    // The bf16 kernel a head packs for follows TMNET_BF16_KERNEL (single-threaded
+                    // here: no other thread reads the environment).
+                    let before = std::env::var("TMNET_BF16_KERNEL").ok();
+                    std::env::set_var("TMNET_BF16_KERNEL", kind.name());
+                    let h16 = load(Precision::Bf16);
+                    match before {
+                        Some(v) => std::env::set_var("TMNET_BF16_KERNEL", v),
+                        None => std::env::remove_var("TMNET_BF16_KERNEL"),
+                    }
+                    assert_eq!(h16.bf16_kernel_name(), Some(kind.name()));
+                    let t16 = time_it(budget, || {
+                        black_box(h16.forward(&st, &ctx, &mut scratch, &bias, &pts));
+                    });
+                    let r16 = h16.forward(&st, &ctx, &mut scratch, &bias, &pts);
+                    dmax = r32.iter().zip(&r16).fold(dmax, |m, (a, b)| m.max((a - b).abs()));
+                    s16.push(ratio_secs(&t16, threads));
+                }
                 let flops = 2.0 * (h32.macs_per_point() * 10_000) as f64;
-                let (s32, s16) = (ratio_secs(&t32, threads), ratio_secs(&t16, threads));
-                println!(
-                    "{:<4} {:<34} {:>9.3} {:>9.3} {:>9.1} {:>9.1} {:>9.2}   max |bf16 - f32| {dmax:.1e}",
-                    threads,
-                    name,
-                    s32 * 1e3,
-                    s16 * 1e3,
-                    flops / s32 / 1e9,
-                    flops / s16 / 1e9,
-                    s32 / s16
-                );
+                row(threads, &name, flops, ratio_secs(&t32, threads), &s16, &format!("   max |bf16 - f32| {dmax:.1e}"));
             }
         }
     }

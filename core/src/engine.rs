@@ -27,7 +27,9 @@ pub struct EngineOptions {
     /// Arithmetic of the per-point MLP heads ([`Precision::F32`] by default). [`Precision::Bf16`]
     /// is opt-in reduced precision for x86-64 CPUs with AVX512-BF16 on the [`Isa::Avx512`]
     /// kernels; elsewhere (or with another `isa` forced) [`Engine::new`] returns an
-    /// `InvalidOptions` error.
+    /// `InvalidOptions` error. Its GEMMs run on AMX-BF16 tiles where the CPU has them and the OS
+    /// lets this process use them (Linux with `std`), else on AVX512-BF16
+    /// ([`Engine::head_kernel_name`]; `TMNET_BF16_KERNEL=avx512bf16|amx` overrides).
     pub precision: Precision,
 }
 
@@ -232,6 +234,13 @@ impl<'w> Engine<'w> {
     /// The arithmetic of the per-point MLP heads.
     pub fn precision(&self) -> Precision {
         self.precision
+    }
+
+    /// The GEMM kernel of the MLP heads' per-point layers after the first: the bf16 one with
+    /// [`Precision::Bf16`] (`amx-bf16-gemm-bf16-32x32` where this process may use AMX tiles,
+    /// else `avx512bf16-gemm-bf16-8x48`), the f32 kernel of [`Engine::isa`] otherwise.
+    pub fn head_kernel_name(&self) -> &'static str {
+        self.heads.iter().flatten().find_map(|h| h.bf16_kernel_name()).unwrap_or_else(|| crate::kernels::kernel_name(self.ctx.isa))
     }
 
     /// Kernel worker threads.
@@ -559,9 +568,24 @@ mod tests {
                 assert!(d < 1e-2, "bf16 vertices differ from f32 by {d}");
             }
         }
+        // The kernel in use: AMX tiles wherever this process may use them (unless
+        // TMNET_BF16_KERNEL says otherwise).
+        let want = crate::kernels::Bf16Kernel::detect().expect("bf16 available").name();
+        if std::env::var_os("TMNET_BF16_KERNEL").is_none() {
+            assert_eq!(want == crate::kernels::AMX_BF16_KERNEL_NAME, simd::amx_bf16_available());
+        }
+        assert_eq!((e16.head_kernel_name(), e16x2.head_kernel_name()), (want, want));
+        assert_eq!(e32.head_kernel_name(), crate::kernels::kernel_name(Isa::Avx512));
+        std::eprintln!("bf16 head kernel: {}", e16.head_kernel_name());
         // Packed bf16 head weights take half the bytes of packed f32 (the first layers' xyz
-        // columns stay f32).
-        assert!(e16.prepared_bytes() < e32.prepared_bytes(), "{} vs {}", e16.prepared_bytes(), e32.prepared_bytes());
+        // columns stay f32). The AMX layout pads k to 32 and rows to 16, more than the
+        // 12- and 8-wide layers of this tiny model save, so there it holds only up to that.
+        if want == crate::kernels::BF16_KERNEL_NAME {
+            assert!(e16.prepared_bytes() < e32.prepared_bytes(), "{} vs {}", e16.prepared_bytes(), e32.prepared_bytes());
+        } else {
+            // Per head: layers 24x12 and 12x8 (and 8xout) padded to 16 x 32 bf16, at most 3 KB.
+            assert!(e16.prepared_bytes() < e32.prepared_bytes() + 5 * 3 * 1024, "{} vs {}", e16.prepared_bytes(), e32.prepared_bytes());
+        }
     }
 
     #[test]

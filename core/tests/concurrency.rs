@@ -79,9 +79,12 @@ fn parallel_reconstructions_from_2_to_8_threads_equal_the_serial_ones() {
 
 #[test]
 fn an_engine_over_owned_bytes_moves_to_another_thread() {
-    let bytes = tiny_model(&Tiny::default());
+    // The sphere template: on the 80-face embedded one this random model's flat estimates remove
+    // every face (a DegenerateMesh error).
+    let bytes = tiny_model(&Tiny { embedded_template: None, ..Tiny::default() });
     let e = Engine::new(Weights::from_vec(bytes).unwrap(), common::engine_opts()).unwrap();
     let here = fingerprint(&job(&e, 3));
     let there = std::thread::spawn(move || fingerprint(&job(&e, 3))).join().unwrap();
     assert!(here == there);
 }
+

@@ -4,6 +4,11 @@
 use tmnet_lite::config::names;
 use tmnet_lite::{DType, Engine, EngineOptions, ErrorKind, ImageView, ModelConfig, ReconstructOptions, Weights, WeightsWriter};
 
+/// Thresholds at which the random test model prunes most of its stage-1 faces and only the
+/// cleanup acts at stage 2 (about 100-150 faces stay); at (0.5, 0.3) or (0.5, 1.0) its flat stage-2
+/// estimates remove every face, which is a `DegenerateMesh` error.
+const TAU: [f32; 2] = [0.5, 3.0];
+
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f32 {
@@ -80,7 +85,7 @@ fn reconstruct_is_deterministic_and_stage_options_work() {
     let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
     let px = image();
     let img = ImageView::rgba(&px, 137, 137);
-    let opts = ReconstructOptions { keep_stages: true, tau: Some([0.5, 0.3]), ..Default::default() };
+    let opts = ReconstructOptions { keep_stages: true, tau: Some(TAU), ..Default::default() };
     let a = e.reconstruct(&img, &opts).unwrap();
     let b = e.reconstruct(&img, &opts).unwrap();
     assert_eq!(a.mesh, b.mesh, "same input and seed must give the same mesh");
@@ -104,13 +109,13 @@ fn engine_is_send_sync_and_parallel_equals_serial() {
     let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { threads: 1, ..Default::default() }).unwrap();
     let px = image();
     let serial: Vec<_> = (0..4u64)
-        .map(|s| e.reconstruct(&ImageView::rgba(&px, 137, 137), &ReconstructOptions { seed: s, tau: Some([0.5, 0.3]), ..Default::default() }).unwrap().mesh)
+        .map(|s| e.reconstruct(&ImageView::rgba(&px, 137, 137), &ReconstructOptions { seed: s, tau: Some(TAU), ..Default::default() }).unwrap().mesh)
         .collect();
     let parallel: Vec<_> = std::thread::scope(|sc| {
         let hs: Vec<_> = (0..4u64)
             .map(|s| {
                 let (e, px) = (&e, &px);
-                sc.spawn(move || e.reconstruct(&ImageView::rgba(px, 137, 137), &ReconstructOptions { seed: s, tau: Some([0.5, 0.3]), ..Default::default() }).unwrap().mesh)
+                sc.spawn(move || e.reconstruct(&ImageView::rgba(px, 137, 137), &ReconstructOptions { seed: s, tau: Some(TAU), ..Default::default() }).unwrap().mesh)
             })
             .collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
@@ -153,7 +158,7 @@ fn a_stage1_model_without_estimator_deforms_without_pruning() {
 fn every_isa_gives_the_same_mesh_within_tolerance() {
     let bytes = model(true, 3);
     let px = image();
-    let opts = ReconstructOptions { tau: Some([0.5, 0.3]), ..Default::default() };
+    let opts = ReconstructOptions { tau: Some(TAU), ..Default::default() };
     let mut meshes = Vec::new();
     for isa in tmnet_lite::simd::available() {
         let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { isa: Some(isa), ..Default::default() }).unwrap();
@@ -165,3 +170,4 @@ fn every_isa_gives_the_same_mesh_within_tolerance() {
         assert!(d < 1e-4, "{}: positions differ by {d}", isa.name());
     }
 }
+

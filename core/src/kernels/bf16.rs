@@ -23,12 +23,18 @@
 //! many issue per cycle depends on the core (two on AMD Zen 4 / Zen 5, which makes this about
 //! twice the f32 kernel there; Intel Sapphire Rapids issues about one every two cycles, so this
 //! kernel is *slower* than the f32 one there). `core/benches/kernels.rs` measures both.
+//!
+//! Where the process can use AMX-BF16 tiles ([`crate::simd::amx_bf16_available`]) the same
+//! problem runs on them instead ([`Bf16Kernel::AmxBf16`], `amx.rs`): A is then packed in AMX
+//! tiles at load, B per call in 16-column tiles of the same pair layout. [`Bf16Kernel::detect`]
+//! picks the kernel a [`Bf16Matrix`] is packed for.
 
 use alloc::vec::Vec;
 
 use super::gemm::{k_block, plan_split, store_acc, EpiRaw, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
 use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
-use crate::simd::{Avx512, Avx512Bf16, Bf16Op, Simd};
+use super::amx;
+use crate::simd::{AmxBf16, Avx512, Avx512Bf16, Bf16Op, Simd};
 
 /// Rows of the micro-kernel (and of a packed A panel).
 pub(crate) const MR: usize = 8;
@@ -46,14 +52,76 @@ const NC: usize = 20 * NR;
 /// How far ahead (in `u32` of each packed stream, 4 KB) the micro-kernel prefetches.
 const PREFETCH_WORDS: usize = 1024;
 
-/// Name of the bf16 micro-kernel.
+/// Name of the AVX512-BF16 micro-kernel.
 pub const KERNEL_NAME: &str = "avx512bf16-gemm-bf16-8x48";
 
-/// An `m x k` matrix (layer weights) rounded to bf16 and packed once for [`gemm_bf16`]. Holding
-/// one proves that the host can run the bf16 kernel.
+/// Which bf16 GEMM kernel a [`Bf16Matrix`] is packed for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Bf16Kernel {
+    /// `VDPBF16PS` on zmm registers, 8 x 48 ([`KERNEL_NAME`]).
+    Avx512Bf16,
+    /// `TDPBF16PS` on AMX tiles, 32 x 32 ([`super::AMX_BF16_KERNEL_NAME`]).
+    AmxBf16,
+}
+
+impl Bf16Kernel {
+    /// Fastest first.
+    pub const ALL: [Bf16Kernel; 2] = [Bf16Kernel::AmxBf16, Bf16Kernel::Avx512Bf16];
+
+    /// The micro-kernel's name (`avx512bf16-gemm-bf16-8x48`, `amx-bf16-gemm-bf16-32x32`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Bf16Kernel::Avx512Bf16 => KERNEL_NAME,
+            Bf16Kernel::AmxBf16 => amx::KERNEL_NAME,
+        }
+    }
+
+    /// `avx512bf16` / `amx` (or the full [`Bf16Kernel::name`]), any case.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| {
+            let short = match k {
+                Bf16Kernel::Avx512Bf16 => "avx512bf16",
+                Bf16Kernel::AmxBf16 => "amx",
+            };
+            s.eq_ignore_ascii_case(short) || s.eq_ignore_ascii_case(k.name())
+        })
+    }
+
+    /// Whether this process can run it (the AMX one asks the OS for the tile permission on
+    /// the first call).
+    pub fn is_available(self) -> bool {
+        match self {
+            Bf16Kernel::Avx512Bf16 => crate::simd::bf16_available(),
+            Bf16Kernel::AmxBf16 => crate::simd::amx_bf16_available(),
+        }
+    }
+
+    /// The best available kernel, or `None` without AVX512-BF16. With `std` the environment
+    /// variable `TMNET_BF16_KERNEL=avx512bf16|amx` overrides the choice when that kernel is
+    /// available (otherwise it is ignored).
+    pub fn detect() -> Option<Self> {
+        #[cfg(feature = "std")]
+        if let Some(k) = std::env::var("TMNET_BF16_KERNEL").ok().and_then(|s| Self::from_name(&s)) {
+            if k.is_available() {
+                return Some(k);
+            }
+        }
+        Self::ALL.into_iter().find(|k| k.is_available())
+    }
+}
+
+/// The token a packed matrix proves.
+#[derive(Clone, Copy, Debug)]
+enum Kern {
+    Avx(Avx512Bf16),
+    Amx(AmxBf16),
+}
+
+/// An `m x k` matrix (layer weights) rounded to bf16 and packed once for [`gemm_bf16`], in the
+/// layout of one [`Bf16Kernel`]. Holding one proves that the host can run that kernel.
 #[derive(Clone, Debug)]
 pub struct Bf16Matrix {
-    s: Avx512Bf16,
+    kern: Kern,
     m: usize,
     k: usize,
     data: Vec<u32>,
@@ -62,21 +130,32 @@ pub struct Bf16Matrix {
 /// The pair `(x[2p], x[2p + 1])` of a row as one `u32` (a missing partner is zero), each value
 /// rounded to bf16 to nearest even.
 #[inline]
-fn pair(row: &[f32], p: usize) -> u32 {
+pub(super) fn pair(row: &[f32], p: usize) -> u32 {
     let lo = half::bf16::from_f32(row[2 * p]).to_bits() as u32;
     let hi = row.get(2 * p + 1).map_or(0, |&v| half::bf16::from_f32(v).to_bits() as u32);
     lo | (hi << 16)
 }
 
 impl Bf16Matrix {
-    /// Rounds row-major `a` (`m x k`, row stride `lda`) to bf16 and packs it, or `None` when this
-    /// host cannot run the bf16 kernel ([`crate::simd::bf16_available`]). Panics when `a` is too
-    /// short or `lda < k`.
+    /// Rounds row-major `a` (`m x k`, row stride `lda`) to bf16 and packs it for the kernel of
+    /// [`Bf16Kernel::detect`], or `None` when this host cannot run a bf16 kernel
+    /// ([`crate::simd::bf16_available`]). Panics when `a` is too short or `lda < k`.
     pub fn new(m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
-        let s = Avx512Bf16::try_new()?;
+        Self::with_kernel(Bf16Kernel::detect()?, m, k, a, lda)
+    }
+
+    /// [`Bf16Matrix::new`] for a given kernel, or `None` when this process cannot run it.
+    pub fn with_kernel(kernel: Bf16Kernel, m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
+        let kern = match kernel {
+            Bf16Kernel::Avx512Bf16 => Kern::Avx(Avx512Bf16::try_new()?),
+            Bf16Kernel::AmxBf16 => Kern::Amx(AmxBf16::try_new()?),
+        };
         assert!(lda >= k, "tmnet-lite Bf16Matrix: lda ({lda}) < k ({k})");
         if m > 0 && k > 0 {
             check_len("a", a.len(), (m - 1) * lda + k);
+        }
+        if let Kern::Amx(_) = kern {
+            return Some(Bf16Matrix { kern, m, k, data: amx::pack_a(m, k, a, lda) });
         }
         let kp = k.div_ceil(2);
         let m_pad = m.div_ceil(MR) * MR;
@@ -96,7 +175,15 @@ impl Bf16Matrix {
             }
             pc += kcb;
         }
-        Some(Bf16Matrix { s, m, k, data })
+        Some(Bf16Matrix { kern, m, k, data })
+    }
+
+    /// The kernel this matrix is packed for.
+    pub fn kernel(&self) -> Bf16Kernel {
+        match self.kern {
+            Kern::Avx(_) => Bf16Kernel::Avx512Bf16,
+            Kern::Amx(_) => Bf16Kernel::AmxBf16,
+        }
     }
 
     /// Rows (`m`).
@@ -109,7 +196,8 @@ impl Bf16Matrix {
         self.k
     }
 
-    /// Bytes of packed data held (2 per element, k rounded up to even, m to [`MR`]).
+    /// Bytes of packed data held (2 per element; AVX512-BF16: k rounded up to even, m to
+    /// [`MR`]; AMX: k rounded up to 32, m to 16).
     pub fn heap_bytes(&self) -> usize {
         self.data.capacity() * 4
     }
@@ -117,21 +205,21 @@ impl Bf16Matrix {
 
 /// A validated problem as raw parts.
 #[derive(Clone, Copy)]
-struct Args {
-    m: usize,
-    n: usize,
-    k: usize,
+pub(super) struct Args {
+    pub(super) m: usize,
+    pub(super) n: usize,
+    pub(super) k: usize,
     /// Pairs of k (`ceil(k / 2)`).
-    kp: usize,
-    /// Packed A (see [`Bf16Matrix`]).
-    a: *const u32,
-    b: *const f32,
-    ldb: usize,
-    c: *mut f32,
-    ldc: usize,
-    bias: *const f32,
-    res: *const f32,
-    act: Act,
+    pub(super) kp: usize,
+    /// Packed A (see [`Bf16Matrix`]; AMX tiles for the AMX kernel).
+    pub(super) a: *const u32,
+    pub(super) b: *const f32,
+    pub(super) ldb: usize,
+    pub(super) c: *mut f32,
+    pub(super) ldc: usize,
+    pub(super) bias: *const f32,
+    pub(super) res: *const f32,
+    pub(super) act: Act,
 }
 
 /// One bf16 micro-tile: packed A and B panels for `kcp` pairs, and where (and how) to store.
@@ -344,12 +432,33 @@ unsafe fn gemm_block(s: Avx512Bf16, buf: &mut AlignedBuf, g: &Args, (m0, m1): (u
     }
 }
 
-/// Runs a validated problem on up to `threads` threads (split as the f32 GEMM splits).
+/// The loop nest of `kern` on a part of the problem.
 ///
 /// # Safety
-/// `g` describes valid memory for the whole problem.
-unsafe fn gemm_split(s: Avx512Bf16, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Args) {
-    let (ranges, by_n) = match plan_split(g.m, g.n, g.k, MR, NR, L, threads) {
+/// As [`gemm_block`] (with `g.a` packed for `kern`).
+unsafe fn run_block(kern: Kern, buf: &mut AlignedBuf, g: &Args, rows: (usize, usize), cols: (usize, usize)) {
+    // Safety: the caller's contract; the matrix was packed for this kernel.
+    unsafe {
+        match kern {
+            Kern::Avx(s) => gemm_block(s, buf, g, rows, cols),
+            Kern::Amx(t) => amx::gemm_block(t, buf, g, rows, cols),
+        }
+    }
+}
+
+/// Runs a validated problem on up to `threads` threads (split as the f32 GEMM splits, at the
+/// kernel's block boundaries; each thread configures its own AMX tiles).
+///
+/// # Safety
+/// `g` describes valid memory for the whole problem, `g.a` packed for `s`.
+unsafe fn gemm_split(s: Kern, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Args) {
+    let (mr, nr, threads) = match s {
+        Kern::Avx(_) => (MR, NR, threads),
+        // AMX does the work of a small problem in less time than a worker takes to start (and to
+        // take its first-use tile fault): such problems stay on one thread.
+        Kern::Amx(_) => (amx::BM, amx::BN, if g.m * g.n * g.k < amx::SPLIT_MIN_MACS { 1 } else { threads }),
+    };
+    let (ranges, by_n) = match plan_split(g.m, g.n, g.k, mr, nr, L, threads) {
         Split::N(r) => (r, true),
         Split::M(r) => (r, false),
     };
@@ -360,7 +469,7 @@ unsafe fn gemm_split(s: Avx512Bf16, threads: usize, pack: &mut Vec<AlignedBuf>, 
     if ranges.len() == 1 {
         let (mr, nr) = part(0);
         // Safety: the whole problem on this thread.
-        unsafe { gemm_block(s, &mut pack[0], g, mr, nr) };
+        unsafe { run_block(s, &mut pack[0], g, mr, nr) };
         return;
     }
     #[cfg(feature = "std")]
@@ -375,12 +484,12 @@ unsafe fn gemm_split(s: Avx512Bf16, threads: usize, pack: &mut Vec<AlignedBuf>, 
                     let g = gp;
                     // Safety: the ranges are disjoint, so each thread writes its own part of C;
                     // A, B, bias and residual are only read.
-                    unsafe { gemm_block(s, buf, &g.0, mr, nr) }
+                    unsafe { run_block(s, buf, &g.0, mr, nr) }
                 });
             }
             let (mr, nr) = part(0);
             // Safety: as above; range 0 belongs to this thread.
-            unsafe { gemm_block(s, first, g, mr, nr) };
+            unsafe { run_block(s, first, g, mr, nr) };
         });
     }
     #[cfg(not(feature = "std"))]
@@ -388,7 +497,7 @@ unsafe fn gemm_split(s: Avx512Bf16, threads: usize, pack: &mut Vec<AlignedBuf>, 
         for (i, buf) in pack.iter_mut().enumerate().take(ranges.len()) {
             let (mr, nr) = part(i);
             // Safety: sequential; the ranges cover the problem.
-            unsafe { gemm_block(s, buf, g, mr, nr) };
+            unsafe { run_block(s, buf, g, mr, nr) };
         }
     }
 }
@@ -432,6 +541,6 @@ pub fn gemm_bf16(ctx: &Ctx, s: &mut Scratch, a: &Bf16Matrix, n: usize, b: &[f32]
     };
     // Safety: `a` holds ceil(m / MR) panels of ceil(k / 2) pairs in the layout the driver reads;
     // the other slices were checked above; `c` is exclusively borrowed. The token in `a` proves
-    // AVX512-BF16.
-    unsafe { gemm_split(a.s, ctx.thread_count(), &mut s.pack, &g) }
+    // AVX512-BF16 (and AMX for an AMX-packed one).
+    unsafe { gemm_split(a.kern, ctx.thread_count(), &mut s.pack, &g) }
 }

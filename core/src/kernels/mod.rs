@@ -9,7 +9,8 @@
 //!   the last columns use masked loads/stores, so edges never read out of bounds and do no
 //!   wasted work beyond lane rounding.
 //! * `gemm_bf16` with `Bf16Matrix` (x86-64 with AVX512-BF16 only, opt-in): the same GEMM with
-//!   A and B rounded to bf16 and f32 accumulation and epilogue (see `bf16.rs`).
+//!   A and B rounded to bf16 and f32 accumulation and epilogue (see `bf16.rs`); on AMX-BF16
+//!   tiles where the process may use them (`Bf16Kernel`, see `amx.rs`).
 //! * [`conv2d`] / [`conv2d_prepared`] with [`ConvWeights`]: implicit-im2col GEMM, transposed
 //!   GEMM for small outputs, Winograd F(2x2,3x3) for 3x3 stride 1 (see `conv.rs`).
 //! * [`gemv`], [`max_pool2d`], [`global_avg_pool`], [`act_inplace`].
@@ -24,6 +25,8 @@
 //! shapes require; that is a caller bug, never undefined behaviour.
 
 mod act;
+#[cfg(target_arch = "x86_64")]
+mod amx;
 #[cfg(target_arch = "x86_64")]
 mod bf16;
 mod conv;
@@ -40,7 +43,9 @@ use alloc::vec::Vec;
 use crate::simd::{self, Isa};
 
 #[cfg(target_arch = "x86_64")]
-pub use bf16::{gemm_bf16, Bf16Matrix, KERNEL_NAME as BF16_KERNEL_NAME};
+pub use amx::KERNEL_NAME as AMX_BF16_KERNEL_NAME;
+#[cfg(target_arch = "x86_64")]
+pub use bf16::{gemm_bf16, Bf16Kernel, Bf16Matrix, KERNEL_NAME as BF16_KERNEL_NAME};
 pub use conv::{conv2d, conv2d_prepared, ConvAlgo, ConvWeights};
 pub use gemm::{gemm, gemm_packed, PackedMatrix};
 pub use gemv::gemv;

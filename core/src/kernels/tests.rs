@@ -719,9 +719,9 @@ impl GemmCase {
     /// the terms' magnitudes; the reference adds `3 u S` of its own (its f32 rounding, bias,
     /// residual). tanh and sigmoid have slopes <= 1 and are within a few ULP of the exact value
     /// (the `1e-6 |want|` term). Asserted: `(k + 8) u S + 1e-6 |want|`.
-    fn check_bf16(&self, scratch: &mut Scratch) -> f64 {
-        let a = Bf16Matrix::new(self.m, self.k, &self.a, self.lda).expect("bf16 available");
-        assert_eq!((a.rows(), a.cols()), (self.m, self.k));
+    fn check_bf16(&self, kernel: Bf16Kernel, scratch: &mut Scratch) -> f64 {
+        let a = Bf16Matrix::with_kernel(kernel, self.m, self.k, &self.a, self.lda).expect("bf16 kernel available");
+        assert_eq!((a.rows(), a.cols(), a.kernel()), (self.m, self.k, kernel));
         let got = self.run_bf16(&a, 1, scratch);
         let ar: Vec<f32> = self.a.iter().map(|&v| bf16_round(v)).collect();
         let br: Vec<f32> = self.b.iter().map(|&v| bf16_round(v)).collect();
@@ -729,7 +729,8 @@ impl GemmCase {
         reference::gemm(self.m, self.n, self.k, &ar, self.lda, &br, self.ldb, &mut want, self.ldc, self.epi());
         let scale = gemm_scale(self.m, self.n, self.k, &ar, self.lda, &br, self.ldb, self.ldc, &self.epi());
         let what = alloc::format!(
-            "bf16 gemm m={} n={} k={} lda={} ldb={} ldc={} bias={} res={} act={:?}",
+            "bf16 gemm ({}) m={} n={} k={} lda={} ldb={} ldc={} bias={} res={} act={:?}",
+            kernel.name(),
             self.m,
             self.n,
             self.k,
@@ -779,7 +780,7 @@ fn bf16_gemm_random_small_shapes() {
         let strided = rng.bool();
         let mut case = GemmCase::random(&mut rng, m, n, k, strided);
         case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][(i / 4) % 4];
-        worst = worst.max(case.check_bf16(&mut scratch));
+        worst = worst.max(case.check_bf16(Bf16Kernel::Avx512Bf16, &mut scratch));
     }
     #[cfg(feature = "std")]
     std::eprintln!("bf16 small shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
@@ -814,7 +815,7 @@ fn bf16_gemm_block_boundaries_and_large_shapes() {
     for (i, &(m, n, k)) in shapes.iter().enumerate() {
         let mut case = GemmCase::random(&mut rng, m, n, k, i % 2 == 1);
         case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][i % 4];
-        worst = worst.max(case.check_bf16(&mut scratch));
+        worst = worst.max(case.check_bf16(Bf16Kernel::Avx512Bf16, &mut scratch));
     }
     #[cfg(feature = "std")]
     std::eprintln!("bf16 large shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
@@ -830,7 +831,7 @@ fn bf16_gemm_threads_bit_exact() {
     let mut scratch = Scratch::new();
     for &(m, n, k) in &[(256, 480, 512), (1027, 100, 65), (3, 2562, 256), (40, 50, 600)] {
         let case = GemmCase::random(&mut rng, m, n, k, true);
-        let a = Bf16Matrix::new(m, k, &case.a, case.lda).unwrap();
+        let a = Bf16Matrix::with_kernel(Bf16Kernel::Avx512Bf16, m, k, &case.a, case.lda).unwrap();
         let one = case.run_bf16(&a, 1, &mut scratch);
         for t in [2, 3] {
             let many = case.run_bf16(&a, t, &mut scratch);
@@ -856,19 +857,21 @@ fn bf16_gemm_rounds_both_operands_to_nearest_even() {
     let mut s = Scratch::new();
     let ones = vec![1.0f32; n];
     // C (1 x n) = [1] * B.
-    let one = Bf16Matrix::new(1, 1, &[1.0], 1).unwrap();
+    for kernel in Bf16Kernel::ALL.into_iter().filter(|k| k.is_available()) {
+    let one = Bf16Matrix::with_kernel(kernel, 1, 1, &[1.0], 1).unwrap();
     let mut c = vec![0.0; n];
     gemm_bf16(&ctx(Isa::Avx512, 1), &mut s, &one, n, &vals, n, &mut c, n, Epilogue::default());
     // (`==`: a -0.0 operand gives +0.0, the zero accumulator plus -0.0, as in the f32 GEMM.)
     for (g, &v) in c.iter().zip(&vals) {
-        assert!(*g == bf16_round(v), "B rounding of {v}: got {g}, want {}", bf16_round(v));
+        assert!(*g == bf16_round(v), "{kernel:?}: B rounding of {v}: got {g}, want {}", bf16_round(v));
     }
     // C (n x 1) = A * [1].
-    let a = Bf16Matrix::new(n, 1, &vals, 1).unwrap();
+    let a = Bf16Matrix::with_kernel(kernel, n, 1, &vals, 1).unwrap();
     let mut c = vec![0.0; n];
     gemm_bf16(&ctx(Isa::Avx512, 1), &mut s, &a, 1, &ones, 1, &mut c, 1, Epilogue::default());
     for (g, &v) in c.iter().zip(&vals) {
-        assert!(*g == bf16_round(v), "A rounding of {v}: got {g}, want {}", bf16_round(v));
+        assert!(*g == bf16_round(v), "{kernel:?}: A rounding of {v}: got {g}, want {}", bf16_round(v));
+    }
     }
     assert_eq!(bf16_round(1.0 + ulp / 2.0), 1.0);
     assert_eq!(bf16_round(1.0 + 1.5 * ulp), 1.0 + 2.0 * ulp);
@@ -879,10 +882,21 @@ fn bf16_gemm_rounds_both_operands_to_nearest_even() {
 fn bf16_matrix_exists_exactly_when_the_host_has_avx512_bf16() {
     let a = Bf16Matrix::new(3, 5, &[0.5; 15], 5);
     assert_eq!(a.is_some(), simd::bf16_available());
-    if let Some(a) = a {
+    assert_eq!(a.as_ref().map(|a| a.kernel()), Bf16Kernel::detect());
+    if let Some(a) = Bf16Matrix::with_kernel(Bf16Kernel::Avx512Bf16, 3, 5, &[0.5; 15], 5) {
         // 8 rows (one panel) x 3 pairs x 4 bytes.
         assert_eq!(a.heap_bytes(), 8 * 3 * 4);
     }
+    let amx = Bf16Matrix::with_kernel(Bf16Kernel::AmxBf16, 3, 5, &[0.5; 15], 5);
+    assert_eq!(amx.is_some(), simd::amx_bf16_available());
+    if let Some(a) = amx {
+        // One tile: 16 rows x 16 pairs x 4 bytes.
+        assert_eq!(a.heap_bytes(), 16 * 16 * 4);
+        // Preferred where available.
+        assert!(simd::bf16_available());
+    }
+    #[cfg(not(all(feature = "std", target_os = "linux")))]
+    assert!(!simd::amx_bf16_available());
     #[cfg(feature = "std")]
     assert_eq!(
         simd::bf16_available(),
@@ -900,4 +914,136 @@ fn bf16_gemm_panics_on_short_b() {
     let b = vec![0.0; 5 * 6 - 1];
     let mut c = vec![0.0; 4 * 6];
     gemm_bf16(&Ctx::new(), &mut Scratch::new(), &a, 6, &b, 6, &mut c, 6, Epilogue::default());
+}
+
+// ---------------------------------------------------------------------------------------------
+// bf16 GEMM on AMX-BF16 tiles (x86-64 Linux with `std`, opt-in through `Precision::Bf16`).
+
+/// Whether the AMX tests can run here (prints a note when they cannot).
+#[cfg(target_arch = "x86_64")]
+fn amx_or_skip(test: &str) -> bool {
+    let ok = simd::amx_bf16_available();
+    #[cfg(feature = "std")]
+    if !ok {
+        std::eprintln!("{test}: skipped, AMX-BF16 is not usable here (CPU, OS state or tile permission)");
+    }
+    let _ = test;
+    ok
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn amx_gemm_random_small_shapes() {
+    if !amx_or_skip("amx_gemm_random_small_shapes") {
+        return;
+    }
+    let mut rng = Rng::new(31);
+    let mut scratch = Scratch::new();
+    let mut worst = 0.0f64;
+    for i in 0..400 {
+        let (m, n, k) = (rng.range(1, 70), rng.range(1, 70), rng.range(1, 70));
+        // k = 1, 2, odd k and k around the 32 of a K tile often; every epilogue in turn.
+        let k = [k, 1, 2, k | 1, 31, 32, 33][i % 7];
+        let strided = rng.bool();
+        let mut case = GemmCase::random(&mut rng, m, n, k, strided);
+        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][(i / 7) % 4];
+        worst = worst.max(case.check_bf16(Bf16Kernel::AmxBf16, &mut scratch));
+    }
+    #[cfg(feature = "std")]
+    std::eprintln!("amx small shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn amx_gemm_block_boundaries_and_large_shapes() {
+    if !amx_or_skip("amx_gemm_block_boundaries_and_large_shapes") {
+        return;
+    }
+    // Straddling the 16-row / 16-column tiles, the 32 x 32 block, the 32 k of a K tile and the
+    // N block (512 KB of packed B); k = 0 (epilogue only) and k = 1; the heads' layers.
+    let mut rng = Rng::new(32);
+    let shapes = [
+        (1, 1, 1),
+        (16, 16, 32),
+        (32, 32, 64),
+        (33, 33, 65),
+        (31, 47, 31),
+        (17, 15, 1),
+        (13, 200, 0),
+        (3, 961, 3),
+        (15, 17, 1025),
+        (64, 2000, 300),
+        (256, 480, 512),
+        (128, 480, 256),
+        (3, 480, 256),
+        (1027, 40, 1027),
+        (513, 480, 1027),
+    ];
+    let mut scratch = Scratch::new();
+    let mut worst = 0.0f64;
+    for (i, &(m, n, k)) in shapes.iter().enumerate() {
+        let mut case = GemmCase::random(&mut rng, m, n, k, i % 2 == 1);
+        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][i % 4];
+        worst = worst.max(case.check_bf16(Bf16Kernel::AmxBf16, &mut scratch));
+    }
+    #[cfg(feature = "std")]
+    std::eprintln!("amx large shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn amx_gemm_threads_bit_exact() {
+    if !amx_or_skip("amx_gemm_threads_bit_exact") {
+        return;
+    }
+    // Every shape is at least SPLIT_MIN_MACS (smaller ones stay on one thread), split along M
+    // or N, with edge blocks in both.
+    let mut rng = Rng::new(33);
+    let mut scratch = Scratch::new();
+    for &(m, n, k) in &[(256, 480, 512), (1027, 480, 65), (3, 25620, 256), (40, 1000, 600), (1027, 40, 1027)] {
+        assert!(m * n * k >= amx::SPLIT_MIN_MACS);
+        let case = GemmCase::random(&mut rng, m, n, k, true);
+        let a = Bf16Matrix::with_kernel(Bf16Kernel::AmxBf16, m, k, &case.a, case.lda).unwrap();
+        let one = case.run_bf16(&a, 1, &mut scratch);
+        for t in [2, 3, 4] {
+            let many = case.run_bf16(&a, t, &mut scratch);
+            assert!(one.iter().zip(&many).all(|(x, y)| x.to_bits() == y.to_bits()), "amx {m}x{n}x{k}: {t} threads differ from 1");
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn amx_and_avx512_bf16_kernels_agree() {
+    if !amx_or_skip("amx_and_avx512_bf16_kernels_agree") {
+        return;
+    }
+    // The same rounded operands and f32 sums in another order: within the accumulation bound of
+    // both, and exactly equal where k <= 2 (one exact product pair).
+    let mut rng = Rng::new(34);
+    let mut scratch = Scratch::new();
+    for &(m, n, k) in &[(70, 70, 2), (70, 70, 1), (129, 97, 300)] {
+        let case = GemmCase::random(&mut rng, m, n, k, true);
+        let amx = case.run_bf16(&Bf16Matrix::with_kernel(Bf16Kernel::AmxBf16, m, k, &case.a, case.lda).unwrap(), 1, &mut scratch);
+        let avx = case.run_bf16(&Bf16Matrix::with_kernel(Bf16Kernel::Avx512Bf16, m, k, &case.a, case.lda).unwrap(), 1, &mut scratch);
+        if k <= 2 {
+            assert!(amx.iter().zip(&avx).all(|(x, y)| x.to_bits() == y.to_bits()), "amx vs avx512bf16 {m}x{n}x{k}");
+        } else {
+            let d = amx.iter().zip(&avx).filter(|(x, _)| !x.is_nan()).fold(0f32, |d, (x, y)| d.max((x - y).abs()));
+            assert!(d < 1e-3, "amx vs avx512bf16 {m}x{n}x{k}: {d}");
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn bf16_kernel_names_parse() {
+    for k in Bf16Kernel::ALL {
+        assert_eq!(Bf16Kernel::from_name(k.name()), Some(k));
+    }
+    assert_eq!(Bf16Kernel::from_name("AMX"), Some(Bf16Kernel::AmxBf16));
+    assert_eq!(Bf16Kernel::from_name("avx512bf16"), Some(Bf16Kernel::Avx512Bf16));
+    assert_eq!(Bf16Kernel::from_name("avx2"), None);
+    assert_eq!(Bf16Kernel::AmxBf16.name(), AMX_BF16_KERNEL_NAME);
+    assert_eq!(Bf16Kernel::Avx512Bf16.name(), BF16_KERNEL_NAME);
 }

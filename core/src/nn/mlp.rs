@@ -12,7 +12,9 @@
 //!
 //! With [`Precision::Bf16`] (x86-64 AVX512-BF16 only) every layer after the first runs the bf16
 //! GEMM ([`kernels::gemm_bf16`]) on weights rounded and packed at load; the first layer's three
-//! xyz columns (k = 3, where bf16 would save nothing) and the latent bias stay f32.
+//! xyz columns (k = 3, where bf16 would save nothing) and the latent bias stay f32. The bf16
+//! kernel is AMX-BF16 where the process may use the tiles, AVX512-BF16 otherwise
+//! ([`kernels::Bf16Kernel::detect`], reported by [`Head::bf16_kernel_name`]).
 
 use alloc::borrow::Cow;
 use alloc::vec;
@@ -163,6 +165,16 @@ impl Head {
     /// Output values per point.
     pub fn out_dim(&self) -> usize {
         self.out
+    }
+
+    /// The bf16 GEMM kernel of the layers after the first ([`kernels::Bf16Kernel::name`]), or
+    /// `None` for an f32 head.
+    pub fn bf16_kernel_name(&self) -> Option<&'static str> {
+        self.layers.iter().find_map(|l| match &l.w {
+            #[cfg(target_arch = "x86_64")]
+            LayerW::Bf16(p) => Some(p.kernel().name()),
+            _ => None,
+        })
     }
 
     /// Multiply-adds per point (excluding the once-per-image latent part).

@@ -14,7 +14,10 @@
 //!
 //! The opt-in bf16 head path has its own token, [`Avx512Bf16`] (x86-64 only), with the few pair
 //! operations (`VCVTNE2PS2BF16`, `VDPBF16PS`) the bf16 GEMM of [`crate::kernels`] is built from;
-//! [`bf16_available`] tells whether this host can run it.
+//! [`bf16_available`] tells whether this host can run it. Where the CPU has AMX-BF16, the OS
+//! saves the tile state and Linux grants the process the tile permission (`std` only),
+//! [`AmxBf16`] wraps the tile instructions (`LDTILECFG`, `TILELOADD`, `TDPBF16PS`, ...) as
+//! `asm!`, and [`amx_bf16_available`] tells whether the GEMM may use them.
 //!
 //! wasm `simd128` is compile-time only (a `+simd128` build or not); NEON is always present on
 //! aarch64.
@@ -34,7 +37,7 @@ pub use generic::Generic;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub use wasm32::Simd128;
 #[cfg(target_arch = "x86_64")]
-pub use x86::{Avx2, Avx512, Avx512Bf16, Bf16Op, Bf16Pairs};
+pub use x86::{AmxBf16, Avx2, Avx512, Avx512Bf16, Bf16Op, Bf16Pairs, TileConfig};
 
 use alloc::vec::Vec;
 
@@ -167,6 +170,21 @@ pub fn bf16_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         x86::has_avx512_bf16()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether this process can run the AMX-BF16 bf16 GEMM: x86-64 with AMX-BF16 and AMX-TILE, the
+/// OS saving the tile state (XCR0) and granting this process the tile permission (requested on
+/// the first call, Linux with `std` only), plus [`bf16_available`]. Always false without `std`,
+/// off Linux or on other architectures.
+pub fn amx_bf16_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        x86::has_amx_bf16()
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

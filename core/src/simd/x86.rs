@@ -528,3 +528,250 @@ impl Avx512Bf16 {
         unsafe { _mm512_dpbf16_ps(acc, as_bh(a.0), as_bh(b.0)) }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// AMX-BF16 (Intel Advanced Matrix Extensions) for the bf16 GEMM.
+
+/// Whether AMX-BF16 tiles can be used by this process: AVX512-BF16 (the B packing and the f32
+/// epilogue use it), CPUID leaf 7.0 EDX bits 22 (AMX-BF16) and 24 (AMX-TILE), the OS enabling
+/// XTILECFG / XTILEDATA in XCR0 (bits 17 and 18, read with `XGETBV` after checking OSXSAVE),
+/// and Linux granting the tile-data permission to the process (`arch_prctl(ARCH_REQ_XCOMP_PERM,
+/// XFEATURE_XTILEDATA)`, requested once). Cached in an atomic. Always false without `std` or off
+/// Linux (no way to ask for the permission there).
+#[inline]
+pub(super) fn has_amx_bf16() -> bool {
+    #[cfg(all(feature = "std", target_os = "linux"))]
+    {
+        amx_linux::available()
+    }
+    #[cfg(not(all(feature = "std", target_os = "linux")))]
+    {
+        false
+    }
+}
+
+#[cfg(all(feature = "std", target_os = "linux"))]
+mod amx_linux {
+    use core::arch::asm;
+    use core::arch::x86_64::{__cpuid, __cpuid_count, _xgetbv};
+    use core::sync::atomic::{AtomicU8, Ordering};
+
+    /// `arch_prctl` codes (linux/arch/x86/include/uapi/asm/prctl.h) and the tile-data state
+    /// component.
+    const SYS_ARCH_PRCTL: i64 = 158;
+    const ARCH_GET_XCOMP_PERM: i64 = 0x1022;
+    const ARCH_REQ_XCOMP_PERM: i64 = 0x1023;
+    const XFEATURE_XTILEDATA: i64 = 18;
+
+    pub(super) fn available() -> bool {
+        static CACHE: AtomicU8 = AtomicU8::new(0);
+        match CACHE.load(Ordering::Relaxed) {
+            1 => return false,
+            2 => return true,
+            _ => {}
+        }
+        let yes = super::has_avx512_bf16() && cpu_and_os_have_amx() && request_permission();
+        CACHE.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
+        yes
+    }
+
+    /// CPUID AMX-BF16 + AMX-TILE, and XCR0 with XTILECFG (bit 17) and XTILEDATA (bit 18).
+    fn cpu_and_os_have_amx() -> bool {
+        // `__cpuid` / `__cpuid_count` are safe functions in newer Rust and `unsafe` ones in older.
+        #[allow(unused_unsafe)]
+        // Safety: CPUID exists on every x86-64 CPU and only reads identification registers; leaf
+        // 7 is queried only when the maximum basic leaf reaches it.
+        let (cpu, osxsave) = unsafe {
+            let max_leaf = __cpuid(0).eax;
+            let osxsave = __cpuid(1).ecx & (1 << 27) != 0;
+            let cpu = max_leaf >= 7 && {
+                let edx = __cpuid_count(7, 0).edx;
+                edx & (1 << 22) != 0 && edx & (1 << 24) != 0
+            };
+            (cpu, osxsave)
+        };
+        if !cpu || !osxsave {
+            return false;
+        }
+        #[target_feature(enable = "xsave")]
+        unsafe fn xcr0() -> u64 {
+            // Safety: the caller checked CPUID.1:ECX.OSXSAVE, so XGETBV is enabled.
+            unsafe { _xgetbv(0) }
+        }
+        // Safety: OSXSAVE (checked above) implies XSAVE and an enabled XGETBV.
+        let xcr0 = unsafe { xcr0() };
+        xcr0 & (1 << 17) != 0 && xcr0 & (1 << 18) != 0
+    }
+
+    /// `arch_prctl(code, arg)` through the raw system call (no libc dependency).
+    fn arch_prctl(code: i64, arg: i64) -> i64 {
+        let ret: i64;
+        // Safety: system call 158 (arch_prctl) with the GET/REQ_XCOMP_PERM codes only reads its
+        // arguments (GET writes one u64 at `arg`, a valid pointer the caller passes); the kernel
+        // clobbers rcx and r11, declared here; no stack is used.
+        unsafe {
+            asm!("syscall", inlateout("rax") SYS_ARCH_PRCTL => ret, in("rdi") code, in("rsi") arg,
+                 lateout("rcx") _, lateout("r11") _, options(nostack));
+        }
+        ret
+    }
+
+    /// Asks for the tile-data permission (per process; threads created later inherit it), then
+    /// reads the granted set back.
+    fn request_permission() -> bool {
+        if arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) != 0 {
+            return false;
+        }
+        let mut granted: u64 = 0;
+        let r = arch_prctl(ARCH_GET_XCOMP_PERM, &mut granted as *mut u64 as i64);
+        r == 0 && granted & (1 << XFEATURE_XTILEDATA) != 0
+    }
+}
+
+/// Token for AMX-BF16 (with the AVX512-BF16 it is used with): the proof that the CPU has tiles,
+/// the OS saves them and this process may use them ([`crate::simd::amx_bf16_available`]).
+///
+/// The tile operations are `asm!` (the AMX intrinsics are unstable in Rust), one function per
+/// instruction and tile register. The bf16 GEMM uses a fixed register plan: `tmm0..tmm3` are
+/// the 2 x 2 accumulator tiles (C, 16 rows x 16 f32), `tmm4` / `tmm5` the two A tiles (16 rows x
+/// 16 bf16 pairs), `tmm6` / `tmm7` the two B tiles (16 pair rows x 16 columns).
+#[derive(Clone, Copy, Debug)]
+pub struct AmxBf16(());
+
+/// A 64-byte tile configuration for `LDTILECFG`.
+#[derive(Clone, Debug)]
+#[repr(C, align(64))]
+pub struct TileConfig([u8; 64]);
+
+impl TileConfig {
+    /// Palette 1 with all eight tiles 16 rows x 64 bytes (the largest shape; every tile of the
+    /// bf16 GEMM has it).
+    pub fn full() -> Self {
+        let mut c = [0u8; 64];
+        c[0] = 1;
+        for t in 0..8 {
+            c[16 + 2 * t] = 64; // colsb (u16, little endian)
+            c[48 + t] = 16; // rows
+        }
+        TileConfig(c)
+    }
+}
+
+impl AmxBf16 {
+    /// The token, if this process can use AMX-BF16 ([`crate::simd::amx_bf16_available`]; the first call asks the OS
+    /// for the tile permission).
+    #[inline]
+    pub fn try_new() -> Option<Self> {
+        has_amx_bf16().then_some(AmxBf16(()))
+    }
+
+    /// The AVX512-BF16 token this one implies.
+    #[inline(always)]
+    pub fn bf16(self) -> Avx512Bf16 {
+        Avx512Bf16(())
+    }
+
+    /// `LDTILECFG`: configures the tiles of the calling thread.
+    ///
+    /// # Safety
+    /// None beyond the token (permission granted); every other tile operation needs a loaded
+    /// configuration on the same thread, and [`AmxBf16::release`] should follow.
+    #[inline(always)]
+    pub unsafe fn configure(self, cfg: &TileConfig) {
+        // Safety: the token proves AMX-TILE and the permission; `cfg` is 64 readable, 64-byte
+        // aligned bytes with a valid palette-1 configuration (`TileConfig::full`).
+        unsafe { core::arch::asm!("ldtilecfg [{cfg}]", cfg = in(reg) cfg.0.as_ptr(), options(nostack, readonly, preserves_flags)) }
+    }
+
+    /// `TILERELEASE`: returns the tiles of the calling thread to the init state.
+    #[inline(always)]
+    pub fn release(self) {
+        // Safety: the token proves AMX-TILE; TILERELEASE is valid with or without a configuration
+        // and touches no memory.
+        unsafe { core::arch::asm!("tilerelease", options(nostack, nomem, preserves_flags)) }
+    }
+}
+
+/// `TILEZERO`, `TILELOADD` and `TILESTORED` for one tile register each.
+macro_rules! amx_tile_io {
+    ($($zero:ident, $load:ident, $store:ident => $t:literal;)*) => {
+        impl AmxBf16 {
+            $(
+                #[doc = concat!("`TILEZERO tmm", $t, "`.")]
+                ///
+                /// # Safety
+                /// A tile configuration is loaded on this thread ([`AmxBf16::configure`]).
+                #[inline(always)]
+                pub unsafe fn $zero(self) {
+                    // Safety: configuration loaded (caller), AMX-TILE (token); no memory access.
+                    unsafe { core::arch::asm!(concat!("tilezero tmm", $t), options(nostack, nomem, preserves_flags)) }
+                }
+
+                #[doc = concat!("`TILELOADD tmm", $t, "`: 16 rows of 64 bytes from `base`, `stride` bytes apart.")]
+                ///
+                /// # Safety
+                /// A tile configuration is loaded on this thread; `base + r * stride` is valid
+                /// for reading 64 bytes for every row `r < 16`.
+                #[inline(always)]
+                pub unsafe fn $load(self, base: *const u32, stride: usize) {
+                    // Safety: configuration loaded and 16 rows x 64 bytes readable (caller).
+                    unsafe {
+                        core::arch::asm!(concat!("tileloadd tmm", $t, ", [{base} + {stride}*1]"),
+                            base = in(reg) base, stride = in(reg) stride, options(nostack, readonly, preserves_flags))
+                    }
+                }
+
+                #[doc = concat!("`TILESTORED tmm", $t, "`: 16 rows of 64 bytes to `base`, `stride` bytes apart.")]
+                ///
+                /// # Safety
+                /// A tile configuration is loaded on this thread; `base + r * stride` is valid
+                /// for writing 64 bytes for every row `r < 16`.
+                #[inline(always)]
+                pub unsafe fn $store(self, base: *mut f32, stride: usize) {
+                    // Safety: configuration loaded and 16 rows x 64 bytes writable (caller).
+                    unsafe {
+                        core::arch::asm!(concat!("tilestored [{base} + {stride}*1], tmm", $t),
+                            base = in(reg) base, stride = in(reg) stride, options(nostack, preserves_flags))
+                    }
+                }
+            )*
+        }
+    };
+}
+
+amx_tile_io! {
+    zero0, load0, store0 => "0";
+    zero1, load1, store1 => "1";
+    zero2, load2, store2 => "2";
+    zero3, load3, store3 => "3";
+    zero4, load4, store4 => "4";
+    zero5, load5, store5 => "5";
+    zero6, load6, store6 => "6";
+    zero7, load7, store7 => "7";
+}
+
+/// `TDPBF16PS` for the accumulator / A / B register triples of the GEMM's plan.
+macro_rules! amx_dp {
+    ($($name:ident => $c:literal, $a:literal, $b:literal;)*) => {
+        impl AmxBf16 {
+            $(
+                #[doc = concat!("`TDPBF16PS tmm", $c, ", tmm", $a, ", tmm", $b, "`: C (16 x 16 f32) += A (16 rows x 16 bf16 pairs) * B (16 pair rows x 16 columns); products exact, sums in f32 (round to nearest even, denormals flushed).")]
+                ///
+                /// # Safety
+                /// A tile configuration is loaded on this thread.
+                #[inline(always)]
+                pub unsafe fn $name(self) {
+                    // Safety: configuration loaded (caller), AMX-BF16 (token); registers only.
+                    unsafe { core::arch::asm!(concat!("tdpbf16ps tmm", $c, ", tmm", $a, ", tmm", $b), options(nostack, nomem, preserves_flags)) }
+                }
+            )*
+        }
+    };
+}
+
+amx_dp! {
+    dp_0_4_6 => "0", "4", "6";
+    dp_1_4_7 => "1", "4", "7";
+    dp_2_5_6 => "2", "5", "6";
+    dp_3_5_7 => "3", "5", "7";
+}
