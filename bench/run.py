@@ -5,7 +5,8 @@ Alternates rounds of ours (the bench_engine example, one subprocess per round) a
 ratios of issue #10 as a Markdown table, then the peak-RSS table.
 
 Environment: BENCH_ROUNDS (default 3), BENCH_REPS (per round, default 5), BENCH_BIN (the
-bench_engine binary), BENCH_OUT (work folder, default bench/out), BENCH_WASM=0 skips the Node part.
+bench_engine binary), BENCH_OUT (work folder, default bench/out), BENCH_WASM=0 skips the Node part, BENCH_BF16=0 skips the
+opt-in bf16 rows (measured only where the CPU runs them).
 """
 import json
 import os
@@ -45,10 +46,18 @@ def load_avg():
         return ["?"] * 3
 
 
-def ours_round(model, inp, packing):
-    r = subprocess.run([BIN, "time", model, inp, "--reps", str(REPS), "--packing", packing],
+def ours_round(model, inp, packing, precision="f32"):
+    r = subprocess.run([BIN, "time", model, inp, "--reps", str(REPS), "--packing", packing, "--precision", precision],
                        check=True, capture_output=True, text=True)
     return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def bf16_supported(model, inp):
+    """Whether this CPU runs the opt-in bf16 heads (bench_engine exits 3 with the reason if not)."""
+    r = subprocess.run([BIN, "time", model, inp, "--reps", "1", "--precision", "bf16"], capture_output=True, text=True)
+    if r.returncode != 0:
+        print("# bf16 heads not measured: %s" % r.stderr.strip().splitlines()[-1:])
+    return r.returncode == 0
 
 
 def merge_best(acc, new, keys):
@@ -89,9 +98,14 @@ def main():
     def upd(k, v):
         ort[k] = [min(ort[k][0], v[0]), min(ort[k][1], v[1])]
 
+    bf16 = os.environ.get("BENCH_BF16", "1") != "0" and bf16_supported(model, inp)
+    if bf16:
+        ours["bf16"] = None
     for rnd in range(ROUNDS):
         for p in ("auto", "all"):
             ours[p] = merge_best(ours[p], ours_round(model, inp, p), keys)
+        if bf16:
+            ours["bf16"] = merge_best(ours["bf16"], ours_round(model, inp, "auto", "bf16"), keys)
         z = o1.encode(img)
         upd("enc1", best_of(REPS, lambda: o1.encode(img)))
         upd("enc2", best_of(REPS, lambda: o2.encode(img), cpu=time.process_time))
@@ -138,6 +152,26 @@ def main():
     row("deform1 MLP, 2562 vertices, 1 thread, vs ORT on the folded graph (on-CPU)", ours, "head1", "-", None, ort["head_folded"], "cpu_ms", 1)
     row("full pipeline, 1 thread (wall)", ours, "pipeline", "<= 0.7x", lambda r: r <= 0.7, ort["pipeline"])
     row("full pipeline, 1 thread (on-CPU)", ours, "pipeline", "<= 0.7x", lambda r: r <= 0.7, ort["pipeline"], "cpu_ms", 1)
+    if bf16:
+        b = ours["bf16"]
+        print()
+        print("Opt-in bf16 heads (`--precision bf16`, kernel %s) against our f32 (Packing::Auto), same run:" % b.get("head_kernel", "?"))
+        print()
+        print("| measurement, 1 thread | ours f32 ms | ours bf16 ms | speed-up | target | met |")
+        print("|---|---|---|---|---|---|")
+        for name, k, kind, target in (("deform1 MLP, 2562 vertices (on-CPU)", "head1", "cpu_ms", None),
+                                       ("full pipeline (on-CPU)", "pipeline", "cpu_ms", 2.0),
+                                       ("full pipeline (wall)", "pipeline", "wall_ms", 2.0)):
+            f, h = a[k][kind], b[k][kind]
+            sp = f / h if f and h else float("nan")
+            print("| %s | %s | %s | %.2fx | %s | %s |" % (name, fmt(f, 2), fmt(h, 2), sp, ">= 2x" if target else "-",
+                                                         ("yes" if sp >= target else "no") if target else "-"))
+        st = {x["name"]: x["ms"] for x in b["pipeline"]["stages"]}
+        sf = {x["name"]: x["ms"] for x in a["pipeline"]["stages"]}
+        print("| estimate1 + estimate2 stages (fastest pipeline run) | %s | %s | %.2fx | - | - |" % (
+            fmt(sf["estimate1"] + sf["estimate2"], 2), fmt(st["estimate1"] + st["estimate2"], 2),
+            (sf["estimate1"] + sf["estimate2"]) / (st["estimate1"] + st["estimate2"])))
+        print("final faces f32 %d, bf16 %d" % (a["faces"], b["faces"]))
     print()
     s_ours = a["enc1"]["wall_ms"] / a["enc2"]["wall_ms"]
     s_all = ours["all"]["enc1"]["wall_ms"] / ours["all"]["enc2"]["wall_ms"]

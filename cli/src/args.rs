@@ -47,6 +47,10 @@ pub struct EngineArgs {
     /// Force an instruction set (generic, avx2, avx512, neon, simd128); default: the best available.
     #[arg(long, value_name = "ISA")]
     pub isa: Option<String>,
+    /// Arithmetic of the per-point MLP heads: f32, or bf16 (opt-in reduced precision: AMX-BF16
+    /// tiles, else AVX512-BF16; x86-64 only, an error elsewhere).
+    #[arg(long, value_name = "P", default_value = "f32", value_parser = ["f32", "bf16"])]
+    pub precision: String,
 }
 
 /// Options of the reconstruction itself.

@@ -5,11 +5,11 @@
 //!     writes DIR/authors_f32.tmw and DIR/authors_f16.tmw (the authors' configuration with the
 //!     deterministic test weights, the same values tests/gen/detweights.py gives PyTorch) and
 //!     DIR/input.f32 (the 3x224x224 input of the encoder_full golden bundle)
-//! bench_engine time MODEL INPUT [--reps N] [--packing auto|all|none] [--isa NAME]
+//! bench_engine time MODEL INPUT [--reps N] [--packing auto|all|none] [--isa NAME] [--precision f32|bf16]
 //!     one JSON line: best-of-N wall and on-CPU milliseconds of the encoder on 1 and 2 threads,
 //!     the stage-1 deformation head on the 2562 template vertices, the full pipeline on 1 thread
 //!     (with its stages), the latent, the final face count and the measured FMA peak
-//! bench_engine rss MODEL INPUT [--packing P] [--threads T]
+//! bench_engine rss MODEL INPUT [--packing P] [--threads T] [--precision f32|bf16]
 //!     one JSON line: peak RSS (VmHWM) of a process that reads MODEL into memory, builds the
 //!     engine and reconstructs once, with the file size and the engine's prepared bytes
 //! ```
@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use tmnet_lite::engine::Packing;
 use tmnet_lite::simd::{self, Isa, Simd, SimdOp};
-use tmnet_lite::{DType, Engine, EngineOptions, Head, ReconstructOptions, Weights};
+use tmnet_lite::{DType, Engine, EngineOptions, Head, Precision, ReconstructOptions, Weights};
 use tmnet_lite_tests::detweights::{svr_tmnet_state_dict, ArchCfg, TensorData, DEFAULT_SEED};
 use tmnet_lite_tests::golden::Bundle;
 use tmnet_lite_weights::{convert, ConvertOptions, SourceFormat, StateDict, Tensor};
@@ -164,8 +164,19 @@ fn prepare(dir: &str) {
     println!("wrote {dir}/authors_f32.tmw, {dir}/authors_f16.tmw, {dir}/input.f32");
 }
 
-fn engine<'w>(bytes: &'w [u8], isa: Option<Isa>, threads: usize, packing: Packing) -> Engine<'w> {
-    Engine::with_packing(Weights::from_bytes(bytes).unwrap(), EngineOptions { isa, threads, clock: None, ..Default::default() }, packing).unwrap()
+fn engine<'w>(bytes: &'w [u8], isa: Option<Isa>, threads: usize, packing: Packing, precision: Precision) -> Engine<'w> {
+    Engine::with_packing(Weights::from_bytes(bytes).unwrap(), EngineOptions { isa, threads, clock: None, precision }, packing).unwrap_or_else(|e| {
+        eprintln!("bench_engine: {e}");
+        std::process::exit(3)
+    })
+}
+
+fn precision(args: &[String]) -> Precision {
+    match arg(args, "--precision").as_deref() {
+        None | Some("f32") => Precision::F32,
+        Some("bf16") => Precision::Bf16,
+        Some(o) => panic!("--precision f32|bf16, not {o}"),
+    }
 }
 
 fn json_f(v: f64) -> String {
@@ -181,10 +192,11 @@ fn time(args: &[String]) {
     let reps: usize = arg(args, "--reps").map_or(5, |v| v.parse().expect("--reps N"));
     let isa = arg(args, "--isa").map(|n| Isa::from_name(&n).expect("unknown --isa"));
     let pk = packing(args);
+    let prec = precision(args);
     let bytes = std::fs::read(model).unwrap();
     let x = read_f32(input);
-    let e1 = engine(&bytes, isa, 1, pk);
-    let e2 = engine(&bytes, isa, 2, pk);
+    let e1 = engine(&bytes, isa, 1, pk, prec);
+    let e2 = engine(&bytes, isa, 2, pk, prec);
     let z = e1.encode_tensor(&x).unwrap();
     assert_eq!(z, e2.encode_tensor(&x).unwrap(), "2 threads must give the latent of 1 thread bit for bit");
 
@@ -246,13 +258,14 @@ fn time(args: &[String]) {
     let peak = fma_peak(e1.isa());
     let z_json: Vec<String> = z.iter().map(|v| format!("{v:e}")).collect();
     println!(
-        "{{\"isa\":\"{}\",\"kernel\":\"{}\",\"packing\":\"{pk:?}\",\"reps\":{reps},\"pipeline_reps\":{pipe_reps},\"fma_peak_gflops\":{},\
+        "{{\"isa\":\"{}\",\"kernel\":\"{}\",\"head_kernel\":\"{}\",\"packing\":\"{pk:?}\",\"reps\":{reps},\"pipeline_reps\":{pipe_reps},\"fma_peak_gflops\":{},\
 \"encoder_macs\":{},\"head_macs_per_point\":{},\"vertices\":{},\
 \"enc1\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\"enc2\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\
 \"head1\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\"head2\":{{\"wall_ms\":{},\"cpu_ms\":{}}},\
 \"pipeline\":{{\"wall_ms\":{},\"cpu_ms\":{},\"stages\":[{}]}},\"faces\":{faces},\"refined\":{},\"algorithms\":\"{}\",\"z\":[{}]}}",
         e1.isa().name(),
         tmnet_lite::kernels::kernel_name(e1.isa()),
+        e1.head_kernel_name(),
         json_f(peak),
         e1.encoder_macs(),
         e1.head_macs_per_point(Head::Deform1),
@@ -291,7 +304,7 @@ fn rss(args: &[String]) {
     let base = vm_hwm();
     let bytes = std::fs::read(model).unwrap();
     let file = bytes.len();
-    let e = engine(&bytes, None, threads, pk);
+    let e = engine(&bytes, None, threads, pk, precision(args));
     let after_load = vm_hwm();
     let n = e.config().input_size;
     // Another model's input size: a synthetic image of its size instead.

@@ -70,6 +70,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Code> {
             "model": model,
             "image": image_name,
             "isa": engine.isa().name(),
+            "head_kernel": engine.head_kernel_name(),
             "available_isas": tmnet_lite::simd::available().iter().map(|i| i.name()).collect::<Vec<_>>(),
             "threads": engine.threads(),
             "runs": a.runs,
@@ -86,7 +87,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Code> {
         outln!("{o}");
     } else {
         outln!("model {} ({}), image {image_name}", model.name, model.path.as_deref().unwrap_or("bundled"));
-        outln!("isa {}, {} thread(s), {} run(s) after {} warm-up, {} stage(s), prune {}", engine.isa().name(), engine.threads(), a.runs, a.warmup, last.stats.stages, opts.prune);
+        outln!("isa {} (heads: {}), {} thread(s), {} run(s) after {} warm-up, {} stage(s), prune {}", engine.isa().name(), engine.head_kernel_name(), engine.threads(), a.runs, a.warmup, last.stats.stages, opts.prune);
         outln!("{:<10} {:>10} {:>10}", "stage", "best ms", "median ms");
         for (i, k) in FIELDS.iter().enumerate() {
             outln!("{k:<10} {:>10.2} {:>10.2}", best[i], median[i]);

@@ -69,6 +69,10 @@ pub struct EvalArgs {
     /// Views per shape (the first N; 0 = all).
     #[arg(long, default_value_t = 1)]
     pub views: usize,
+    /// Point-cloud (TMNet-AE) models: points per input cloud, drawn from each shape's ground-truth
+    /// points (the same draw every run; the paper's 2500).
+    #[arg(long, default_value_t = 2500)]
+    pub input_points: usize,
     /// At most this many shapes (evenly spaced over the split).
     #[arg(long, value_name = "N")]
     pub max_shapes: Option<usize>,
@@ -146,7 +150,8 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
         }
     }
     let ratio = if cfg.tau[0] > 0.0 { cfg.tau[1] / cfg.tau[0] } else { 0.5 };
-    let bar_total: usize = shapes.iter().map(|s| if a.views == 0 { s.n_views } else { a.views.min(s.n_views) }).sum();
+    let point_model = cfg.encoder == tmnet_lite::config::EncoderKind::PointNet;
+    let bar_total: usize = shapes.iter().map(|s| if point_model { 1 } else if a.views == 0 { s.n_views } else { a.views.min(s.n_views) }).sum();
     let ui = Ui::new(a.quiet, bar_total.max(2));
     ui.note(&format!(
         "evaluating {} {} shape(s), {bar_total} view(s), columns {:?}, model {}",
@@ -172,6 +177,25 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     let mut failures = 0usize;
     for s in &shapes {
         let pc = ds.load_points(s).map_err(|e| CliError::msg(Code::Input, e))?;
+        if point_model {
+            // TMNet-AE: the input is a cloud of the shape's own GT points (no view).
+            let cloud = input_cloud(&pc.points, a.input_points, &s.id);
+            ui.start(std::path::Path::new(&s.id));
+            let z = engine.encode_points(&cloud).map_err(|e| from_core(e, &s.id))?;
+            for (label, opts) in &runs {
+                match engine.reconstruct_latent(&z, opts) {
+                    Ok(r) => items.push(EvalItem { category: s.category.clone(), id: s.id.clone(), column: label.clone(), positions: r.mesh.positions, faces: r.mesh.faces }),
+                    Err(e) => {
+                        failures += 1;
+                        ui.warn(&format!("{}", from_core(e, &s.id)));
+                        items.push(EvalItem { category: s.category.clone(), id: s.id.clone(), column: label.clone(), positions: vec![], faces: vec![] });
+                    }
+                }
+            }
+            gt.insert(format!("{}/{}", s.category, s.id), pc.points.clone());
+            ui.done();
+            continue;
+        }
         let n_views = if a.views == 0 { s.n_views } else { a.views.min(s.n_views) };
         for v in 0..n_views {
             let view = ds.load_view(s, v).map_err(|e| CliError::msg(Code::Input, e))?;
@@ -231,4 +255,26 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
         output::write_atomic(p, body.as_bytes())?;
     }
     Ok(Code::Ok)
+}
+
+/// `n` of `points` without replacement (all of them, in order, when there are at most `n`), by a
+/// SplitMix64 stream seeded with the FNV-1a hash of the shape id: the same cloud every run.
+fn input_cloud(points: &[[f32; 3]], n: usize, id: &str) -> Vec<[f32; 3]> {
+    if points.len() <= n {
+        return points.to_vec();
+    }
+    let mut state = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+    let mut next = || {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    };
+    let mut idx: Vec<usize> = (0..points.len()).collect();
+    for i in 0..n {
+        let j = i + (next() % (points.len() - i) as u64) as usize;
+        idx.swap(i, j);
+    }
+    idx[..n].iter().map(|&i| points[i]).collect()
 }

@@ -34,7 +34,8 @@ pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
     let (weights, source) = model::load(a.model.as_deref())?;
     let (major, minor) = weights.version();
     let checksum = format!("{:016x}", weights.checksum());
-    let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None, ..Default::default() })
+    let precision = if a.precision == "bf16" { tmnet_lite::Precision::Bf16 } else { tmnet_lite::Precision::F32 };
+    let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None, precision })
         .map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
     let cfg = engine.config();
     let path = match &source {

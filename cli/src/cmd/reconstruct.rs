@@ -27,6 +27,8 @@ pub struct Report {
     pub format: Format,
     pub model: ModelJson,
     pub isa: String,
+    /// The per-point MLP heads' kernel (f32 GEMM, or the bf16 kernel with `--precision bf16`).
+    pub head_kernel: String,
     pub threads: usize,
     pub seed: u64,
     pub stages: usize,
@@ -333,6 +335,7 @@ fn finish(
         format: fmt,
         model: ctx.model.clone(),
         isa: rec.isa.name().to_string(),
+        head_kernel: ctx.engine.head_kernel_name().to_string(),
         threads: ctx.engine.threads(),
         seed: ctx.opts.seed,
         stages: rec.stats.stages,
