@@ -15,8 +15,11 @@
 //! | `heads.<h>.hidden.<i>.{w,b,bn.*}` | `<head>.l<i+2>.*` | transposed, BN folded |
 //! | `heads.<h>.wo`, `.bo` | `<head>.l<n>.*` (last layer) | transposed |
 //!
-//! `<head>` is `names::HEADS[h]` (deform1, estimate1, deform2, estimate2, refine). `pointnet.*`
-//! (the autoencoder pretraining's encoder) is not part of an image model and is ignored.
+//! `<head>` is `names::HEADS[h]` (deform1, estimate1, deform2, estimate2, refine). In an image
+//! run `pointnet.*` (the autoencoder pretraining's encoder) is not part of the model and is
+//! ignored; in a points run (`config.json` `"input": "points"`, TMNet-AE)
+//! `pointnet.layers.<i>.{w,b,bn.*}` and `pointnet.fc.*` become `pointnet.conv<i+1>.*` and
+//! `pointnet.fc.*` (transposed, BN folded) and the run's unused ResNet is ignored.
 
 use std::collections::HashSet;
 
@@ -47,6 +50,8 @@ pub struct TrainerRun {
     pub stages_trained: Option<usize>,
     /// Steps done (`state.json` `global_step`), when known.
     pub global_step: Option<usize>,
+    /// A point-cloud run (`"input": "points"`, TMNet-AE): the PointNet is the encoder.
+    pub points: bool,
 }
 
 fn bad_config(what: &str) -> ImportError {
@@ -87,7 +92,12 @@ impl TrainerRun {
             stages_trained = s.get("stages_trained").and_then(Json::as_u64).map(|x| x.min(3) as usize);
             global_step = s.get("global_step").and_then(Json::as_u64).map(|x| x as usize);
         }
-        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step })
+        let points = match c.get("input").map(|v| v.as_str()) {
+            None | Some(Some("image")) => false,
+            Some(Some("points")) => true,
+            _ => return Err(bad_config("'input' must be \"image\" or \"points\"")),
+        };
+        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step, points })
     }
 
     /// The sizes implied by the tensors alone (for `verify` without a `config.json`); input size
@@ -107,7 +117,7 @@ impl TrainerRun {
                 None => break,
             }
         }
-        TrainerRun { input_size: 128, latent: d("encoder.fc_w", 1), head_widths, enc_widths, tau: [0.1, 0.05], stages_trained: None, global_step: None }
+        TrainerRun { input_size: 128, latent: d("encoder.fc_w", 1), head_widths, enc_widths, tau: [0.1, 0.05], stages_trained: None, global_step: None, points: false }
     }
 }
 
@@ -144,7 +154,37 @@ fn heads_for(stages: usize) -> usize {
     }
 }
 
+/// The PointNet of a points run: `pointnet.layers.<i>.{w,b,bn.*}` (3-64-128-1024) and
+/// `pointnet.fc.*` (1024 -> latent), every one dense + BN.
+fn pointnet_layers(run: &TrainerRun) -> Vec<Layer> {
+    let widths = [3, 64, 128, 1024];
+    let mut v: Vec<Layer> = (0..3)
+        .map(|i| Layer {
+            canon: format!("pointnet.conv{}", i + 1),
+            weights: vec![(format!("pointnet.layers.{i}.w"), vec![widths[i], widths[i + 1]])],
+            dense: true,
+            bias: Some(format!("pointnet.layers.{i}.b")),
+            bn: Some(format!("pointnet.layers.{i}.bn")),
+            out: widths[i + 1],
+        })
+        .collect();
+    v.push(Layer {
+        canon: "pointnet.fc".into(),
+        weights: vec![("pointnet.fc.w".into(), vec![1024, run.latent])],
+        dense: true,
+        bias: Some("pointnet.fc.b".into()),
+        bn: Some("pointnet.fc.bn".into()),
+        out: run.latent,
+    });
+    v
+}
+
 fn layers(run: &TrainerRun, stages: usize) -> Vec<Layer> {
+    if run.points {
+        let mut v = pointnet_layers(run);
+        v.extend(head_layers(run, stages));
+        return v;
+    }
     let w = run.enc_widths;
     let mut v = vec![Layer::conv("encoder.conv1".into(), "encoder.conv1.weight".into(), [w[0], 3, 7, 7], "encoder.bn1".into())];
     let mut cin = w[0];
@@ -168,6 +208,12 @@ fn layers(run: &TrainerRun, stages: usize) -> Vec<Layer> {
         bn: None,
         out: run.latent,
     });
+    v.extend(head_layers(run, stages));
+    v
+}
+
+fn head_layers(run: &TrainerRun, stages: usize) -> Vec<Layer> {
+    let mut v = Vec::new();
     for (h, head) in names::HEADS.iter().enumerate().take(heads_for(stages)) {
         let p = format!("heads.{h}");
         let hw = &run.head_widths;
@@ -254,6 +300,8 @@ fn check(sd: &StateDict, ls: &[Layer], problems: &mut Vec<Problem>) {
         }
         if k.starts_with("pointnet.") {
             pointnet += 1;
+        } else if k.starts_with("encoder.") && ls.iter().any(|l| l.canon.starts_with("pointnet.")) {
+            // A points run still carries its (unused, untrained) ResNet.
         } else if k.starts_with("heads.") {
             heads += 1;
         } else {
@@ -282,6 +330,17 @@ pub fn verify_trainer(sd: &StateDict, run: &TrainerRun, stages: Option<usize>) -
 
 fn core_config(run: &TrainerRun, stages: usize, input_size: Option<usize>) -> Result<ModelConfig> {
     let w = run.enc_widths;
+    if run.points {
+        let mut c = ModelConfig::authors_svr();
+        c.encoder = tmnet_lite::config::EncoderKind::PointNet;
+        c.latent = run.latent;
+        c.head_widths = run.head_widths.clone();
+        c.stages = stages;
+        c.tau = run.tau;
+        c.name = "tmnet-lite-ae".into();
+        c.validate()?;
+        return Ok(c);
+    }
     if w != [w[0], 2 * w[0], 4 * w[0], 8 * w[0]] {
         ibail!(
             Unsupported,
@@ -315,8 +374,10 @@ fn f64s(sd: &StateDict, key: &str) -> Result<Vec<f64>> {
 /// `source`. `opts.target` must be `Auto` or `Svr`.
 pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) -> Result<(Vec<u8>, ConvertReport)> {
     crate::convert::check_requested(opts)?;
-    if opts.target == crate::Target::Ae {
-        ibail!(InvalidOptions, "a trainer checkpoint converts to an image model (tmnet-svr) only");
+    match (opts.target, run.points) {
+        (crate::Target::Ae, false) => ibail!(InvalidOptions, "this trainer run reads images: it converts to an image model (tmnet-svr) only"),
+        (crate::Target::Svr, true) => ibail!(InvalidOptions, "this trainer run reads point clouds (input \"points\"): it converts to a point-cloud model (tmnet-ae) only"),
+        _ => {}
     }
     let mut warnings = Vec::new();
     let stages = match (opts.stages, run.stages_trained) {

@@ -118,7 +118,7 @@ fn conversion_equals_the_trainers_own_export() {
     assert_eq!(c.encoder_width, 2);
 
     // The converted file runs in the core engine.
-    let e = Engine::new(ours, EngineOptions { isa: None, threads: 1, clock: None }).unwrap();
+    let e = Engine::new(ours, EngineOptions { isa: None, threads: 1, clock: None, ..Default::default() }).unwrap();
     let px: Vec<u8> = (0..64 * 64).flat_map(|i| [(i % 64 * 4) as u8, (i / 64 * 4) as u8, 128, 255]).collect();
     let r = e.reconstruct(&ImageView::rgba(&px, 64, 64), &ReconstructOptions::default()).unwrap();
     assert!(!r.mesh.faces.is_empty());
@@ -272,4 +272,77 @@ fn compare_command_measures_each_storage_type() {
         assert!(m["faces"].as_u64().unwrap() > 0, "{m}");
     }
     let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn a_points_run_converts_to_a_pointnet_model() {
+    // The fixture's heads plus a PointNet under the trainer's burn names (as `TmNet::with_pointnet`
+    // stores it: dense `[in, out]` weights, bias, batch norm), seeded values.
+    let (mut sd, run) = load();
+    let mut state = 0x5eed_u64;
+    let mut next = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    };
+    let widths = [3usize, 64, 128, 1024, run.latent];
+    let names: Vec<String> = (0..3).map(|i| format!("pointnet.layers.{i}")).chain(std::iter::once("pointnet.fc".to_string())).collect();
+    let mut layers = Vec::new();
+    for (i, p) in names.iter().enumerate() {
+        let (cin, cout) = (widths[i], widths[i + 1]);
+        let w: Vec<f32> = (0..cin * cout).map(|_| next() * (3.0 / cin as f32).sqrt()).collect();
+        let b: Vec<f32> = (0..cout).map(|_| next() * 0.1).collect();
+        let g: Vec<f32> = (0..cout).map(|_| 1.0 + 0.2 * next()).collect();
+        let be: Vec<f32> = (0..cout).map(|_| 0.1 * next()).collect();
+        let m: Vec<f32> = (0..cout).map(|_| 0.1 * next()).collect();
+        let v: Vec<f32> = (0..cout).map(|_| 0.75 + 0.25 * next()).collect();
+        for (suffix, shape, vals) in [
+            ("w", vec![cin, cout], &w),
+            ("b", vec![cout], &b),
+            ("bn.gamma", vec![cout], &g),
+            ("bn.beta", vec![cout], &be),
+            ("bn.running_mean", vec![cout], &m),
+            ("bn.running_var", vec![cout], &v),
+        ] {
+            sd.push(format!("{p}.{suffix}"), tmnet_lite_weights::Tensor::from_f32(&shape, vals)).unwrap();
+        }
+        layers.push((cin, cout, w, b, g, be, m, v));
+    }
+    let image = convert_trainer(&sd, &run, &ConvertOptions::default()).unwrap();
+    assert!(Weights::from_vec(image.0).unwrap().get("pointnet.fc.weight").is_none(), "an image run ignores its PointNet");
+    let points = TrainerRun { points: true, ..run.clone() };
+    let err = convert_trainer(&sd, &points, &ConvertOptions { target: tmnet_lite_weights::Target::Svr, ..Default::default() }).unwrap_err();
+    assert_eq!(err.kind(), ImportErrorKind::InvalidOptions, "{err}");
+    let (bytes, report) = convert_trainer(&sd, &points, &ConvertOptions::default()).unwrap();
+    assert_eq!(report.config.encoder, tmnet_lite::config::EncoderKind::PointNet);
+    let w = Weights::from_vec(bytes).unwrap();
+    assert!(w.get("encoder.conv1.weight").is_none(), "the points run's unused ResNet is not exported");
+    assert_eq!(w.get("pointnet.conv3.weight").unwrap().info.shape, vec![1024, 128]);
+    // The engine's latent against a scalar PointNet on the raw tensors (f64, BN eps 1e-5).
+    let cloud: Vec<[f32; 3]> = (0..300).map(|i| [(i as f32 * 0.37).sin() * 0.5, (i as f32 * 0.11).cos() * 0.4, (i % 23) as f32 / 23.0 - 0.5]).collect();
+    let dense = |x: &[f64], l: &(usize, usize, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>)| -> Vec<f64> {
+        let (cin, cout, w, b, g, be, m, v) = l;
+        (0..*cout)
+            .map(|o| {
+                let y = (0..*cin).map(|i| x[i] * w[i * cout + o] as f64).sum::<f64>() + b[o] as f64;
+                (y - m[o] as f64) / (v[o] as f64 + 1e-5).sqrt() * g[o] as f64 + be[o] as f64
+            })
+            .collect()
+    };
+    let mut feat = vec![f64::NEG_INFINITY; 1024];
+    for p in &cloud {
+        let x: Vec<f64> = p.iter().map(|&c| c as f64).collect();
+        let h: Vec<f64> = dense(&x, &layers[0]).into_iter().map(|v| v.max(0.0)).collect();
+        let h: Vec<f64> = dense(&h, &layers[1]).into_iter().map(|v| v.max(0.0)).collect();
+        for (f, v) in feat.iter_mut().zip(dense(&h, &layers[2])) {
+            *f = f.max(v);
+        }
+    }
+    let z_ref: Vec<f64> = dense(&feat, &layers[3]).into_iter().map(|v| v.max(0.0)).collect();
+    let e = Engine::new(w, EngineOptions::default()).unwrap();
+    let z = e.encode_points(&cloud).unwrap();
+    let scale = z_ref.iter().fold(1e-3f64, |m, v| m.max(v.abs()));
+    for (k, (a, b)) in z.iter().zip(&z_ref).enumerate() {
+        assert!((*a as f64 - b).abs() <= 1e-4 * scale, "z[{k}] = {a} vs {b}");
+    }
+    assert!(e.reconstruct_points(&cloud, &ReconstructOptions::default()).is_ok());
 }
