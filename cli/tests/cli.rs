@@ -383,6 +383,18 @@ fn data_build_then_eval() {
     let png = std::fs::read(&plot).unwrap();
     assert!(png.starts_with(b"\x89PNG"), "tau plot is a PNG");
     expect_failure(&["eval", ds.to_str().unwrap(), "--model", &model_arg(), "--tau-sweep=0.1,-1"], 2, "--tau-sweep");
+    // A point-cloud (TMNet-AE) model reads each shape's own GT points, the same draw every run,
+    // and the input size changes the result.
+    let ae = points_model().to_str().unwrap();
+    let ae_eval = |n: &str| {
+        let o = run(&["eval", ds.to_str().unwrap(), "--model", ae, "--split", "train", "--max-shapes", "2", "--protocol", "readme", "--no-emd", "--json", "-q", "--input-points", n]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+        assert_eq!(j["columns"].as_array().unwrap().len(), 3);
+        j["columns"][0]["class_mean"]["cd"].as_f64().unwrap()
+    };
+    let (a, b, c) = (ae_eval("500"), ae_eval("500"), ae_eval("100"));
+    assert!(a > 0.0 && a == b && a != c, "{a} {b} {c}");
     // A folder that is not a dataset.
     expect_failure(&["eval", d.to_str().unwrap(), "--model", &model_arg()], 3, "manifest.json");
 }
