@@ -102,26 +102,9 @@ pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, t
     let geo = Geo::sphere();
     let stages = state.stages_trained.max(1);
     let sel = select(src.as_ref(), per_category);
-    let s = cfg.arch.input_size;
     let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
     for chunk in sel.chunks(8) {
-        let input = match cfg.input {
-            crate::config::InputKind::Image => {
-                let mut imgs = Vec::new();
-                for &i in chunk {
-                    imgs.extend(shapes.image(i, 0, s)?);
-                }
-                crate::infer::Input::Images(imgs, s)
-            }
-            crate::config::InputKind::Points => {
-                let mut clouds = Vec::new();
-                for &i in chunk {
-                    let gt = shapes.get(i)?;
-                    clouds.push(crate::steps::fixed_cloud(&gt, cfg.input_points, cfg.seed, i));
-                }
-                crate::infer::Input::Clouds(clouds)
-            }
-        };
+        let input = crate::infer::Input::for_shapes(&shapes, chunk, &cfg)?;
         let rec = crate::infer::reconstruct(&model, &input, &geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0xe7a1, &dev);
         for (&i, r) in chunk.iter().zip(&rec) {
             let gt = shapes.get(i)?;

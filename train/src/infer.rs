@@ -37,6 +37,31 @@ pub enum Input {
     Clouds(Vec<Vec<[f32; 3]>>),
 }
 
+impl Input {
+    /// What the run's network reads for shapes `ids` of `shapes`: view 0 of each (image runs) or
+    /// each shape's fixed input cloud (points runs, [`crate::steps::fixed_cloud`]).
+    pub fn for_shapes(shapes: &crate::data::Shapes, ids: &[usize], cfg: &crate::config::RunConfig) -> anyhow::Result<Self> {
+        Ok(match cfg.input {
+            crate::config::InputKind::Image => {
+                let s = cfg.arch.input_size;
+                let mut imgs = Vec::new();
+                for &i in ids {
+                    imgs.extend(shapes.image(i, 0, s)?);
+                }
+                Input::Images(imgs, s)
+            }
+            crate::config::InputKind::Points => {
+                let mut clouds = Vec::with_capacity(ids.len());
+                for &i in ids {
+                    let gt = shapes.get(i)?;
+                    clouds.push(crate::steps::fixed_cloud(&gt, cfg.input_points, cfg.seed, i));
+                }
+                Input::Clouds(clouds)
+            }
+        })
+    }
+}
+
 /// Run the pipeline up to `stages` (1..=3) on a batch of inputs.
 pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: [f32; 2], samples: usize, seed: u64, dev: &Device) -> Vec<Recon> {
     let n = geo.n();

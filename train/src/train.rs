@@ -234,28 +234,11 @@ pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages:
     let n = total.min(cfg.val_shapes);
     // Spread over the split (it is ordered by category).
     let sel: Vec<usize> = (0..n).map(|k| k * total / n.max(1)).collect();
-    let s = cfg.arch.input_size;
     let mut cd1 = 0f64;
     let mut cdf = 0f64;
     let eval = model.valid();
     for chunk in sel.chunks(8) {
-        let input = match cfg.input {
-            crate::config::InputKind::Image => {
-                let mut imgs = Vec::new();
-                for &i in chunk {
-                    imgs.extend(val.image(i, 0, s)?);
-                }
-                crate::infer::Input::Images(imgs, s)
-            }
-            crate::config::InputKind::Points => {
-                let mut clouds = Vec::new();
-                for &i in chunk {
-                    let gt = val.get(i)?;
-                    clouds.push(steps::fixed_cloud(&gt, cfg.input_points, cfg.seed, i));
-                }
-                crate::infer::Input::Clouds(clouds)
-            }
-        };
+        let input = crate::infer::Input::for_shapes(val, chunk, cfg)?;
         let rec = crate::infer::reconstruct(&eval, &input, geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0x7a1, dev);
         for (&i, r) in chunk.iter().zip(&rec) {
             let gt = val.get(i)?;
