@@ -107,4 +107,52 @@ fn train_kill_resume_export_reconstruct() {
     let o = run(&["train", "plot", "--run-dir", run_s]);
     assert!(o.status.success(), "plot failed: {}", stderr(&o));
     assert!(run_dir.join("loss.png").is_file());
+
+    // 5. Append an estimator stage to the finished run; evaluate with oracle pruning.
+    let o = run(&["train", "resume", "--run-dir", run_s, "--threads", "2", "--schedule", "subnet1:40@2e-3,subnet2:6,subnet3:4,estimate:4"]);
+    assert!(o.status.success(), "estimate stage failed: {}", stderr(&o));
+    let log = std::fs::read_to_string(run_dir.join("log.csv")).unwrap();
+    let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let err2 = header.iter().position(|h| *h == "err2").expect("err2 column");
+    let est: Vec<&str> = log.lines().filter(|l| l.split(',').nth(1) == Some("estimate")).collect();
+    assert_eq!(est.len(), 4, "{log}");
+    assert!(est.iter().all(|l| l.split(',').nth(err2).is_some_and(|v| v.parse::<f64>().is_ok_and(|x| x.is_finite() && x >= 0.0))), "{log}");
+    let o = run(&["train", "eval", "--run-dir", run_s, "--split", "val", "--oracle", "--stages", "2", "--tau", "0.1,0.05", "--points", "500"]);
+    assert!(o.status.success(), "oracle eval failed: {}", stderr(&o));
+    assert!(stdout(&o).contains("oracle") && stdout(&o).contains("all"), "{}", stdout(&o));
+    let o = run(&["train", "eval", "--run-dir", run_s, "--oracle", "--weights", model.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("--oracle"), "--oracle with --weights must be refused");
+}
+
+#[test]
+fn a_square_template_points_run_reconstructs_clouds() {
+    // The initial-mesh ablation end to end: a TMNet-AE run from the unit square exports a model
+    // that carries its template; `reconstruct --points` deforms that grid.
+    let d = tempdir("train-square");
+    let run_dir = d.join("run");
+    let run_s = run_dir.to_str().unwrap();
+    #[rustfmt::skip]
+    let o = run(&[
+        "train", "start", "--run-dir", run_s, "--data", "synthetic:4", "--schedule", "subnet1:4,subnet2:2",
+        "--batch", "2", "--latent", "32", "--head-widths", "32,16,8", "--gt-points", "300", "--samples", "300",
+        "--prune-samples", "600", "--val-shapes", "2", "--input", "points", "--input-points", "256",
+        "--template", "square", "--threads", "2",
+    ]);
+    assert!(o.status.success(), "square run failed: {}", stderr(&o));
+    let model = d.join("square.tmw");
+    let o = run(&["train", "export", "--run-dir", run_s, "--out", model.to_str().unwrap()]);
+    assert!(o.status.success(), "export failed: {}", stderr(&o));
+    let o = run(&["inspect", model.to_str().unwrap(), "--json"]);
+    let info: serde_json::Value = serde_json::from_str(stdout(&o).lines().next().unwrap()).unwrap();
+    assert_eq!(info["config"]["template"], "embedded", "{info}");
+    let cloud = d.join("cloud.xyz");
+    let pts: String = (0..400).map(|i| format!("{} {} {}\n", (i as f32 * 0.1).sin() * 0.4, (i as f32 * 0.07).cos() * 0.3, (i % 9) as f32 / 18.0 - 0.25)).collect();
+    std::fs::write(&cloud, pts).unwrap();
+    let mesh = d.join("square.obj");
+    let o = run(&["reconstruct", "--points", cloud.to_str().unwrap(), "--model", model.to_str().unwrap(), "-o", mesh.to_str().unwrap(), "--no-prune"]);
+    assert!(o.status.success(), "reconstruct --points failed: {}", stderr(&o));
+    let (models, _) = tobj::load_obj(&mesh, &tobj::GPU_LOAD_OPTIONS).unwrap();
+    let faces: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+    let verts: usize = models.iter().map(|m| m.mesh.positions.len() / 3).sum();
+    assert_eq!((verts, faces), (2601, 5000));
 }

@@ -38,7 +38,7 @@ fn main() -> anyhow::Result<()> {
     for _ in 0..3 {
         let b = rx.recv()??;
         let (_, m) = steps::subnet1(&model, &b, &cfg, &geo, &dev, true);
-        let rec = tmnet_lite_train::infer::reconstruct(&eval, &tmnet_lite_train::infer::Input::Images(b.images.clone(), cfg.arch.input_size), &geo, 1, cfg.tau, 1000, 1, &plain);
+        let rec = tmnet_lite_train::infer::reconstruct(&eval, &tmnet_lite_train::infer::Input::Images(b.images.clone(), cfg.arch.input_size), &geo, 1, cfg.tau, 1000, 1, &plain, None);
         let mut cd = 0.0;
         for (r, s) in rec.iter().zip(&b.shapes) {
             let sub: Vec<[f32; 3]> = s.points.iter().step_by(4).copied().collect();

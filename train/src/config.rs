@@ -23,6 +23,10 @@ pub enum StageKind {
     Subnet3,
     /// End-to-end fine-tune of everything with the subnet-1 and subnet-2 losses.
     Finetune,
+    /// Both error estimators alone (frozen encoder and deformations, cached latents): estimate1
+    /// on samples of the stage-1 mesh, estimate2 on the stage-2 mesh of the stage-1-pruned faces.
+    /// Cheap steps for what topology modification needs most (`train eval --oracle` bounds it).
+    Estimate,
 }
 
 impl StageKind {
@@ -35,7 +39,8 @@ impl StageKind {
             "subnet2" | "s2" => StageKind::Subnet2,
             "subnet3" | "s3" => StageKind::Subnet3,
             "finetune" | "ft" => StageKind::Finetune,
-            o => bail!("unknown stage '{o}' (ae, pretrain, subnet1, subnet2, subnet3, finetune)"),
+            "estimate" | "est" => StageKind::Estimate,
+            o => bail!("unknown stage '{o}' (ae, pretrain, subnet1, subnet2, subnet3, finetune, estimate)"),
         })
     }
     /// Name.
@@ -47,11 +52,12 @@ impl StageKind {
             StageKind::Subnet2 => "subnet2",
             StageKind::Subnet3 => "subnet3",
             StageKind::Finetune => "finetune",
+            StageKind::Estimate => "estimate",
         }
     }
     /// Whether the encoder is frozen (latents can be cached).
     pub fn frozen_encoder(self) -> bool {
-        matches!(self, StageKind::Subnet2 | StageKind::Subnet3)
+        matches!(self, StageKind::Subnet2 | StageKind::Subnet3 | StageKind::Estimate)
     }
 }
 
@@ -210,6 +216,42 @@ pub struct RunConfig {
     /// Points per input cloud when `input` is `points` (the paper: 2500).
     #[serde(default = "default_input_points")]
     pub input_points: usize,
+    /// Initial mesh.
+    #[serde(default)]
+    pub template: TemplateChoice,
+}
+
+/// The initial mesh stage 1 deforms (the paper's initial-mesh ablation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TemplateChoice {
+    /// The authors' 2562-vertex sphere (built into the core).
+    #[default]
+    Sphere,
+    /// A [`SQUARE_SIDE`] x [`SQUARE_SIDE`] vertex grid on the unit square (2601 vertices, 5000
+    /// faces; exported embedded in the weights file).
+    Square,
+}
+
+/// Vertices per side of the unit-square template (2601 vertices, close to the sphere's 2562).
+pub const SQUARE_SIDE: usize = 51;
+
+impl TemplateChoice {
+    /// `sphere` or `square`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "sphere" => Ok(TemplateChoice::Sphere),
+            "square" => Ok(TemplateChoice::Square),
+            o => bail!("unknown template '{o}' (sphere, square)"),
+        }
+    }
+    /// The template mesh (the core's construction, so training and inference share it).
+    pub fn mesh(self) -> tmnet_lite::mesh::Mesh {
+        match self {
+            TemplateChoice::Sphere => tmnet_lite::mesh::template::sphere2562(),
+            TemplateChoice::Square => tmnet_lite::mesh::template::unit_square(SQUARE_SIDE).expect("SQUARE_SIDE is in range"),
+        }
+    }
 }
 
 fn default_input_points() -> usize {

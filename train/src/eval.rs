@@ -89,7 +89,7 @@ pub fn evaluate_core(run: &RunDir, weights: &std::path::Path, split: &str, per_c
 }
 
 /// Evaluate `split`; returns per-category results (and an `all` entry).
-pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, tau: Option<[f32; 2]>) -> Result<(BTreeMap<String, CategoryResult>, usize, usize)> {
+pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, tau: Option<[f32; 2]>, oracle: bool, stages: Option<usize>) -> Result<(BTreeMap<String, CategoryResult>, usize, usize)> {
     let mut cfg = run.read_config()?;
     if let Some(t) = tau {
         cfg.tau = t;
@@ -99,13 +99,14 @@ pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, t
     let model = burn::module::Module::valid(&model);
     let src = open_source(&cfg, split)?;
     let shapes = Shapes::new(src.clone());
-    let geo = Geo::sphere();
-    let stages = state.stages_trained.max(1);
+    let geo = Geo::new(cfg.template);
+    let stages = stages.unwrap_or(state.stages_trained).clamp(1, 3);
     let sel = select(src.as_ref(), per_category);
     let mut res: BTreeMap<String, CategoryResult> = BTreeMap::new();
     for chunk in sel.chunks(8) {
         let input = crate::infer::Input::for_shapes(&shapes, chunk, &cfg)?;
-        let rec = crate::infer::reconstruct(&model, &input, &geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0xe7a1, &dev);
+        let gts = if oracle { Some(chunk.iter().map(|&i| shapes.get(i)).collect::<Result<Vec<_>>>()?) } else { None };
+        let rec = crate::infer::reconstruct(&model, &input, &geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0xe7a1, &dev, gts.as_deref());
         for (&i, r) in chunk.iter().zip(&rec) {
             let gt = shapes.get(i)?;
             let seed = 0xc0ffee ^ i as u64;
@@ -142,12 +143,16 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
     };
     let (res, stages, steps) = match &a.weights {
         Some(w) => {
+            anyhow::ensure!(!a.oracle, "--oracle evaluates the checkpoint, not an exported weights file (drop --weights)");
             let r = evaluate_core(&run, w, &a.split, a.per_category, a.points, tau)?;
             println!("core engine on {}", w.display());
             (r, 0, 0)
         }
-        None => evaluate(&run, &a.split, a.per_category, a.points, tau)?,
+        None => evaluate(&run, &a.split, a.per_category, a.points, tau, a.oracle, a.stages)?,
     };
+    if a.oracle {
+        println!("oracle: pruning on each sample's true distance to the GT points (not the estimators)");
+    }
     println!("split {} | checkpoint step {} | stages {} | Chamfer (squared, mean+mean, {} pts) x1000", a.split, steps, stages, a.points);
     println!("{:<12} {:>5} {:>12} {:>12} {:>10} {:>12}", "category", "n", "deform-only", "full", "reduction", "vertex-CD");
     for (k, e) in &res {

@@ -7,7 +7,22 @@ use tmnet_lite::config::{names, EncoderKind};
 use tmnet_lite::format::{DType, MetaValue};
 use tmnet_lite::{ModelConfig, WeightsWriter};
 
-use crate::config::InputKind;
+use crate::config::{InputKind, TemplateChoice};
+
+/// What kind of model an export declares: its encoder input and its template.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ExportKind {
+    /// Images (ResNet) or point clouds (PointNet).
+    pub input: InputKind,
+    /// The built-in sphere, or a template embedded in the file.
+    pub template: TemplateChoice,
+}
+
+impl From<InputKind> for ExportKind {
+    fn from(input: InputKind) -> Self {
+        ExportKind { input, template: TemplateChoice::Sphere }
+    }
+}
 use crate::loss::to_vec;
 use crate::model::{Arch, Conv, Head, PointLayer, TmNet};
 
@@ -100,11 +115,16 @@ fn fold_point_layer(l: &PointLayer) -> (Vec<f32>, [usize; 2], Vec<f32>) {
 
 /// Serialize `model` (eval-mode statistics) to compact-format bytes: an image model (ResNet
 /// encoder), or with `input` points a TMNet-AE model (PointNet encoder, `pointnet.*`).
-pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: DType, description: &str, input: InputKind) -> Result<Vec<u8>> {
+pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: DType, description: &str, kind: impl Into<ExportKind>) -> Result<Vec<u8>> {
+    let ExportKind { input, template } = kind.into();
     let mut cfg = model_config(arch, stages, tau);
     if input == InputKind::Points {
         cfg.encoder = EncoderKind::PointNet;
         cfg.name = "tmnet-lite-ae".into();
+    }
+    if template != TemplateChoice::Sphere {
+        cfg.template = tmnet_lite::config::TemplateKind::Embedded;
+        cfg.name.push_str("-square");
     }
     cfg.validate().map_err(|e| anyhow!("{e}"))?;
     let mut w = WeightsWriter::new();
@@ -112,6 +132,14 @@ pub fn export(model: &TmNet, arch: &Arch, stages: usize, tau: [f32; 2], dtype: D
     w.meta("description", MetaValue::Str(description.into()));
     w.meta("source", MetaValue::Str("tmnet-lite-train (burn 0.22, Flex backend)".into()));
     let e = anyhow_fmt;
+    if template != TemplateChoice::Sphere {
+        // Always f32: the template is the deformation's input, stored exactly as trained on.
+        let m = template.mesh();
+        let pv: Vec<f32> = m.positions.iter().flatten().copied().collect();
+        let fv: Vec<u32> = m.faces.iter().flatten().copied().collect();
+        w.f32("template.vertices", &[m.positions.len(), 3], &pv, DType::F32).map_err(e)?;
+        w.u32("template.faces", &[m.faces.len(), 3], &fv).map_err(e)?;
+    }
     if input == InputKind::Points {
         let pn = model.pointnet.as_ref().ok_or_else(|| anyhow!("a points run's checkpoint has no PointNet"))?;
         let layers = pn.layers.iter().enumerate().map(|(k, l)| (format!("pointnet.conv{}", k + 1), l)).chain(std::iter::once(("pointnet.fc".to_string(), &pn.fc)));

@@ -1,4 +1,4 @@
-//! Geometry outside the autograd graph: the template, mesh connectivity, nearest neighbours
+//! Geometry outside the autograd graph: mesh connectivity, nearest neighbours
 //! (k-d tree), area-weighted surface sampling, face pruning and boundary pairs.
 //!
 //! Everything here works on plain `f32` arrays; the trainer only feeds indices and fixed
@@ -6,88 +6,6 @@
 //! authors' dense formulations.
 
 use rand::Rng;
-
-/// A triangle mesh template (vertices + faces).
-#[derive(Debug, Clone)]
-pub struct Template {
-    /// Unit-sphere vertices.
-    pub vertices: Vec<[f32; 3]>,
-    /// Faces (CCW / outward).
-    pub faces: Vec<[u32; 3]>,
-}
-
-/// The authors' level-4 icosphere: 2562 vertices, 5120 faces (same vertex set as
-/// `sphere2562.mat`: the standard icosahedron subdivided four times, midpoints projected on the
-/// unit sphere). The per-vertex MLPs do not depend on the vertex order.
-pub fn sphere2562() -> Template {
-    icosphere(4)
-}
-
-/// Icosphere with `levels` midpoint subdivisions.
-pub fn icosphere(levels: usize) -> Template {
-    let t = (1.0f64 + 5f64.sqrt()) / 2.0;
-    let raw: [[f64; 3]; 12] = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ];
-    let norm = |p: [f64; 3]| {
-        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        [p[0] / l, p[1] / l, p[2] / l]
-    };
-    let mut v: Vec<[f64; 3]> = raw.iter().map(|&p| norm(p)).collect();
-    let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut mid = std::collections::HashMap::new();
-        let mut nf = Vec::with_capacity(f.len() * 4);
-        let mut midpoint = |a: u32, b: u32, v: &mut Vec<[f64; 3]>| -> u32 {
-            let key = (a.min(b), a.max(b));
-            *mid.entry(key).or_insert_with(|| {
-                let (pa, pb) = (v[a as usize], v[b as usize]);
-                v.push(norm([(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0, (pa[2] + pb[2]) / 2.0]));
-                (v.len() - 1) as u32
-            })
-        };
-        for &[a, b, c] in &f {
-            let ab = midpoint(a, b, &mut v);
-            let bc = midpoint(b, c, &mut v);
-            let ca = midpoint(c, a, &mut v);
-            nf.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        f = nf;
-    }
-    Template { vertices: v.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect(), faces: f }
-}
 
 /// Undirected edges with their (up to two) incident faces' opposite vertices.
 #[derive(Debug, Clone)]
@@ -405,8 +323,8 @@ mod tests {
 
     #[test]
     fn template_counts() {
-        let t = sphere2562();
-        assert_eq!(t.vertices.len(), 2562);
+        let t = tmnet_lite::mesh::template::sphere2562();
+        assert_eq!(t.positions.len(), 2562);
         assert_eq!(t.faces.len(), 5120);
         let e = edge_info(&t.faces);
         assert_eq!(e.edges.len(), 7680);
@@ -430,9 +348,9 @@ mod tests {
 
     #[test]
     fn prune_opens_a_hole_with_a_boundary() {
-        let t = sphere2562();
+        let t = tmnet_lite::mesh::template::sphere2562();
         let mut rng = rand::rngs::SmallRng::seed_from_u64(2);
-        let s = sample_surface(&t.vertices, &t.faces, 10000, &mut rng);
+        let s = sample_surface(&t.positions, &t.faces, 10000, &mut rng);
         let err: Vec<f32> = s.points.iter().map(|p| if p[1] > 0.8 { 0.5 } else { 0.0 }).collect();
         let f1 = prune(&t.faces, &s.face, &err, 0.1);
         assert!(f1.len() < t.faces.len() && f1.len() > 4000);

@@ -63,7 +63,12 @@ impl Input {
 }
 
 /// Run the pipeline up to `stages` (1..=3) on a batch of inputs.
-pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: [f32; 2], samples: usize, seed: u64, dev: &Device) -> Vec<Recon> {
+///
+/// With `oracle` (the batch's ground truths, in order) both prunes use each sample's true
+/// distance to the GT points instead of the error estimators: the upper bound of what topology
+/// modification can gain on the same deformations (`train eval --oracle`).
+#[allow(clippy::too_many_arguments)]
+pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: [f32; 2], samples: usize, seed: u64, dev: &Device, oracle: Option<&[std::sync::Arc<ShapeData>]>) -> Vec<Recon> {
     let n = geo.n();
     let (b, z) = match input {
         Input::Images(images, size) => {
@@ -103,7 +108,12 @@ pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: 
     if stages < 2 {
         return out;
     }
-    let est = |head: HeadId, pts: &[Vec<[f32; 3]>]| -> Vec<Vec<f32>> { crate::steps::estimate(model, head, z.clone(), pts, dev) };
+    let est = |head: HeadId, pts: &[Vec<[f32; 3]>]| -> Vec<Vec<f32>> {
+        match oracle {
+            Some(gts) => pts.iter().zip(gts).map(|(p, gt)| p.iter().map(|&q| gt.tree.nearest(q).1.sqrt()).collect()).collect(),
+            None => crate::steps::estimate(model, head, z.clone(), pts, dev),
+        }
+    };
     let mut rngs: Vec<SmallRng> = (0..b).map(|i| SmallRng::seed_from_u64(mix(seed ^ (i as u64) << 20))).collect();
     let smp: Vec<geom::Samples> = (0..b).map(|i| geom::sample_surface(&out[i].v1, &geo.f, samples, &mut rngs[i])).collect();
     let e1 = est(HeadId::Estimate1, &smp.iter().map(|s| s.points.clone()).collect::<Vec<_>>());

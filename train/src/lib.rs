@@ -28,7 +28,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 
-pub use config::{InputKind, RunConfig, Stage, StageKind};
+pub use config::{InputKind, RunConfig, Stage, StageKind, TemplateChoice};
 pub use model::{Arch, TmNet};
 
 /// `tmnet-lite train ...`
@@ -140,6 +140,10 @@ pub struct StartArgs {
     /// Points per input cloud with `--input points`.
     #[arg(long, default_value_t = 2500)]
     pub input_points: usize,
+    /// Initial mesh: `sphere` (the authors' 2562 vertices) or `square` (a 51 x 51 grid on the
+    /// unit square, embedded in exported models: the paper's initial-mesh ablation).
+    #[arg(long, default_value = "sphere")]
+    pub template: String,
     /// Overwrite an existing run directory's configuration (dangerous).
     #[arg(long)]
     pub force: bool,
@@ -154,7 +158,9 @@ pub struct ResumeArgs {
     /// Run directory.
     #[arg(long)]
     pub run_dir: PathBuf,
-    /// Change the remaining schedule first (finished stages and the current stage's kind stay).
+    /// Change the remaining schedule first (finished stages and the current stage's kind stay;
+    /// a stage written without `@lr` keeps its stored learning rate, an appended one gets the
+    /// run's most common one).
     #[arg(long)]
     pub schedule: Option<String>,
     /// Session options.
@@ -225,6 +231,13 @@ pub struct EvalArgs {
     /// Override the pruning thresholds (two values).
     #[arg(long, value_delimiter = ',')]
     pub tau: Vec<f32>,
+    /// Prune on each sample's true distance to the ground truth instead of the error
+    /// estimators (the upper bound of topology modification on the same deformations).
+    #[arg(long)]
+    pub oracle: bool,
+    /// Run the pipeline up to this stage (default: what the checkpoint has trained).
+    #[arg(long)]
+    pub stages: Option<usize>,
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -276,6 +289,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
         recalibrate_at_subnet2: a.recalibrate_at_subnet2,
         input: config::InputKind::parse(&a.input)?,
         input_points: a.input_points,
+        template: config::TemplateChoice::parse(&a.template)?,
     };
     if cfg.input == config::InputKind::Points && !(16..=1 << 20).contains(&cfg.input_points) {
         bail!("--input-points must be in 16..=1048576");
@@ -345,7 +359,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 Some([t1, t2]) if t1.is_finite() && t2.is_finite() && *t1 >= 0.0 && *t2 >= 0.0 => [*t1, *t2],
                 Some(t) => bail!("--tau needs two non-negative thresholds, got {t:?}"),
             };
-            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &desc, cfg.input)?;
+            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &desc, export::ExportKind { input: cfg.input, template: cfg.template })?;
             if let Some(p) = a.out.parent() {
                 std::fs::create_dir_all(p)?;
             }

@@ -29,10 +29,13 @@ pub struct Geo {
 impl Geo {
     /// The authors' sphere2562 (from the core, so training and inference share the template).
     pub fn sphere() -> Self {
-        let v = tmnet_lite::mesh::template::sphere2562_positions();
-        let f = tmnet_lite::mesh::template::sphere2562_faces();
-        let edges = geom::edge_info(&f);
-        Geo { v, f, edges }
+        Self::new(crate::config::TemplateChoice::Sphere)
+    }
+    /// The run's template.
+    pub fn new(t: crate::config::TemplateChoice) -> Self {
+        let m = t.mesh();
+        let edges = geom::edge_info(&m.faces);
+        Geo { v: m.positions, f: m.faces, edges }
     }
     /// Vertex count.
     pub fn n(&self) -> usize {
@@ -410,6 +413,45 @@ pub fn subnet2(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     (total, metrics)
 }
 
+/// The estimator stage: estimate1 regresses the unsquared distance of samples of the (frozen)
+/// stage-1 mesh to the GT, estimate2 that of samples of the stage-2 mesh on the faces the frozen
+/// estimate1 keeps (what each sees at inference).
+#[allow(clippy::too_many_arguments)]
+pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &Device, plain: &Device) -> (Tensor<1>, Metrics) {
+    let w = &cfg.weights;
+    let bsz = fr.len();
+    let f1 = prune_stage1(frozen, fr, geo, cfg, batch.step, plain);
+    let ns = cfg.samples;
+    type Targets = (Vec<[f32; 3]>, Vec<f32>);
+    let items: Vec<(Targets, Targets)> = (0..bsz)
+        .into_par_iter()
+        .map(|b| {
+            let mut rng = rng_for(cfg.seed, batch.step, b, 8);
+            let gt = &batch.shapes[b];
+            let mut on = |v: &[[f32; 3]], f: &[[u32; 3]]| -> Targets {
+                let s = geom::sample_surface(v, f, ns, &mut rng);
+                let t = s.points.iter().map(|&p| gt.tree.nearest(p).1.sqrt()).collect();
+                (s.points, t)
+            };
+            let a = on(&fr[b].v1, &geo.f);
+            let b2 = on(fr[b].v2.as_ref().expect("the estimate stage caches v2"), &f1[b]);
+            (a, b2)
+        })
+        .collect();
+    let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
+    let term = |head: HeadId, pick: &dyn Fn(&(Targets, Targets)) -> &Targets| {
+        let smp: Vec<Vec<[f32; 3]>> = items.iter().map(|i| pick(i).0.clone()).collect();
+        let tgt: Vec<f32> = items.iter().flat_map(|i| pick(i).1.iter().copied()).collect();
+        let e = model.head(head);
+        mse(e.forward(stack_pts(&smp, dev), e.latent_term(z.clone())).pipe_sigmoid(), &tgt, dev)
+    };
+    let l1 = term(HeadId::Estimate1, &|i| &i.0);
+    let l2 = term(HeadId::Estimate2, &|i| &i.1);
+    let total = l1.clone().mul_scalar(w.s1_err) + l2.clone().mul_scalar(w.s2_err);
+    let faces_kept = f1.iter().map(|f| f.len()).sum::<usize>() as f32 / bsz as f32;
+    (total.clone(), vec![("loss", scalar(&total)), ("err", scalar(&l1)), ("err2", scalar(&l2)), ("faces", faces_kept)])
+}
+
 /// Subnet 3: boundary refinement on the stage-2-pruned mesh.
 pub fn subnet3(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &Device, plain: &Device) -> (Tensor<1>, Metrics) {
     let w = &cfg.weights;
@@ -493,8 +535,8 @@ pub fn subnet3(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     (total, metrics)
 }
 
-/// Autoencoder pretraining: PointNet(GT points) -> latent -> deform1 on random unit-sphere points,
-/// Chamfer against the GT points (the authors' `pretrain.py`, first phase).
+/// Autoencoder pretraining: PointNet(GT points) -> latent -> deform1 on random points of the
+/// template's surface (unit sphere, or the unit square), Chamfer against the GT points (the authors' `pretrain.py`, first phase).
 pub fn autoencoder(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device) -> (Tensor<1>, Metrics) {
     use rand::Rng;
     let pn = model.pointnet.as_ref().expect("a run with an `ae` stage has a PointNet");
@@ -506,8 +548,12 @@ pub fn autoencoder(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device) 
         let mut rng = rng_for(cfg.seed, batch.step, b, 6);
         let sub = geom::subset(batch.shapes[b].points.len(), m, &mut rng);
         inputs.push(sub.iter().map(|&i| batch.shapes[b].points[i as usize]).collect::<Vec<_>>());
+        let square = cfg.template == crate::config::TemplateChoice::Square;
         let pts: Vec<[f32; 3]> = (0..m)
             .map(|_| loop {
+                if square {
+                    break [rng.random::<f32>(), rng.random::<f32>(), 0.0];
+                }
                 let p = [rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0];
                 let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
                 if l > 1e-3 && l <= 1.0 {
@@ -550,6 +596,7 @@ pub fn trainable(kind: crate::config::StageKind) -> (bool, Vec<usize>) {
         Subnet2 => (false, vec![2, 3]),
         Subnet3 => (false, vec![4]),
         Finetune => (true, vec![0, 1, 2, 3, 4]),
+        Estimate => (false, vec![1, 3]),
     }
 }
 

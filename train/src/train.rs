@@ -176,7 +176,7 @@ fn copy_head(h: &Head, dev: &Device) -> Head {
     }
 }
 
-const COLS: [&str; 12] = ["loss", "cd", "err", "edge", "normal", "smooth", "faces", "pairs", "boundary", "disp", "lr", "step_s"];
+const COLS: [&str; 13] = ["loss", "cd", "err", "edge", "normal", "smooth", "faces", "pairs", "boundary", "disp", "lr", "step_s", "err2"];
 
 /// Keep only log rows up to `global_step` (rows written after the last checkpoint of a killed
 /// run are dropped, so the resumed run's rows follow without duplicates).
@@ -194,6 +194,23 @@ fn truncate_csv(path: &Path, global_step: usize) -> Result<()> {
         }
     }
     fs::write(path, out)?;
+    Ok(())
+}
+
+/// A log started by an older trainer whose columns are a prefix of today's: widen its header
+/// (its rows simply lack the new trailing fields).
+fn widen_header(path: &Path, header: &str) -> Result<()> {
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = fs::read_to_string(path)?;
+    let first = text.lines().next().unwrap_or("");
+    if first != header && header.starts_with(first) && !first.is_empty() {
+        let rest = text.split_once('\n').map_or("", |r| r.1);
+        let tmp = path.with_extension("csv.partial");
+        fs::write(&tmp, format!("{header}\n{rest}"))?;
+        fs::rename(&tmp, path)?;
+    }
     Ok(())
 }
 
@@ -225,6 +242,7 @@ fn stage_level(kind: StageKind) -> usize {
         StageKind::Pretrain | StageKind::Subnet1 => 1,
         StageKind::Subnet2 => 2,
         StageKind::Subnet3 | StageKind::Finetune => 3,
+        StageKind::Estimate => 2,
     }
 }
 
@@ -239,7 +257,7 @@ pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages:
     let eval = model.valid();
     for chunk in sel.chunks(8) {
         let input = crate::infer::Input::for_shapes(val, chunk, cfg)?;
-        let rec = crate::infer::reconstruct(&eval, &input, geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0x7a1, dev);
+        let rec = crate::infer::reconstruct(&eval, &input, geo, stages, cfg.tau, cfg.prune_samples, cfg.seed ^ 0x7a1, dev, None);
         for (&i, r) in chunk.iter().zip(&rec) {
             let gt = val.get(i)?;
             cd1 += crate::infer::mesh_chamfer(&r.v1, &geo.f, &gt, 2500, cfg.seed ^ i as u64) as f64;
@@ -259,8 +277,22 @@ pub fn validate(model: &TmNet, val: &Shapes, cfg: &RunConfig, geo: &Geo, stages:
 pub fn set_schedule(dir: &Path, schedule: &str) -> Result<()> {
     let run = RunDir(dir.to_path_buf());
     let mut cfg = run.read_config()?;
-    let default_lr = cfg.schedule.first().map(|s| s.lr).unwrap_or(1e-3);
-    let new = crate::config::parse_schedule(schedule, default_lr)?;
+    // A stage written without `@lr` keeps the learning rate of the stage it restates (same
+    // position, same kind); an appended one gets the run's most common learning rate.
+    let mut new = crate::config::parse_schedule(schedule, f64::NAN)?;
+    let mut common: Vec<(f64, usize)> = Vec::new();
+    for st in &cfg.schedule {
+        match common.iter_mut().find(|c| c.0 == st.lr) {
+            Some(c) => c.1 += 1,
+            None => common.push((st.lr, 1)),
+        }
+    }
+    let base = common.iter().fold(None::<(f64, usize)>, |b, c| if b.is_none_or(|b| c.1 > b.1) { Some(*c) } else { b }).map_or(1e-3, |c| c.0);
+    for (i, st) in new.iter_mut().enumerate() {
+        if st.lr.is_nan() {
+            st.lr = cfg.schedule.get(i).filter(|o| o.kind == st.kind).map_or(base, |o| o.lr);
+        }
+    }
     let state = match run.latest_ckpt() {
         Some(d) => serde_json::from_str::<State>(&fs::read_to_string(d.join("state.json"))?)?,
         None => State::default(),
@@ -311,13 +343,14 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
     }
     let shapes = Shapes::new(train_src.clone());
     let val = Shapes::new(open_source(&cfg, "val")?);
-    let geo = Geo::sphere();
+    let geo = Geo::new(cfg.template);
     let views: Arc<Vec<usize>> = Arc::new((0..train_src.len()).map(|i| train_src.views(i)).collect());
     let epoch_steps = train_src.len().div_ceil(cfg.batch).max(1);
     let val_every = if cfg.val_every > 0 { cfg.val_every } else { epoch_steps };
     let t_session = Instant::now();
     let mut session_steps = 0usize;
     let header = format!("global_step,stage,step,elapsed_s,{}", COLS.join(","));
+    widen_header(&run.log(), &header)?;
     while state.stage < cfg.schedule.len() {
         let si = state.stage;
         let st = cfg.schedule[si].clone();
@@ -369,14 +402,14 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                 StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &cfg, &geo, &dev, true),
                 StageKind::Pretrain => steps::subnet1(&model, &batch, &cfg, &geo, &dev, false),
                 StageKind::Ae => steps::autoencoder(&model, &batch, &cfg, &dev),
-                StageKind::Subnet2 | StageKind::Subnet3 => {
-                    let need_v2 = st.kind == StageKind::Subnet3;
+                StageKind::Subnet2 | StageKind::Subnet3 | StageKind::Estimate => {
+                    let need_v2 = st.kind != StageKind::Subnet2;
                     steps::fill_frozen(&mut cache, &frozen, &batch, &geo, &cfg, need_v2, &plain);
                     let fr: Vec<_> = batch.items.iter().map(|k| cache[k].clone()).collect();
-                    if need_v2 {
-                        steps::subnet3(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain)
-                    } else {
-                        steps::subnet2(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain)
+                    match st.kind {
+                        StageKind::Subnet3 => steps::subnet3(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain),
+                        StageKind::Estimate => steps::estimators(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain),
+                        _ => steps::subnet2(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain),
                     }
                 }
             };
@@ -518,7 +551,7 @@ pub fn recalibrate(model: TmNet, cfg: &RunConfig, batches: usize) -> Result<TmNe
     let views: Arc<Vec<usize>> = Arc::new((0..src.len()).map(|i| src.views(i)).collect());
     let plan = Plan { seed: data::mix(cfg.seed ^ 0xca11b), n: src.len(), views, max_views: cfg.max_views };
     let s = cfg.arch.input_size;
-    let geo = Geo::sphere();
+    let geo = Geo::new(cfg.template);
     let mut model = model;
     // 1. Encoder.
     let rx = data::spawn_loader(shapes.clone(), plan.clone(), cfg.batch, s, 0, batches, true);

@@ -102,3 +102,37 @@ fn trainer_pointnet_matches_core_engine() {
     let b = engine.head(Head::Deform1, &z_core, &v0).unwrap();
     assert!(max_abs_diff(&a, &b) <= 1e-4, "deform1 differs by {}", max_abs_diff(&a, &b));
 }
+
+#[test]
+fn a_square_template_run_exports_its_template() {
+    // The initial-mesh ablation: a model trained from the unit square carries the template in
+    // the file, and the core deforms exactly that grid.
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512] };
+    let dev = Device::flex().autodiff();
+    let model = TmNet::with_pointnet(&arch, 5, true, &dev).valid();
+    let kind = tmnet_lite_train::export::ExportKind { input: tmnet_lite_train::InputKind::Points, template: tmnet_lite_train::TemplateChoice::Square };
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F16, "square template", kind).unwrap();
+    let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    let cfg = tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap();
+    assert_eq!(cfg.template, tmnet_lite::config::TemplateKind::Embedded);
+    let engine = Engine::new(weights, EngineOptions::default()).unwrap();
+    let geo = tmnet_lite_train::steps::Geo::new(tmnet_lite_train::TemplateChoice::Square);
+    let (v, f) = engine.template();
+    assert_eq!((v.len(), f.len()), (2601, 5000));
+    assert_eq!(v, &geo.v[..], "template vertices stored exactly (f32)");
+    assert_eq!(f, &geo.f[..]);
+    // Stage 1 without pruning: the core's mesh is the trainer's deform1 of the grid.
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "square template", kind).unwrap();
+    let engine = Engine::new(tmnet_lite::Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
+    let plain = Device::flex();
+    let cloud: Vec<[f32; 3]> = (0..500).map(|i| [((i * 7) as f32 * 0.137).sin() * 0.5, (i as f32 * 0.071).cos() * 0.4, ((i % 17) as f32) / 17.0 - 0.5]).collect();
+    let opts = tmnet_lite::pipeline::ReconstructOptions { prune: false, stages: Some(1), ..Default::default() };
+    let r = engine.reconstruct_points(&cloud, &opts).unwrap();
+    assert_eq!(r.mesh.faces.len(), 5000);
+    let z = model.pointnet.as_ref().unwrap().forward(t_pts(&cloud, &plain).reshape([1, 500, 3]));
+    let h = model.head(HeadId::Deform1);
+    let a = to_vec(h.forward(t_pts(&geo.v, &plain).reshape([1, geo.v.len(), 3]), h.latent_term(z)).tanh());
+    let b: Vec<f32> = r.mesh.positions.iter().flatten().copied().collect();
+    let d = max_abs_diff(&a, &b);
+    assert!(d <= 1e-4, "stage-1 vertices differ by {d}");
+}
