@@ -152,6 +152,10 @@ pub struct Weights {
     pub s3_boundary: f64,
     /// Subnet 3: displacement (L1).
     pub s3_disp: f64,
+    /// `estimate` stage: class balance of the error MSE around each stage's threshold
+    /// ([`crate::loss::balanced_mse`]; 0 = the authors' plain MSE).
+    #[serde(default)]
+    pub est_balance: f64,
 }
 
 impl Default for Weights {
@@ -167,6 +171,7 @@ impl Default for Weights {
             s2_smooth: 2e-7,
             s3_boundary: 0.5,
             s3_disp: 0.2,
+            est_balance: 0.0,
         }
     }
 }

@@ -140,6 +140,10 @@ pub struct StartArgs {
     /// Points per input cloud with `--input points`.
     #[arg(long, default_value_t = 2500)]
     pub input_points: usize,
+    /// Class balance of the `estimate` stage's error loss around each stage's threshold (0: the
+    /// authors' plain MSE; 1: samples beyond sqrt(tau/10) weigh as much in total as the rest).
+    #[arg(long, default_value_t = 0.0)]
+    pub est_balance: f64,
     /// Initial mesh: `sphere` (the authors' 2562 vertices) or `square` (a 51 x 51 grid on the
     /// unit square, embedded in exported models: the paper's initial-mesh ablation).
     #[arg(long, default_value = "sphere")]
@@ -272,7 +276,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
     let cfg = RunConfig {
         arch: Arch { input_size: a.input_size, latent: a.latent, head_widths: a.head_widths.clone(), enc_widths: [64, 128, 256, 512] },
         schedule: config::parse_schedule(&a.schedule, a.lr)?,
-        weights: config::Weights::default(),
+        weights: config::Weights { est_balance: a.est_balance, ..config::Weights::default() },
         batch: a.batch,
         gt_points: a.gt_points,
         samples: a.samples,

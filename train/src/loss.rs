@@ -49,6 +49,25 @@ pub fn mse(pred: Tensor<2>, target: &[f32], dev: &Device) -> Tensor<1> {
     (pred - t).powi_scalar(2).mean()
 }
 
+/// Class-balanced squared error of an error estimate against distances `target`: samples
+/// farther than `sqrt(thr)` (those whose face pruning at threshold `thr` on e^2 would remove)
+/// weigh `min(balance * n_near / n_far, 50)`, the rest 1; the weighted mean. With `balance` 0 it
+/// is [`mse`]. Plain MSE is dominated by the many samples on the surface and pulls estimates of
+/// the few far ones (the faces to prune) towards the mean.
+pub fn balanced_mse(pred: Tensor<2>, target: &[f32], thr: f32, balance: f32, dev: &Device) -> Tensor<1> {
+    let far = target.iter().filter(|&&d| d * d > thr).count();
+    let near = target.len() - far;
+    if balance <= 0.0 || far == 0 || near == 0 {
+        return mse(pred, target, dev);
+    }
+    let wf = (balance * near as f32 / far as f32).min(50.0);
+    let w: Vec<f32> = target.iter().map(|&d| if d * d > thr { wf } else { 1.0 }).collect();
+    let total: f32 = w.iter().sum();
+    let t = t2(target.to_vec(), target.len(), 1, dev);
+    let wt = t2(w.iter().map(|x| x / total).collect(), target.len(), 1, dev);
+    ((pred - t).powi_scalar(2) * wt).sum()
+}
+
 /// Edge vectors `v[a] - v[b]` for edge endpoint index lists (rows of `v`).
 pub fn edge_vectors(v: Tensor<2>, ea: &[u32], eb: &[u32], dev: &Device) -> Tensor<2> {
     v.clone().select(0, t_idx(ea, dev)) - v.select(0, t_idx(eb, dev))

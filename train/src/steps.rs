@@ -439,14 +439,14 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
         })
         .collect();
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
-    let term = |head: HeadId, pick: &dyn Fn(&(Targets, Targets)) -> &Targets| {
+    let term = |head: HeadId, pick: &dyn Fn(&(Targets, Targets)) -> &Targets, tau: f32| {
         let smp: Vec<Vec<[f32; 3]>> = items.iter().map(|i| pick(i).0.clone()).collect();
         let tgt: Vec<f32> = items.iter().flat_map(|i| pick(i).1.iter().copied()).collect();
         let e = model.head(head);
-        mse(e.forward(stack_pts(&smp, dev), e.latent_term(z.clone())).pipe_sigmoid(), &tgt, dev)
+        balanced_mse(e.forward(stack_pts(&smp, dev), e.latent_term(z.clone())).pipe_sigmoid(), &tgt, tau / 10.0, w.est_balance as f32, dev)
     };
-    let l1 = term(HeadId::Estimate1, &|i| &i.0);
-    let l2 = term(HeadId::Estimate2, &|i| &i.1);
+    let l1 = term(HeadId::Estimate1, &|i| &i.0, cfg.tau[0]);
+    let l2 = term(HeadId::Estimate2, &|i| &i.1, cfg.tau[1]);
     let total = l1.clone().mul_scalar(w.s1_err) + l2.clone().mul_scalar(w.s2_err);
     let faces_kept = f1.iter().map(|f| f.len()).sum::<usize>() as f32 / bsz as f32;
     (total.clone(), vec![("loss", scalar(&total)), ("err", scalar(&l1)), ("err2", scalar(&l2)), ("faces", faces_kept)])

@@ -31,7 +31,7 @@
 
 use alloc::vec::Vec;
 
-use super::gemm::{k_block, plan_split, store_acc, EpiRaw, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
+use super::gemm::{k_block, plan_split, run_parts, store_acc, EpiRaw, GemmProblem, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
 use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
 use super::amx;
 use crate::simd::{AmxBf16, Avx512, Avx512Bf16, Bf16Op, Simd};
@@ -462,43 +462,14 @@ unsafe fn gemm_split(s: Kern, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Ar
         Split::N(r) => (r, true),
         Split::M(r) => (r, false),
     };
-    if pack.len() < ranges.len() {
-        pack.resize_with(ranges.len(), AlignedBuf::default);
-    }
-    let part = |i: usize| if by_n { ((0, g.m), ranges[i]) } else { (ranges[i], (0, g.n)) };
-    if ranges.len() == 1 {
-        let (mr, nr) = part(0);
-        // Safety: the whole problem on this thread.
-        unsafe { run_block(s, &mut pack[0], g, mr, nr) };
-        return;
-    }
-    #[cfg(feature = "std")]
-    {
-        let gp = super::gemm::SendPtr(*g);
-        std::thread::scope(|scope| {
-            let mut bufs = pack.iter_mut();
-            let first = bufs.next().expect("one buffer per range");
-            for (i, buf) in bufs.enumerate().take(ranges.len() - 1) {
-                let (mr, nr) = part(i + 1);
-                scope.spawn(move || {
-                    let g = gp;
-                    // Safety: the ranges are disjoint, so each thread writes its own part of C;
-                    // A, B, bias and residual are only read.
-                    unsafe { run_block(s, buf, &g.0, mr, nr) }
-                });
-            }
-            let (mr, nr) = part(0);
-            // Safety: as above; range 0 belongs to this thread.
-            unsafe { run_block(s, first, g, mr, nr) };
-        });
-    }
-    #[cfg(not(feature = "std"))]
-    {
-        for (i, buf) in pack.iter_mut().enumerate().take(ranges.len()) {
-            let (mr, nr) = part(i);
-            // Safety: sequential; the ranges cover the problem.
-            unsafe { run_block(s, buf, g, mr, nr) };
-        }
+    // Safety: `run_block` writes only the rows/columns it is given and the parts are disjoint;
+    // `g` describes the whole problem with A packed for `s` (forwarded contract).
+    unsafe { run_parts(pack, g, &ranges, by_n, |buf, g, rows, cols| run_block(s, buf, g, rows, cols)) }
+}
+
+impl GemmProblem for Args {
+    fn mn(&self) -> (usize, usize) {
+        (self.m, self.n)
     }
 }
 

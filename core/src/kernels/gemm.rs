@@ -753,20 +753,35 @@ unsafe fn gemm_split<S: Kernel>(s: S, threads: usize, pack: &mut Vec<AlignedBuf>
         Split::N(r) => (r, true),
         Split::M(r) => (r, false),
     };
+    // Safety: `gemm_block` writes only the rows/columns it is given and the parts are disjoint;
+    // `g` describes the whole problem (forwarded contract).
+    unsafe { run_parts(pack, g, &ranges, by_n, |buf, g, rows, cols| gemm_block(s, buf, g, rows, cols)) }
+}
+
+/// Runs `block` on each part of C a split gives (`ranges` along N when `by_n`, else along M),
+/// part 0 on this thread and the others on scoped workers (sequentially without `std`), one
+/// packing buffer per part. Shared by the f32 and the bf16 / AMX GEMMs.
+///
+/// # Safety
+/// `block(buf, g, rows, cols)` must be sound to run concurrently on disjoint parts of `g`'s
+/// problem: it writes only C's `rows x cols` and reads the inputs.
+pub(super) unsafe fn run_parts<G: Copy>(
+    pack: &mut Vec<AlignedBuf>,
+    g: &G,
+    ranges: &[(usize, usize)],
+    by_n: bool,
+    block: impl Fn(&mut AlignedBuf, &G, (usize, usize), (usize, usize)) + Copy + Send,
+) where
+    G: GemmProblem,
+{
     if pack.len() < ranges.len() {
         pack.resize_with(ranges.len(), AlignedBuf::default);
     }
-    let part = |i: usize| {
-        if by_n {
-            ((0, g.m), ranges[i])
-        } else {
-            (ranges[i], (0, g.n))
-        }
-    };
+    let (m, n) = g.mn();
+    let part = |i: usize| if by_n { ((0, m), ranges[i]) } else { (ranges[i], (0, n)) };
     if ranges.len() == 1 {
-        let (mrng, nrng) = part(0);
-        // Safety: the whole problem on this thread.
-        unsafe { gemm_block(s, &mut pack[0], g, mrng, nrng) };
+        let (rows, cols) = part(0);
+        block(&mut pack[0], g, rows, cols);
         return;
     }
     #[cfg(feature = "std")]
@@ -776,26 +791,34 @@ unsafe fn gemm_split<S: Kernel>(s: S, threads: usize, pack: &mut Vec<AlignedBuf>
             let mut bufs = pack.iter_mut();
             let first = bufs.next().expect("one buffer per range");
             for (i, buf) in bufs.enumerate().take(ranges.len() - 1) {
-                let (mrng, nrng) = part(i + 1);
+                let (rows, cols) = part(i + 1);
                 scope.spawn(move || {
                     let g = gp;
-                    // Safety: ranges are disjoint, so each thread writes its own part of C;
-                    // the inputs are only read.
-                    unsafe { gemm_block(s, buf, &g.0, mrng, nrng) }
+                    block(buf, &g.0, rows, cols)
                 });
             }
-            let (mrng, nrng) = part(0);
-            // Safety: as above, range 0 belongs to this thread.
-            unsafe { gemm_block(s, first, g, mrng, nrng) };
+            let (rows, cols) = part(0);
+            block(first, g, rows, cols);
         });
     }
     #[cfg(not(feature = "std"))]
     {
-        for i in 0..ranges.len() {
-            let (mrng, nrng) = part(i);
-            // Safety: sequential; ranges cover the problem.
-            unsafe { gemm_block(s, &mut pack[i], g, mrng, nrng) };
+        for (i, buf) in pack.iter_mut().enumerate().take(ranges.len()) {
+            let (rows, cols) = part(i);
+            block(buf, g, rows, cols);
         }
+    }
+}
+
+/// A GEMM problem's output shape (for [`run_parts`]).
+pub(super) trait GemmProblem {
+    /// Rows and columns of C.
+    fn mn(&self) -> (usize, usize);
+}
+
+impl GemmProblem for GemmArgs {
+    fn mn(&self) -> (usize, usize) {
+        (self.m, self.n)
     }
 }
 
