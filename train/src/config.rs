@@ -95,6 +95,10 @@ pub struct Stage {
     pub lr: f64,
     /// Learning-rate drops: (fraction of the stage, multiplier).
     pub lr_drops: Vec<(f64, f64)>,
+    /// Loss weights this stage trains with instead of the run's (`name`, value), e.g.
+    /// `subnet3:300+s3_boundary=0.05`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub weights: Vec<(String, f64)>,
 }
 
 impl Stage {
@@ -111,17 +115,28 @@ impl Stage {
     }
 }
 
-/// Parse `kind:steps[@lr],...` (e.g. `subnet1:6000@1e-3,subnet2:2000,subnet3:1000`).
+/// Parse `kind:steps[@lr][+weight=value...],...` (e.g.
+/// `subnet1:6000@1e-3,subnet2:2000,subnet3:1000+s3_boundary=0.05`).
 pub fn parse_schedule(s: &str, default_lr: f64) -> Result<Vec<Stage>> {
     let mut out = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-        let (kind, rest) = part.split_once(':').ok_or_else(|| anyhow::anyhow!("stage '{part}' must be kind:steps[@lr]"))?;
-        let (steps, lr) = match rest.split_once('@') {
+        let (kind, rest) = part.split_once(':').ok_or_else(|| anyhow::anyhow!("stage '{part}' must be kind:steps[@lr][+weight=value]"))?;
+        let mut fields = rest.split('+');
+        let head = fields.next().unwrap_or("");
+        let (steps, lr) = match head.split_once('@') {
             Some((a, b)) => (a, b.parse::<f64>()?),
-            None => (rest, default_lr),
+            None => (head, default_lr),
         };
+        let mut weights = Vec::new();
+        for f in fields {
+            let (k, v) = f.split_once('=').ok_or_else(|| anyhow::anyhow!("'{f}' in stage '{part}' must be weight=value"))?;
+            let v: f64 = v.parse().map_err(|_| anyhow::anyhow!("weight '{k}' in stage '{part}': '{v}' is not a number"))?;
+            // Checked here so a typo fails at `start` / `resume`, not when the stage begins.
+            Weights::default().set(k, v)?;
+            weights.push((k.to_string(), v));
+        }
         let kind = StageKind::parse(kind)?;
-        out.push(Stage { kind, steps: steps.parse()?, lr, lr_drops: vec![(0.7, 0.1), (0.93, 0.01)] });
+        out.push(Stage { kind, steps: steps.parse()?, lr, lr_drops: vec![(0.7, 0.1), (0.93, 0.01)], weights });
     }
     if out.is_empty() {
         bail!("the schedule has no stage");
@@ -156,6 +171,42 @@ pub struct Weights {
     /// ([`crate::loss::balanced_mse`]; 0 = the authors' plain MSE).
     #[serde(default)]
     pub est_balance: f64,
+}
+
+impl Weights {
+    /// Set the weight called `name` (the field names, e.g. `s3_boundary`).
+    pub fn set(&mut self, name: &str, v: f64) -> Result<()> {
+        let slot = match name {
+            "s1_err" => &mut self.s1_err,
+            "s1_edge" => &mut self.s1_edge,
+            "s1_smooth" => &mut self.s1_smooth,
+            "s1_normal" => &mut self.s1_normal,
+            "s2_err" => &mut self.s2_err,
+            "s2_normal" => &mut self.s2_normal,
+            "s2_edge" => &mut self.s2_edge,
+            "s2_smooth" => &mut self.s2_smooth,
+            "s3_boundary" => &mut self.s3_boundary,
+            "s3_disp" => &mut self.s3_disp,
+            "est_balance" => &mut self.est_balance,
+            o => bail!("unknown loss weight '{o}' (s1_err, s1_edge, s1_smooth, s1_normal, s2_err, s2_normal, s2_edge, s2_smooth, s3_boundary, s3_disp, est_balance)"),
+        };
+        if !v.is_finite() || v < 0.0 {
+            bail!("loss weight {name} must be finite and >= 0, got {v}");
+        }
+        *slot = v;
+        Ok(())
+    }
+}
+
+impl RunConfig {
+    /// The configuration stage `st` trains with: the run's, with the stage's weight overrides.
+    pub fn for_stage(&self, st: &Stage) -> Result<RunConfig> {
+        let mut c = self.clone();
+        for (k, v) in &st.weights {
+            c.weights.set(k, *v)?;
+        }
+        Ok(c)
+    }
 }
 
 impl Default for Weights {
@@ -265,4 +316,28 @@ fn default_input_points() -> usize {
 
 fn default_recalibrate_at_subnet2() -> usize {
     20
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_parses_learning_rates_and_weight_overrides() {
+        let s = parse_schedule("subnet1:10@2e-3, estimate:5+est_balance=1, subnet3:3@1e-4+s3_boundary=0.05+s3_disp=0.1", 1e-3).unwrap();
+        assert_eq!(s.len(), 3);
+        assert_eq!((s[0].kind, s[0].steps, s[0].lr), (StageKind::Subnet1, 10, 2e-3));
+        assert!(s[0].weights.is_empty());
+        assert_eq!((s[1].kind, s[1].lr), (StageKind::Estimate, 1e-3));
+        assert_eq!(s[1].weights, vec![("est_balance".to_string(), 1.0)]);
+        assert_eq!(s[2].weights, vec![("s3_boundary".to_string(), 0.05), ("s3_disp".to_string(), 0.1)]);
+        let mut cfg_weights = Weights::default();
+        for (k, v) in &s[2].weights {
+            cfg_weights.set(k, *v).unwrap();
+        }
+        assert_eq!((cfg_weights.s3_boundary, cfg_weights.s3_disp, cfg_weights.s1_err), (0.05, 0.1, 1.0));
+        for bad in ["subnet3:3+s3_bondary=1", "subnet3:3+s3_boundary", "subnet3:3+s3_boundary=x", "subnet3:3+s3_boundary=-1", "nope:3", "subnet1"] {
+            assert!(parse_schedule(bad, 1e-3).is_err(), "{bad} must be refused");
+        }
+    }
 }

@@ -354,6 +354,8 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
     while state.stage < cfg.schedule.len() {
         let si = state.stage;
         let st = cfg.schedule[si].clone();
+        // The losses of this stage (the run's weights with the stage's overrides).
+        let scfg = cfg.for_stage(&st)?;
         let points = cfg.input == crate::config::InputKind::Points;
         if points && st.kind == StageKind::Pretrain {
             bail!("SVR pretraining trains the image encoder: it has no place in a points run");
@@ -399,17 +401,17 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
             debug_assert_eq!(batch.step, state.step);
             let lr = st.lr_at(state.step);
             let (loss, metrics) = match st.kind {
-                StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &cfg, &geo, &dev, true),
-                StageKind::Pretrain => steps::subnet1(&model, &batch, &cfg, &geo, &dev, false),
-                StageKind::Ae => steps::autoencoder(&model, &batch, &cfg, &dev),
+                StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &scfg, &geo, &dev, true),
+                StageKind::Pretrain => steps::subnet1(&model, &batch, &scfg, &geo, &dev, false),
+                StageKind::Ae => steps::autoencoder(&model, &batch, &scfg, &dev),
                 StageKind::Subnet2 | StageKind::Subnet3 | StageKind::Estimate => {
                     let need_v2 = st.kind != StageKind::Subnet2;
-                    steps::fill_frozen(&mut cache, &frozen, &batch, &geo, &cfg, need_v2, &plain);
+                    steps::fill_frozen(&mut cache, &frozen, &batch, &geo, &scfg, need_v2, &plain);
                     let fr: Vec<_> = batch.items.iter().map(|k| cache[k].clone()).collect();
                     match st.kind {
-                        StageKind::Subnet3 => steps::subnet3(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain),
-                        StageKind::Estimate => steps::estimators(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain),
-                        _ => steps::subnet2(&model, &frozen, &fr, &batch, &cfg, &geo, &dev, &plain),
+                        StageKind::Subnet3 => steps::subnet3(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
+                        StageKind::Estimate => steps::estimators(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
+                        _ => steps::subnet2(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
                     }
                 }
             };
