@@ -4,8 +4,6 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Instant;
 
 use common::{reseal, tiny_model, Tiny};
@@ -13,69 +11,13 @@ use proptest::prelude::*;
 use tmnet_lite::format::MetaValue;
 use tmnet_lite::{DType, Engine, ErrorKind, Weights, WeightsWriter};
 
-struct Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
-thread_local! {
-    static ON: Cell<bool> = const { Cell::new(false) };
-    static TOTAL: Cell<usize> = const { Cell::new(0) };
-    static PEAK_ONE: Cell<usize> = const { Cell::new(0) };
-    static COUNT: Cell<usize> = const { Cell::new(0) };
-}
-
-fn note(size: usize) {
-    // `try_with`: the allocator may run while a thread's locals are being torn down.
-    let _ = ON.try_with(|on| {
-        if on.get() {
-            let _ = TOTAL.try_with(|t| t.set(t.get() + size));
-            let _ = PEAK_ONE.try_with(|p| p.set(p.get().max(size)));
-            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        }
-    });
-}
-
-// SAFETY: forwards every call unchanged to the system allocator; only counts sizes.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note(new_size);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use counting_alloc::{measure, Counting, Usage};
 
 #[global_allocator]
 static ALLOC: Counting = Counting;
-
-#[derive(Debug, Clone, Copy)]
-struct Usage {
-    total: usize,
-    peak_one: usize,
-    count: usize,
-}
-
-/// Bytes requested (in total and in the largest single request) while `f` runs on this thread.
-fn measure<R>(f: impl FnOnce() -> R) -> (R, Usage) {
-    TOTAL.with(|t| t.set(0));
-    PEAK_ONE.with(|p| p.set(0));
-    COUNT.with(|c| c.set(0));
-    ON.with(|o| o.set(true));
-    let r = f();
-    ON.with(|o| o.set(false));
-    (r, Usage { total: TOTAL.with(|t| t.get()), peak_one: PEAK_ONE.with(|p| p.get()), count: COUNT.with(|c| c.get()) })
-}
 
 /// The reader's bounds (see docs/security.md): no single allocation above 16 bytes per file byte,
 /// no more than 64 bytes per file byte in total, plus 8 KiB for error messages.

@@ -112,6 +112,9 @@ pub struct Frozen {
     pub v1: Vec<[f32; 3]>,
     /// Stage-2 vertices (once deform2 is frozen).
     pub v2: Option<Vec<[f32; 3]>>,
+    /// Faces the frozen estimate1 keeps (the `estimate` stage: computed once per item, from
+    /// samples seeded by the item, since the frozen estimator does not change in the stage).
+    pub f1: std::sync::OnceLock<Vec<[u32; 3]>>,
 }
 
 /// Cache of [`Frozen`] per (shape, view).
@@ -159,6 +162,7 @@ pub fn fill_frozen(cache: &mut FrozenCache, frozen: &TmNet, batch: &Batch, geo: 
                 z: zc[k * l..(k + 1) * l].to_vec(),
                 v1: v1c[k * n..(k + 1) * n].to_vec(),
                 v2: v2.as_ref().map(|v| v[k * n..(k + 1) * n].to_vec()),
+                f1: std::sync::OnceLock::new(),
             }),
         );
     }
@@ -290,10 +294,16 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
 
 /// Per-item stage-1 pruning (eval-mode estimator on `prune_samples` samples).
 fn prune_stage1(frozen: &TmNet, fr: &[Arc<Frozen>], geo: &Geo, cfg: &RunConfig, step: usize, dev: &Device) -> Vec<Vec<[u32; 3]>> {
+    let seeds: Vec<u64> = (0..fr.len()).map(|b| mix(cfg.seed ^ mix(step as u64 ^ (b as u64) << 32) ^ 2)).collect();
+    prune_stage1_seeded(frozen, fr, geo, cfg, &seeds, dev)
+}
+
+/// [`prune_stage1`] with one sampling seed per item.
+fn prune_stage1_seeded(frozen: &TmNet, fr: &[Arc<Frozen>], geo: &Geo, cfg: &RunConfig, seeds: &[u64], dev: &Device) -> Vec<Vec<[u32; 3]>> {
     let bsz = fr.len();
     let smp: Vec<geom::Samples> = (0..bsz)
         .into_par_iter()
-        .map(|b| geom::sample_surface(&fr[b].v1, &geo.f, cfg.prune_samples, &mut rng_for(cfg.seed, step, b, 2)))
+        .map(|b| geom::sample_surface(&fr[b].v1, &geo.f, cfg.prune_samples, &mut SmallRng::seed_from_u64(seeds[b])))
         .collect();
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
     let pts: Vec<Vec<[f32; 3]>> = smp.iter().map(|s| s.points.clone()).collect();
@@ -420,7 +430,15 @@ pub fn subnet2(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
 pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &Device, plain: &Device) -> (Tensor<1>, Metrics) {
     let w = &cfg.weights;
     let bsz = fr.len();
-    let f1 = prune_stage1(frozen, fr, geo, cfg, batch.step, plain);
+    let missing: Vec<usize> = (0..bsz).filter(|&b| fr[b].f1.get().is_none()).collect();
+    if !missing.is_empty() {
+        let sub: Vec<Arc<Frozen>> = missing.iter().map(|&b| fr[b].clone()).collect();
+        let seeds: Vec<u64> = missing.iter().map(|&b| mix(cfg.seed ^ 0xf1 ^ (batch.items[b].0 as u64) << 8 ^ batch.items[b].1 as u64)).collect();
+        for (k, f) in prune_stage1_seeded(frozen, &sub, geo, cfg, &seeds, plain).into_iter().enumerate() {
+            let _ = sub[k].f1.set(f);
+        }
+    }
+    let f1: Vec<&Vec<[u32; 3]>> = fr.iter().map(|f| f.f1.get().expect("set above")).collect();
     let ns = cfg.samples;
     type Targets = (Vec<[f32; 3]>, Vec<f32>);
     let items: Vec<(Targets, Targets)> = (0..bsz)
@@ -434,7 +452,7 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
                 (s.points, t)
             };
             let a = on(&fr[b].v1, &geo.f);
-            let b2 = on(fr[b].v2.as_ref().expect("the estimate stage caches v2"), &f1[b]);
+            let b2 = on(fr[b].v2.as_ref().expect("the estimate stage caches v2"), f1[b]);
             (a, b2)
         })
         .collect();

@@ -4,64 +4,23 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use common::{read_fixture, P};
 use proptest::prelude::*;
 use tmnet_lite_weights::{read_checkpoint, zip};
 
-struct Counting;
+#[path = "../../core/tests/support/counting_alloc.rs"]
+mod counting_alloc;
 
-thread_local! {
-    static ON: Cell<bool> = const { Cell::new(false) };
-    static TOTAL: Cell<usize> = const { Cell::new(0) };
-    static PEAK_ONE: Cell<usize> = const { Cell::new(0) };
-}
-
-fn note(size: usize) {
-    let _ = ON.try_with(|on| {
-        if on.get() {
-            let _ = TOTAL.try_with(|t| t.set(t.get() + size));
-            let _ = PEAK_ONE.try_with(|p| p.set(p.get().max(size)));
-        }
-    });
-}
-
-// SAFETY: forwards every call unchanged to the system allocator; only counts sizes.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note(new_size);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use counting_alloc::Counting;
 
 #[global_allocator]
 static ALLOC: Counting = Counting;
 
 /// (total bytes requested, largest single request) while `f` runs on this thread.
 fn measure<R>(f: impl FnOnce() -> R) -> (R, usize, usize) {
-    TOTAL.with(|t| t.set(0));
-    PEAK_ONE.with(|p| p.set(0));
-    ON.with(|o| o.set(true));
-    let r = f();
-    ON.with(|o| o.set(false));
-    (r, TOTAL.with(|t| t.get()), PEAK_ONE.with(|p| p.get()))
+    let (r, u) = counting_alloc::measure(f);
+    (r, u.total, u.peak_one)
 }
 
 /// The importer's documented bounds (docs/security.md): tensor data may be copied out (views of a
