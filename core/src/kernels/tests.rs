@@ -764,26 +764,70 @@ impl GemmCase {
     }
 }
 
+/// Random small shapes through `kernel` (every epilogue in turn; `ks` picks special k values).
+#[cfg(target_arch = "x86_64")]
+fn bf16_random_small_shapes(kernel: Bf16Kernel, seed: u64, ks: &[usize]) -> f64 {
+    let mut rng = Rng::new(seed);
+    let mut scratch = Scratch::new();
+    let mut worst = 0.0f64;
+    let period = ks.len() + 1;
+    for i in 0..400 {
+        let (m, n, k) = (rng.range(1, 70), rng.range(1, 70), rng.range(1, 70));
+        // Index 0 keeps the random k; the others substitute `ks` (k | 1: an odd k).
+        let k = match i % period {
+            0 => k,
+            j if ks[j - 1] == usize::MAX => k | 1,
+            j => ks[j - 1],
+        };
+        let strided = rng.bool();
+        let mut case = GemmCase::random(&mut rng, m, n, k, strided);
+        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][(i / period) % 4];
+        worst = worst.max(case.check_bf16(kernel, &mut scratch));
+    }
+    #[cfg(feature = "std")]
+    std::eprintln!("{kernel:?} small shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+    worst
+}
+
+/// Listed shapes through `kernel`, alternately strided, every epilogue in turn.
+#[cfg(target_arch = "x86_64")]
+fn bf16_listed_shapes(kernel: Bf16Kernel, seed: u64, shapes: &[(usize, usize, usize)]) {
+    let mut rng = Rng::new(seed);
+    let mut scratch = Scratch::new();
+    let mut worst = 0.0f64;
+    for (i, &(m, n, k)) in shapes.iter().enumerate() {
+        let mut case = GemmCase::random(&mut rng, m, n, k, i % 2 == 1);
+        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][i % 4];
+        worst = worst.max(case.check_bf16(kernel, &mut scratch));
+    }
+    #[cfg(feature = "std")]
+    std::eprintln!("{kernel:?} large shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+}
+
+/// `kernel` on 1 thread and on each of `threads`: bit-identical results.
+#[cfg(target_arch = "x86_64")]
+fn bf16_threads_bit_exact(kernel: Bf16Kernel, seed: u64, shapes: &[(usize, usize, usize)], threads: &[usize]) {
+    let mut rng = Rng::new(seed);
+    let mut scratch = Scratch::new();
+    for &(m, n, k) in shapes {
+        let case = GemmCase::random(&mut rng, m, n, k, true);
+        let a = Bf16Matrix::with_kernel(kernel, m, k, &case.a, case.lda).unwrap();
+        let one = case.run_bf16(&a, 1, &mut scratch);
+        for &t in threads {
+            let many = case.run_bf16(&a, t, &mut scratch);
+            assert!(one.iter().zip(&many).all(|(x, y)| x.to_bits() == y.to_bits()), "{kernel:?} {m}x{n}x{k}: {t} threads differ from 1");
+        }
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn bf16_gemm_random_small_shapes() {
     if !bf16_or_skip("bf16_gemm_random_small_shapes") {
         return;
     }
-    let mut rng = Rng::new(21);
-    let mut scratch = Scratch::new();
-    let mut worst = 0.0f64;
-    for i in 0..400 {
-        let (m, n, k) = (rng.range(1, 70), rng.range(1, 70), rng.range(1, 70));
-        // k = 1, 2 and odd k often; every epilogue in turn.
-        let k = [k, 1, 2, k | 1][i % 4];
-        let strided = rng.bool();
-        let mut case = GemmCase::random(&mut rng, m, n, k, strided);
-        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][(i / 4) % 4];
-        worst = worst.max(case.check_bf16(Bf16Kernel::Avx512Bf16, &mut scratch));
-    }
-    #[cfg(feature = "std")]
-    std::eprintln!("bf16 small shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+    // k = 1, 2 and odd k often.
+    bf16_random_small_shapes(Bf16Kernel::Avx512Bf16, 21, &[1, 2, usize::MAX]);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -794,7 +838,6 @@ fn bf16_gemm_block_boundaries_and_large_shapes() {
     }
     // Straddling MR = 8, NR = 48, the 16-lane vectors, the K block of 256 pairs (k = 512) and NC =
     // 960; k = 0 (epilogue only) and k = 3; the heads' layers.
-    let mut rng = Rng::new(22);
     let shapes = [
         (1, 1, 1),
         (8, 48, 512),
@@ -810,15 +853,7 @@ fn bf16_gemm_block_boundaries_and_large_shapes() {
         (3, 480, 256),
         (1027, 40, 1027),
     ];
-    let mut scratch = Scratch::new();
-    let mut worst = 0.0f64;
-    for (i, &(m, n, k)) in shapes.iter().enumerate() {
-        let mut case = GemmCase::random(&mut rng, m, n, k, i % 2 == 1);
-        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][i % 4];
-        worst = worst.max(case.check_bf16(Bf16Kernel::Avx512Bf16, &mut scratch));
-    }
-    #[cfg(feature = "std")]
-    std::eprintln!("bf16 large shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+    bf16_listed_shapes(Bf16Kernel::Avx512Bf16, 22, &shapes);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -827,17 +862,7 @@ fn bf16_gemm_threads_bit_exact() {
     if !bf16_or_skip("bf16_gemm_threads_bit_exact") {
         return;
     }
-    let mut rng = Rng::new(23);
-    let mut scratch = Scratch::new();
-    for &(m, n, k) in &[(256, 480, 512), (1027, 100, 65), (3, 2562, 256), (40, 50, 600)] {
-        let case = GemmCase::random(&mut rng, m, n, k, true);
-        let a = Bf16Matrix::with_kernel(Bf16Kernel::Avx512Bf16, m, k, &case.a, case.lda).unwrap();
-        let one = case.run_bf16(&a, 1, &mut scratch);
-        for t in [2, 3] {
-            let many = case.run_bf16(&a, t, &mut scratch);
-            assert!(one.iter().zip(&many).all(|(x, y)| x.to_bits() == y.to_bits()), "bf16 {m}x{n}x{k}: {t} threads differ from 1");
-        }
-    }
+    bf16_threads_bit_exact(Bf16Kernel::Avx512Bf16, 23, &[(256, 480, 512), (1027, 100, 65), (3, 2562, 256), (40, 50, 600)], &[2, 3]);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -937,20 +962,8 @@ fn amx_gemm_random_small_shapes() {
     if !amx_or_skip("amx_gemm_random_small_shapes") {
         return;
     }
-    let mut rng = Rng::new(31);
-    let mut scratch = Scratch::new();
-    let mut worst = 0.0f64;
-    for i in 0..400 {
-        let (m, n, k) = (rng.range(1, 70), rng.range(1, 70), rng.range(1, 70));
-        // k = 1, 2, odd k and k around the 32 of a K tile often; every epilogue in turn.
-        let k = [k, 1, 2, k | 1, 31, 32, 33][i % 7];
-        let strided = rng.bool();
-        let mut case = GemmCase::random(&mut rng, m, n, k, strided);
-        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][(i / 7) % 4];
-        worst = worst.max(case.check_bf16(Bf16Kernel::AmxBf16, &mut scratch));
-    }
-    #[cfg(feature = "std")]
-    std::eprintln!("amx small shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+    // k = 1, 2, odd k and k around the 32 of a K tile often.
+    bf16_random_small_shapes(Bf16Kernel::AmxBf16, 31, &[1, 2, usize::MAX, 31, 32, 33]);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -961,7 +974,6 @@ fn amx_gemm_block_boundaries_and_large_shapes() {
     }
     // Straddling the 16-row / 16-column tiles, the 32 x 32 block, the 32 k of a K tile and the
     // N block (512 KB of packed B); k = 0 (epilogue only) and k = 1; the heads' layers.
-    let mut rng = Rng::new(32);
     let shapes = [
         (1, 1, 1),
         (16, 16, 32),
@@ -979,15 +991,7 @@ fn amx_gemm_block_boundaries_and_large_shapes() {
         (1027, 40, 1027),
         (513, 480, 1027),
     ];
-    let mut scratch = Scratch::new();
-    let mut worst = 0.0f64;
-    for (i, &(m, n, k)) in shapes.iter().enumerate() {
-        let mut case = GemmCase::random(&mut rng, m, n, k, i % 2 == 1);
-        case.act = [Act::None, Act::Relu, Act::Tanh, Act::Sigmoid][i % 4];
-        worst = worst.max(case.check_bf16(Bf16Kernel::AmxBf16, &mut scratch));
-    }
-    #[cfg(feature = "std")]
-    std::eprintln!("amx large shapes: max |err| / sum|a b| = {worst:.3e} ({:.2} u)", worst * (1u64 << 24) as f64);
+    bf16_listed_shapes(Bf16Kernel::AmxBf16, 32, &shapes);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -998,18 +1002,9 @@ fn amx_gemm_threads_bit_exact() {
     }
     // Every shape is at least SPLIT_MIN_MACS (smaller ones stay on one thread), split along M
     // or N, with edge blocks in both.
-    let mut rng = Rng::new(33);
-    let mut scratch = Scratch::new();
-    for &(m, n, k) in &[(256, 480, 512), (1027, 480, 65), (3, 25620, 256), (40, 1000, 600), (1027, 40, 1027)] {
-        assert!(m * n * k >= amx::SPLIT_MIN_MACS);
-        let case = GemmCase::random(&mut rng, m, n, k, true);
-        let a = Bf16Matrix::with_kernel(Bf16Kernel::AmxBf16, m, k, &case.a, case.lda).unwrap();
-        let one = case.run_bf16(&a, 1, &mut scratch);
-        for t in [2, 3, 4] {
-            let many = case.run_bf16(&a, t, &mut scratch);
-            assert!(one.iter().zip(&many).all(|(x, y)| x.to_bits() == y.to_bits()), "amx {m}x{n}x{k}: {t} threads differ from 1");
-        }
-    }
+    let shapes = [(256, 480, 512), (1027, 480, 65), (3, 25620, 256), (40, 1000, 600), (1027, 40, 1027)];
+    assert!(shapes.iter().all(|&(m, n, k)| m * n * k >= amx::SPLIT_MIN_MACS));
+    bf16_threads_bit_exact(Bf16Kernel::AmxBf16, 33, &shapes, &[2, 3, 4]);
 }
 
 #[cfg(target_arch = "x86_64")]
