@@ -290,7 +290,7 @@ pub enum TemplateChoice {
 }
 
 /// Vertices per side of the unit-square template (2601 vertices, close to the sphere's 2562).
-pub const SQUARE_SIDE: usize = 51;
+pub const SQUARE_SIDE: usize = tmnet_lite::mesh::template::ABLATION_SQUARE_SIDE;
 
 impl TemplateChoice {
     /// `sphere` or `square`.

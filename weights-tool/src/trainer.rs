@@ -52,6 +52,9 @@ pub struct TrainerRun {
     pub global_step: Option<usize>,
     /// A point-cloud run (`"input": "points"`, TMNet-AE): the PointNet is the encoder.
     pub points: bool,
+    /// The run deformed the unit square (`"template": "square"`, the trainer's
+    /// [`tmnet_lite::mesh::template::ABLATION_SQUARE_SIDE`] grid): the model embeds it.
+    pub square: bool,
 }
 
 fn bad_config(what: &str) -> ImportError {
@@ -97,7 +100,12 @@ impl TrainerRun {
             Some(Some("points")) => true,
             _ => return Err(bad_config("'input' must be \"image\" or \"points\"")),
         };
-        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step, points })
+        let square = match c.get("template").map(|v| v.as_str()) {
+            None | Some(Some("sphere")) => false,
+            Some(Some("square")) => true,
+            _ => return Err(bad_config("'template' must be \"sphere\" or \"square\"")),
+        };
+        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step, points, square })
     }
 
     /// The sizes implied by the tensors alone (for `verify` without a `config.json`); input size
@@ -117,7 +125,7 @@ impl TrainerRun {
                 None => break,
             }
         }
-        TrainerRun { input_size: 128, latent: d("encoder.fc_w", 1), head_widths, enc_widths, tau: [0.1, 0.05], stages_trained: None, global_step: None, points: false }
+        TrainerRun { input_size: 128, latent: d("encoder.fc_w", 1), head_widths, enc_widths, tau: [0.1, 0.05], stages_trained: None, global_step: None, points: false, square: false }
     }
 }
 
@@ -398,6 +406,9 @@ pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) 
         }
     };
     let mut config = core_config(run, stages, opts.input_size)?;
+    if run.square {
+        config.template = tmnet_lite::config::TemplateKind::Embedded;
+    }
     if let Some(n) = &opts.name {
         config.name = n.clone();
     }
@@ -446,6 +457,14 @@ pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) 
         };
         items.push(Item::Float(Out { name: format!("{}.weight", l.canon), shape: l.compact_shape(), values: wf, sources: sources.clone() }));
         items.push(Item::Float(Out { name: format!("{}.bias", l.canon), shape: vec![l.out], values: bf, sources }));
+    }
+    if run.square {
+        // The initial mesh the run trained on, exactly (f32 / u32, whatever the weights' dtype).
+        let m = tmnet_lite::mesh::template::unit_square(tmnet_lite::mesh::template::ABLATION_SQUARE_SIDE)?;
+        let v: Vec<f32> = m.positions.iter().flatten().copied().collect();
+        items.push(Item::Raw("template.vertices".into(), crate::tensor::Tensor::from_f32(&[m.positions.len(), 3], &v)));
+        let f: Vec<u8> = m.faces.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
+        items.push(Item::Raw("template.faces".into(), crate::tensor::Tensor { shape: vec![m.faces.len(), 3], dtype: crate::tensor::TensorDType::U32, data: f }));
     }
     let mut meta = config.to_metadata();
     let steps = run.global_step.map(|s| format!("{s} steps, ")).unwrap_or_default();

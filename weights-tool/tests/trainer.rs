@@ -346,3 +346,27 @@ fn a_points_run_converts_to_a_pointnet_model() {
     }
     assert!(e.reconstruct_points(&cloud, &ReconstructOptions::default()).is_ok());
 }
+
+#[test]
+fn a_square_template_run_embeds_its_template() {
+    // `"template": "square"` in config.json: the converted model carries the trainer's grid
+    // (f32 / u32 even when the weights are f16) and the engine deforms it.
+    let (sd, run) = load();
+    let config = std::fs::read_to_string(run_dir().join("config.json")).unwrap();
+    let mut c: serde_json::Value = serde_json::from_str(&config).unwrap();
+    c["template"] = serde_json::Value::from("square");
+    let square = TrainerRun::from_json(&c.to_string(), None).unwrap();
+    assert!(square.square && !run.square);
+    let opts = ConvertOptions { dtype: Some(tmnet_lite::DType::F16), ..Default::default() };
+    let (bytes, report) = convert_trainer(&sd, &square, &opts).unwrap();
+    assert_eq!(report.config.template, tmnet_lite::config::TemplateKind::Embedded);
+    let w = Weights::from_vec(bytes).unwrap();
+    assert_eq!(w.get("template.vertices").unwrap().info.dtype, tmnet_lite::DType::F32);
+    let e = Engine::new(w, EngineOptions::default()).unwrap();
+    let want = tmnet_lite::mesh::template::unit_square(tmnet_lite::mesh::template::ABLATION_SQUARE_SIDE).unwrap();
+    assert_eq!(e.template().0, &want.positions[..]);
+    assert_eq!(e.template().1, &want.faces[..]);
+    c["template"] = serde_json::Value::from("torus");
+    let err = TrainerRun::from_json(&c.to_string(), None).unwrap_err();
+    assert!(err.to_string().contains("template"), "{err}");
+}

@@ -20,6 +20,9 @@ pub const SPHERE2562_VERTICES: usize = 2562;
 pub const SPHERE2562_FACES: usize = 5120;
 /// Highest [`icosphere`] level (655,362 vertices, 1,310,720 faces).
 pub const MAX_ICOSPHERE_LEVEL: u32 = 8;
+/// The side of the unit-square template the trainer's initial-mesh ablation uses (`--template
+/// square`: 2601 vertices, 5000 faces, close to [`SPHERE2562_VERTICES`]).
+pub const ABLATION_SQUARE_SIDE: usize = 51;
 /// Largest [`unit_square`] side (in vertices).
 pub const MAX_GRID_SIDE: usize = 2048;
 /// Most vertices a [`custom`] template may have.
