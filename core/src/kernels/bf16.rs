@@ -31,7 +31,7 @@
 
 use alloc::vec::Vec;
 
-use super::gemm::{k_block, plan_split, run_parts, store_acc, EpiRaw, GemmProblem, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
+use super::gemm::{check_operands, k_block, plan_split, run_parts, store_acc, EpiRaw, GemmProblem, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
 use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
 use super::amx;
 use crate::simd::{AmxBf16, Avx512, Avx512Bf16, Bf16Op, Simd};
@@ -484,18 +484,7 @@ pub fn gemm_bf16(ctx: &Ctx, s: &mut Scratch, a: &Bf16Matrix, n: usize, b: &[f32]
     if m == 0 || n == 0 {
         return;
     }
-    assert!(ldb >= n, "tmnet-lite gemm_bf16: ldb ({ldb}) < n ({n})");
-    assert!(ldc >= n, "tmnet-lite gemm_bf16: ldc ({ldc}) < n ({n})");
-    if k > 0 {
-        check_len("b", b.len(), (k - 1) * ldb + n);
-    }
-    check_len("c", c.len(), (m - 1) * ldc + n);
-    if let Some(bias) = epi.bias {
-        check_len("bias", bias.len(), m);
-    }
-    if let Some(r) = epi.residual {
-        check_len("residual", r.len(), (m - 1) * ldc + n);
-    }
+    check_operands("gemm_bf16", (m, n, k), b.len(), ldb, c.len(), ldc, &epi);
     let g = Args {
         m,
         n,

@@ -558,6 +558,24 @@ fn lanes_nr<S: Kernel>(_: S) -> (usize, usize, usize) {
     (S::LANES, S::NV * S::LANES, S::KC)
 }
 
+/// The slice checks every packed GEMM makes before it touches memory (`m, n > 0`): strides at
+/// least `n`, and B, C, bias and residual long enough for their shapes. Panics with `what` in the
+/// message otherwise.
+pub(super) fn check_operands(what: &str, (m, n, k): (usize, usize, usize), b_len: usize, ldb: usize, c_len: usize, ldc: usize, epi: &Epilogue) {
+    assert!(ldb >= n, "tmnet-lite {what}: ldb ({ldb}) < n ({n})");
+    assert!(ldc >= n, "tmnet-lite {what}: ldc ({ldc}) < n ({n})");
+    if k > 0 {
+        check_len("b", b_len, (k - 1) * ldb + n);
+    }
+    check_len("c", c_len, (m - 1) * ldc + n);
+    if let Some(bias) = epi.bias {
+        check_len("bias", bias.len(), m);
+    }
+    if let Some(r) = epi.residual {
+        check_len("residual", r.len(), (m - 1) * ldc + n);
+    }
+}
+
 /// A raw pointer that may cross to a worker thread.
 #[cfg(feature = "std")]
 #[derive(Clone, Copy)]
@@ -988,18 +1006,7 @@ pub fn gemm_packed(
     if m == 0 || n == 0 {
         return;
     }
-    assert!(ldb >= n, "tmnet-lite gemm_packed: ldb ({ldb}) < n ({n})");
-    assert!(ldc >= n, "tmnet-lite gemm_packed: ldc ({ldc}) < n ({n})");
-    if k > 0 {
-        check_len("b", b.len(), (k - 1) * ldb + n);
-    }
-    check_len("c", c.len(), (m - 1) * ldc + n);
-    if let Some(bias) = epi.bias {
-        check_len("bias", bias.len(), m);
-    }
-    if let Some(r) = epi.residual {
-        check_len("residual", r.len(), (m - 1) * ldc + n);
-    }
+    check_operands("gemm_packed", (m, n, k), b.len(), ldb, c.len(), ldc, &epi);
     let g = GemmArgs {
         m,
         n,
