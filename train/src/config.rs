@@ -174,26 +174,19 @@ pub struct Weights {
 }
 
 impl Weights {
-    /// Set the weight called `name` (the field names, e.g. `s3_boundary`).
+    /// Set the weight called `name` (a field name, e.g. `s3_boundary`; the names are the
+    /// serialized fields, so the list cannot drift from the struct).
     pub fn set(&mut self, name: &str, v: f64) -> Result<()> {
-        let slot = match name {
-            "s1_err" => &mut self.s1_err,
-            "s1_edge" => &mut self.s1_edge,
-            "s1_smooth" => &mut self.s1_smooth,
-            "s1_normal" => &mut self.s1_normal,
-            "s2_err" => &mut self.s2_err,
-            "s2_normal" => &mut self.s2_normal,
-            "s2_edge" => &mut self.s2_edge,
-            "s2_smooth" => &mut self.s2_smooth,
-            "s3_boundary" => &mut self.s3_boundary,
-            "s3_disp" => &mut self.s3_disp,
-            "est_balance" => &mut self.est_balance,
-            o => bail!("unknown loss weight '{o}' (s1_err, s1_edge, s1_smooth, s1_normal, s2_err, s2_normal, s2_edge, s2_smooth, s3_boundary, s3_disp, est_balance)"),
-        };
         if !v.is_finite() || v < 0.0 {
             bail!("loss weight {name} must be finite and >= 0, got {v}");
         }
-        *slot = v;
+        let mut fields = serde_json::to_value(&*self)?;
+        let obj = fields.as_object_mut().expect("Weights serializes to an object");
+        match obj.get_mut(name) {
+            Some(slot) => *slot = serde_json::Value::from(v),
+            None => bail!("unknown loss weight '{name}' ({})", obj.keys().cloned().collect::<Vec<_>>().join(", ")),
+        }
+        *self = serde_json::from_value(fields)?;
         Ok(())
     }
 }

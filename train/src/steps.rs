@@ -46,8 +46,13 @@ impl Geo {
 /// Named scalar metrics of a step.
 pub type Metrics = Vec<(&'static str, f32)>;
 
+/// The seed of item `item`'s random stream `salt` at `step`.
+fn seed_for(seed: u64, step: usize, item: usize, salt: u64) -> u64 {
+    mix(seed ^ mix(step as u64 ^ (item as u64) << 32) ^ salt)
+}
+
 fn rng_for(seed: u64, step: usize, item: usize, salt: u64) -> SmallRng {
-    SmallRng::seed_from_u64(mix(seed ^ mix(step as u64 ^ (item as u64) << 32) ^ salt))
+    SmallRng::seed_from_u64(seed_for(seed, step, item, salt))
 }
 
 /// `[B, N, 3]` constant tensor of the same points for every item.
@@ -294,7 +299,7 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
 
 /// Per-item stage-1 pruning (eval-mode estimator on `prune_samples` samples).
 fn prune_stage1(frozen: &TmNet, fr: &[Arc<Frozen>], geo: &Geo, cfg: &RunConfig, step: usize, dev: &Device) -> Vec<Vec<[u32; 3]>> {
-    let seeds: Vec<u64> = (0..fr.len()).map(|b| mix(cfg.seed ^ mix(step as u64 ^ (b as u64) << 32) ^ 2)).collect();
+    let seeds: Vec<u64> = (0..fr.len()).map(|b| seed_for(cfg.seed, step, b, 2)).collect();
     prune_stage1_seeded(frozen, fr, geo, cfg, &seeds, dev)
 }
 
@@ -444,7 +449,7 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
     let items: Vec<(Targets, Targets)> = (0..bsz)
         .into_par_iter()
         .map(|b| {
-            let mut rng = rng_for(cfg.seed, batch.step, b, 8);
+            let mut rng = rng_for(cfg.seed, batch.step, b, 9);
             let gt = &batch.shapes[b];
             let mut on = |v: &[[f32; 3]], f: &[[u32; 3]]| -> Targets {
                 let s = geom::sample_surface(v, f, ns, &mut rng);
