@@ -16,6 +16,7 @@
 //! | `background` | u32[] | [0, 0, 0] | RGB the image's alpha is composited onto |
 //! | `pixel_mean`, `pixel_std` | f32[] | none | optional per-channel normalization after /255 |
 //! | `template` | str | `sphere2562` | `sphere2562` (built in) or `embedded` (tensors `template.vertices`, `template.faces`) |
+//! | `estimator_input` | str | `xyz` | per-sample input of the error estimators: `xyz` (the authors') or `xyz+stretch` (also the log stretch of the sample's face, [`crate::topology::stretch`]) |
 //! | `name`, `description`, `source` | str | | provenance |
 
 use alloc::string::String;
@@ -40,6 +41,34 @@ pub enum TemplateKind {
     Sphere2562,
     /// A template stored in the weights file (`template.vertices` [V,3] f32, `template.faces` [F,3] u32).
     Embedded,
+}
+
+/// What the error estimators see of each surface sample (besides the latent).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EstimatorInput {
+    /// Its position (the authors' `[xyz; z]`).
+    Xyz,
+    /// Its position and the log stretch of its face against the template (`[xyz; s; z]`,
+    /// [`crate::topology::stretch`]).
+    XyzStretch,
+}
+
+impl EstimatorInput {
+    /// The metadata value: `xyz` or `xyz+stretch`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimatorInput::Xyz => "xyz",
+            EstimatorInput::XyzStretch => "xyz+stretch",
+        }
+    }
+
+    /// Per-sample input width (3 or 4).
+    pub fn point_dim(self) -> usize {
+        match self {
+            EstimatorInput::Xyz => 3,
+            EstimatorInput::XyzStretch => 4,
+        }
+    }
 }
 
 /// The network a weights file declares.
@@ -69,6 +98,8 @@ pub struct ModelConfig {
     pub pixel_std: Option<[f32; 3]>,
     /// Initial mesh.
     pub template: TemplateKind,
+    /// What the error estimators see per sample.
+    pub estimator_input: EstimatorInput,
     /// Human-readable model name.
     pub name: String,
 }
@@ -89,6 +120,7 @@ impl ModelConfig {
             pixel_mean: None,
             pixel_std: None,
             template: TemplateKind::Sphere2562,
+            estimator_input: EstimatorInput::Xyz,
             name: String::from("tmnet-svr"),
         }
     }
@@ -144,6 +176,11 @@ impl ModelConfig {
             None | Some("sphere2562") => TemplateKind::Sphere2562,
             Some("embedded") => TemplateKind::Embedded,
             Some(t) => bail!(Config, "unknown template '{}'", t),
+        };
+        c.estimator_input = match meta.str("estimator_input") {
+            None | Some("xyz") => EstimatorInput::Xyz,
+            Some("xyz+stretch") => EstimatorInput::XyzStretch,
+            Some(t) => bail!(Config, "unknown estimator_input '{}' (expected 'xyz' or 'xyz+stretch')", t),
         };
         c.name = String::from(meta.str("name").unwrap_or(arch));
         c.validate()?;
@@ -206,6 +243,9 @@ impl ModelConfig {
                 TemplateKind::Embedded => "embedded".into(),
             }),
         );
+        if self.estimator_input == EstimatorInput::XyzStretch {
+            m.set("estimator_input", MetaValue::Str(self.estimator_input.name().into()));
+        }
         m.set("name", MetaValue::Str(self.name.clone()));
         m
     }

@@ -193,7 +193,11 @@ impl<'w> Engine<'w> {
                 Head::Estimate1 | Head::Estimate2 => Act::Sigmoid,
                 _ => Act::Tanh,
             };
-            heads[h.index()] = Some(nn::Head::load_with(&weights, isa, packing, opts.precision, h.name(), cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
+            let pdim = match h {
+                Head::Estimate1 | Head::Estimate2 => cfg.estimator_input.point_dim(),
+                _ => 3,
+            };
+            heads[h.index()] = Some(nn::Head::load_with(&weights, isa, packing, opts.precision, h.name(), pdim, cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
         }
         let template = match cfg.template {
             TemplateKind::Sphere2562 => {
@@ -339,23 +343,46 @@ impl<'w> Engine<'w> {
     }
 
     /// Evaluate `head` at `points` for `latent`: one row of `head.out_dim()` values per point, after the
-    /// head's tanh or sigmoid.
+    /// head's tanh or sigmoid. For heads with 3 inputs per point (every head but the estimators of
+    /// `xyz+stretch` models, which take [`Engine::head_rows`]).
     pub fn head(&self, head: Head, latent: &[f32], points: &[[f32; 3]]) -> Result<Vec<f32>> {
-        let h = self.heads[head.index()]
+        self.with_scratch(|s| self.head_with(head, latent, points, s))
+    }
+
+    /// [`Engine::head`] on rows of [`Engine::head_point_dim`] values per point (xyz, then the
+    /// stretch for an `xyz+stretch` estimator).
+    pub fn head_rows(&self, head: Head, latent: &[f32], rows: &[f32]) -> Result<Vec<f32>> {
+        self.with_scratch(|s| self.head_rows_with(head, latent, rows, s))
+    }
+
+    /// Values per point `head` takes (3, or 4 for the estimators of `xyz+stretch` models); 0 when
+    /// the model lacks the head.
+    pub fn head_point_dim(&self, head: Head) -> usize {
+        self.heads[head.index()].as_ref().map_or(0, |h| h.point_dim())
+    }
+
+    fn loaded_head(&self, head: Head) -> Result<&nn::Head> {
+        self.heads[head.index()]
             .as_ref()
-            .ok_or_else(|| err!(InvalidOptions, "the model has no '{}' head (it was trained for {} stage(s))", head.name(), self.cfg.stages))?;
-        let st = Store::new(&self.weights);
-        let bias = h.latent_bias(&st, &self.ctx, latent)?;
-        Ok(self.with_scratch(|s| h.forward(&st, &self.ctx, s, &bias, points)))
+            .ok_or_else(|| err!(InvalidOptions, "the model has no '{}' head (it was trained for {} stage(s))", head.name(), self.cfg.stages))
     }
 
     pub(crate) fn head_with(&self, head: Head, latent: &[f32], points: &[[f32; 3]], s: &mut Scratch) -> Result<Vec<f32>> {
-        let h = self.heads[head.index()]
-            .as_ref()
-            .ok_or_else(|| err!(InvalidOptions, "the model has no '{}' head (it was trained for {} stage(s))", head.name(), self.cfg.stages))?;
+        let pd = self.loaded_head(head)?.point_dim();
+        if pd != 3 {
+            bail!(InvalidOptions, "the '{}' head takes {} values per point (xyz and the face stretch): use head_rows", head.name(), pd);
+        }
+        self.head_rows_with(head, latent, points.as_flattened(), s)
+    }
+
+    pub(crate) fn head_rows_with(&self, head: Head, latent: &[f32], rows: &[f32], s: &mut Scratch) -> Result<Vec<f32>> {
+        let h = self.loaded_head(head)?;
+        if !rows.len().is_multiple_of(h.point_dim()) {
+            bail!(InvalidOptions, "the '{}' head takes {} values per point; {} values are no whole number of points", head.name(), h.point_dim(), rows.len());
+        }
         let st = Store::new(&self.weights);
         let bias = h.latent_bias(&st, &self.ctx, latent)?;
-        Ok(h.forward(&st, &self.ctx, s, &bias, points))
+        Ok(h.forward_rows(&st, &self.ctx, s, &bias, rows))
     }
 
     /// Reconstruct a mesh from an image.

@@ -338,6 +338,7 @@ impl Reconstructor {
                 .collect::<Array>(),
         );
         set(&o, "stages", c.stages as u32);
+        set(&o, "estimatorInput", c.estimator_input.name());
         set(
             &o,
             "tau",

@@ -43,6 +43,7 @@ fn config_json(c: &ModelConfig) -> Value {
         "pixel_mean": c.pixel_mean,
         "pixel_std": c.pixel_std,
         "template": format!("{:?}", c.template).to_lowercase(),
+        "estimator_input": c.estimator_input.name(),
         "name": c.name,
     })
 }
@@ -99,8 +100,12 @@ pub fn run(a: &InspectArgs) -> CliResult<Code> {
             Ok(c) => {
                 outln!("config:    {} ({:?} encoder, input {}x{}, latent {}, heads {:?}, {} stage(s))", c.name, c.encoder, c.input_size, c.input_size, c.latent, c.head_widths, c.stages);
                 outln!(
-                    "           tau {:?}, {} samples, background {:?}, template {:?}",
-                    c.tau, c.num_samples, c.background, c.template
+                    "           tau {:?}, {} samples, background {:?}, template {:?}, estimator input {}",
+                    c.tau,
+                    c.num_samples,
+                    c.background,
+                    c.template,
+                    c.estimator_input.name()
                 );
             }
             Err(e) => outln!("config:    INVALID: {e}"),

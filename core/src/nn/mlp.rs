@@ -2,7 +2,9 @@
 //! `[xyz ; latent] -> w1 -> ReLU -> w2 -> ReLU -> ... -> out -> tanh | sigmoid`.
 //!
 //! The latent part of the first layer is the same for every point of an image, so it is computed once
-//! per image as an effective bias: `W1 [xyz ; z] + b1 = W1[:, :3] xyz + (W1[:, 3:] z + b1)`.
+//! per image as an effective bias: `W1 [xyz ; z] + b1 = W1[:, :3] xyz + (W1[:, 3:] z + b1)`. The
+//! error estimators of `xyz+stretch` models take four values per point (`[xyz ; s ; z]`,
+//! [`crate::topology::stretch`]): the per-point part is then `W1[:, :4]`.
 //!
 //! Points go through the whole stack [`CHUNK`] at a time, so the activations of one chunk (at most
 //! `widest layer x CHUNK` floats twice, about 4 MB for the authors' 1027-wide heads) stay in the
@@ -50,7 +52,7 @@ struct Layer {
     b: Tensor,
 }
 
-/// W1 (`rows x (3 + latent)`), whose latent columns give the per-image bias.
+/// W1 (`rows x (P + latent)`, P per-point columns), whose latent columns give the per-image bias.
 #[derive(Debug)]
 enum W1 {
     /// f32 values (borrowed from the file, or converted from int8).
@@ -80,6 +82,8 @@ pub struct Head {
     act: Act,
     latent: usize,
     out: usize,
+    /// Per-point inputs (3: xyz; 4: xyz and stretch).
+    pdim: usize,
 }
 
 impl Head {
@@ -87,12 +91,12 @@ impl Head {
     /// packing the per-point weights for `isa` unless `packing` is [`Packing::None`].
     #[allow(clippy::too_many_arguments)]
     pub fn load(w: &Weights<'_>, isa: Isa, packing: Packing, name: &str, latent: usize, widths: &[usize], out: usize, act: Act) -> Result<Head> {
-        Self::load_with(w, isa, packing, Precision::F32, name, latent, widths, out, act)
+        Self::load_with(w, isa, packing, Precision::F32, name, 3, latent, widths, out, act)
     }
 
-    /// [`Head::load`] with a choice of [`Precision`]: with [`Precision::Bf16`] the layers after
-    /// the first are rounded to bf16 and packed (whatever `packing`); an `InvalidOptions` error
-    /// when this host cannot run the bf16 kernel.
+    /// [`Head::load`] with a choice of [`Precision`] and `pdim` per-point inputs (3 or 4): with
+    /// [`Precision::Bf16`] the layers after the first are rounded to bf16 and packed (whatever
+    /// `packing`); an `InvalidOptions` error when this host cannot run the bf16 kernel.
     #[allow(clippy::too_many_arguments)]
     pub fn load_with(
         w: &Weights<'_>,
@@ -100,6 +104,7 @@ impl Head {
         packing: Packing,
         precision: Precision,
         name: &str,
+        pdim: usize,
         latent: usize,
         widths: &[usize],
         out: usize,
@@ -108,7 +113,10 @@ impl Head {
         if precision == Precision::Bf16 && !crate::simd::bf16_available() {
             bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16 (and AVX-512F/BW/VL), which this machine lacks");
         }
-        let mut dims = vec![3 + latent];
+        if !(3..=4).contains(&pdim) {
+            bail!(InvalidOptions, "a head takes 3 or 4 values per point, not {}", pdim);
+        }
+        let mut dims = vec![pdim + latent];
         dims.extend_from_slice(widths);
         dims.push(out);
         let pack = packing != Packing::None;
@@ -118,14 +126,14 @@ impl Head {
             let (rows, cols) = (pair[1], pair[0]);
             let wname = names::head_weight(name, i + 1);
             let b = Tensor::load(w, &names::head_bias(name, i + 1), &[rows])?;
-            let k = if i == 0 { 3 } else { cols };
+            let k = if i == 0 { pdim } else { cols };
             let lw = if i == 0 {
                 let view = w.expect(&wname, &[rows, cols])?;
                 let (first, xyz): (W1, Option<Vec<f32>>) = match view.info.dtype {
                     DType::F16 | DType::BF16 => {
                         let bf16 = view.info.dtype == DType::BF16;
-                        let mut xyz = Vec::with_capacity(rows * 3);
-                        xyz.extend((0..rows * 3).map(|i| widen(&view.bytes[((i / 3) * cols + i % 3) * 2..], bf16)));
+                        let mut xyz = Vec::with_capacity(rows * pdim);
+                        xyz.extend((0..rows * pdim).map(|i| widen(&view.bytes[((i / pdim) * cols + i % pdim) * 2..], bf16)));
                         (W1::Half { offset: view.info.offset, bf16, rows, cols }, Some(xyz))
                     }
                     _ => {
@@ -133,8 +141,8 @@ impl Head {
                         let xyz = pack.then(|| {
                             let st = Store::new(w);
                             let all = st.get(&t);
-                            let mut xyz = Vec::with_capacity(rows * 3);
-                            xyz.extend((0..rows * 3).map(|i| all[(i / 3) * cols + i % 3]));
+                            let mut xyz = Vec::with_capacity(rows * pdim);
+                            xyz.extend((0..rows * pdim).map(|i| all[(i / pdim) * cols + i % pdim]));
                             xyz
                         });
                         (W1::F32(t), xyz)
@@ -142,9 +150,9 @@ impl Head {
                 };
                 w1 = Some(first);
                 match xyz {
-                    // Only the three xyz columns are per point (a small copy).
-                    Some(xyz) if pack => LayerW::Packed(PackedMatrix::new(isa, rows, 3, &xyz, 3)),
-                    Some(xyz) => LayerW::Plain { w: Some(Tensor::owned(xyz, &[rows, 3])), k, lda: 3 },
+                    // Only the xyz (and stretch) columns are per point (a small copy).
+                    Some(xyz) if pack => LayerW::Packed(PackedMatrix::new(isa, rows, pdim, &xyz, pdim)),
+                    Some(xyz) => LayerW::Plain { w: Some(Tensor::owned(xyz, &[rows, pdim])), k, lda: pdim },
                     None => LayerW::Plain { w: None, k, lda: cols },
                 }
             } else if precision == Precision::Bf16 {
@@ -159,12 +167,17 @@ impl Head {
             layers.push(Layer { w: lw, rows, b });
         }
         let w1 = w1.expect("a head has at least one layer");
-        Ok(Head { w1, layers, act, latent, out })
+        Ok(Head { w1, layers, act, latent, out, pdim })
     }
 
     /// Output values per point.
     pub fn out_dim(&self) -> usize {
         self.out
+    }
+
+    /// Input values per point (3: xyz; 4: xyz and stretch).
+    pub fn point_dim(&self) -> usize {
+        self.pdim
     }
 
     /// The bf16 GEMM kernel of the layers after the first ([`kernels::Bf16Kernel::name`]), or
@@ -179,7 +192,7 @@ impl Head {
 
     /// Multiply-adds per point (excluding the once-per-image latent part).
     pub fn macs_per_point(&self) -> u64 {
-        let mut k = 3;
+        let mut k = self.pdim;
         let mut total = 0u64;
         for l in &self.layers {
             total += (l.rows * k) as u64;
@@ -209,7 +222,7 @@ impl Head {
             .sum::<usize>()
     }
 
-    /// The once-per-image part: `W1[:, 3:] z + b1`.
+    /// The once-per-image part: `W1[:, P:] z + b1`.
     pub fn latent_bias(&self, st: &Store<'_>, ctx: &Ctx, z: &[f32]) -> Result<Vec<f32>> {
         if z.len() != self.latent {
             bail!(InvalidOptions, "latent has {} values, the head expects {}", z.len(), self.latent);
@@ -218,7 +231,7 @@ impl Head {
         match &self.w1 {
             W1::F32(t) => {
                 let (m, k_in) = (t.shape()[0], t.shape()[1]);
-                kernels::gemv(ctx, m, self.latent, &st.get(t)[3..], k_in, z, &mut bias, true);
+                kernels::gemv(ctx, m, self.latent, &st.get(t)[self.pdim..], k_in, z, &mut bias, true);
             }
             &W1::Half { offset, bf16, rows, cols } => {
                 // Each output is the same lane-blocked dot product as on a converted matrix.
@@ -226,7 +239,7 @@ impl Head {
                 for r0 in (0..rows).step_by(HALF_ROWS) {
                     let n = HALF_ROWS.min(rows - r0);
                     for r in 0..n {
-                        let src = &st.file[offset + ((r0 + r) * cols + 3) * 2..][..self.latent * 2];
+                        let src = &st.file[offset + ((r0 + r) * cols + self.pdim) * 2..][..self.latent * 2];
                         for (d, b) in block[r * self.latent..(r + 1) * self.latent].iter_mut().zip(src.chunks_exact(2)) {
                             *d = widen(b, bf16);
                         }
@@ -238,16 +251,26 @@ impl Head {
         Ok(bias)
     }
 
-    /// Evaluate the head at `points` with the precomputed [`Head::latent_bias`]; returns one row of
-    /// `out_dim()` values per point.
+    /// Evaluate a 3-input head at `points` with the precomputed [`Head::latent_bias`]; returns
+    /// one row of `out_dim()` values per point.
     pub fn forward(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], points: &[[f32; 3]]) -> Vec<f32> {
-        let mut result = vec![0f32; points.len() * self.out];
-        let n_chunks = points.len().div_ceil(CHUNK);
+        assert_eq!(self.pdim, 3, "this head takes {} values per point: use forward_rows", self.pdim);
+        self.forward_rows(st, ctx, s, bias1, points.as_flattened())
+    }
+
+    /// Evaluate the head at `rows` (`point_dim()` values per point, row-major); returns one row of
+    /// `out_dim()` values per point.
+    pub fn forward_rows(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], rows: &[f32]) -> Vec<f32> {
+        let pd = self.pdim;
+        assert!(rows.len().is_multiple_of(pd), "rows of {} values", pd);
+        let n_points = rows.len() / pd;
+        let mut result = vec![0f32; n_points * self.out];
+        let n_chunks = n_points.div_ceil(CHUNK);
         let threads = if cfg!(feature = "std") { ctx.threads.max(1).min(n_chunks) } else { 1 };
         if threads <= 1 {
             // One worker (the kernels may still split each GEMM over ctx.threads).
-            let mut bufs = Buffers::new(self, points.len().min(CHUNK));
-            for (pts, res) in points.chunks(CHUNK).zip(result.chunks_mut(CHUNK * self.out)) {
+            let mut bufs = Buffers::new(self, n_points.min(CHUNK));
+            for (pts, res) in rows.chunks(CHUNK * pd).zip(result.chunks_mut(CHUNK * self.out)) {
                 self.chunk(st, ctx, s, &mut bufs, bias1, pts, res);
             }
             return result;
@@ -257,7 +280,7 @@ impl Head {
             // Chunks are taken from a shared queue (the machine may be busy with other work), each
             // run on one thread.
             let one = Ctx { threads: 1, ..*ctx };
-            let queue = std::sync::Mutex::new(points.chunks(CHUNK).zip(result.chunks_mut(CHUNK * self.out)));
+            let queue = std::sync::Mutex::new(rows.chunks(CHUNK * pd).zip(result.chunks_mut(CHUNK * self.out)));
             let work = |s: &mut Scratch| {
                 let mut bufs = Buffers::new(self, CHUNK);
                 loop {
@@ -278,23 +301,25 @@ impl Head {
         result
     }
 
-    /// One chunk of at most [`CHUNK`] points through every layer; `res` gets its rows.
+    /// One chunk of at most [`CHUNK`] points (`point_dim()` values each) through every layer;
+    /// `res` gets its rows.
     #[allow(clippy::too_many_arguments)]
-    fn chunk(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bufs: &mut Buffers, bias1: &[f32], pts: &[[f32; 3]], res: &mut [f32]) {
-        let n = pts.len();
+    fn chunk(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bufs: &mut Buffers, bias1: &[f32], pts: &[f32], res: &mut [f32]) {
+        let pd = self.pdim;
+        let n = pts.len() / pd;
         let Buffers { x, a, b } = bufs;
-        for (j, p) in pts.iter().enumerate() {
-            x[j] = p[0];
-            x[n + j] = p[1];
-            x[2 * n + j] = p[2];
+        for (j, p) in pts.chunks_exact(pd).enumerate() {
+            for (c, &v) in p.iter().enumerate() {
+                x[c * n + j] = v;
+            }
         }
         let last = self.layers.len() - 1;
-        let mut k_prev = 3;
+        let mut k_prev = pd;
         for (i, l) in self.layers.iter().enumerate() {
             let m = l.rows;
             let act = if i == last { self.act } else { Act::Relu };
             let bias = if i == 0 { bias1 } else { st.get(&l.b) };
-            let src: &[f32] = if i == 0 { &x[..3 * n] } else { &a[..k_prev * n] };
+            let src: &[f32] = if i == 0 { &x[..pd * n] } else { &a[..k_prev * n] };
             let epi = Epilogue { bias: Some(bias), residual: None, act };
             let dst = &mut b[..m * n];
             match &l.w {
@@ -348,6 +373,6 @@ impl Buffers {
     fn new(h: &Head, n: usize) -> Self {
         let max_w = h.layers.iter().map(|l| l.rows).max().unwrap_or(1);
         let n = n.max(1);
-        Buffers { x: vec![0f32; 3 * n], a: vec![0f32; max_w * n], b: vec![0f32; max_w * n] }
+        Buffers { x: vec![0f32; h.pdim * n], a: vec![0f32; max_w * n], b: vec![0f32; max_w * n] }
     }
 }

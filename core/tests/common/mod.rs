@@ -3,7 +3,7 @@
 //! files, and the checks every accepted file must pass.
 #![allow(dead_code)]
 
-use tmnet_lite::config::{names, TemplateKind};
+use tmnet_lite::config::{names, EstimatorInput, TemplateKind};
 use tmnet_lite::format::{checksum64, HEADER_LEN};
 use tmnet_lite::{DType, Engine, EngineOptions, ModelConfig, Weights, WeightsWriter};
 
@@ -28,11 +28,16 @@ pub struct Tiny {
     pub seed: u64,
     /// Head weight scale (large values saturate tanh/sigmoid; non-finite ones give NaN outputs).
     pub head_scale: f32,
+    /// What the estimators take per sample (`xyz+stretch`: a fourth first-layer column).
+    pub estimator_input: EstimatorInput,
+    /// Zero the estimators' xyz columns (their estimate then depends on the latent and, with
+    /// `xyz+stretch`, the face stretch only).
+    pub zero_estimator_xyz: bool,
 }
 
 impl Default for Tiny {
     fn default() -> Self {
-        Tiny { head_dtype: DType::F32, embedded_template: Some(1), seed: 7, head_scale: 1.5 }
+        Tiny { head_dtype: DType::F32, embedded_template: Some(1), seed: 7, head_scale: 1.5, estimator_input: EstimatorInput::Xyz, zero_estimator_xyz: false }
     }
 }
 
@@ -49,6 +54,7 @@ pub fn tiny_config(t: &Tiny) -> ModelConfig {
     if t.embedded_template.is_some() {
         cfg.template = TemplateKind::Embedded;
     }
+    cfg.estimator_input = t.estimator_input;
     cfg
 }
 
@@ -58,15 +64,17 @@ pub fn tiny_model(t: &Tiny) -> Vec<u8> {
     let mut w = WeightsWriter::new();
     w.meta_all(&cfg.to_metadata());
     let mut rng = Lcg(t.seed);
-    let mut put = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32, dtype: DType| {
+    let mut put_with = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32, dtype: DType, zero_cols: usize| {
         let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n).map(|_| rng.next() * scale).collect();
+        let cols = *shape.last().unwrap_or(&1);
+        let v: Vec<f32> = (0..n).map(|i| rng.next() * scale * if i % cols < zero_cols { 0.0 } else { 1.0 }).collect();
         if dtype == DType::I8 {
             w.i8_per_channel(name, shape, &v).unwrap();
         } else {
             w.f32(name, shape, &v, dtype).unwrap();
         }
     };
+    let mut put = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32, dtype: DType| put_with(w, name, shape, scale, dtype, 0);
     let c = cfg.encoder_width;
     let mut conv = |w: &mut WeightsWriter, name: &str, o: usize, i: usize, k: usize| {
         put(w, &format!("{name}.weight"), &[o, i, k, k], (2.0 / (i * k * k) as f32).sqrt(), DType::F32);
@@ -88,12 +96,15 @@ pub fn tiny_model(t: &Tiny) -> Vec<u8> {
     put(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], 0.5, DType::F32);
     put(&mut w, "encoder.fc.bias", &[cfg.latent], 0.1, DType::F32);
     for (h, head) in names::HEADS.iter().enumerate() {
-        let mut dims = vec![3 + cfg.latent];
+        let estimator = head.starts_with("estimate");
+        let pdim = if estimator { cfg.estimator_input.point_dim() } else { 3 };
+        let mut dims = vec![pdim + cfg.latent];
         dims.extend(&cfg.head_widths);
         dims.push(names::HEAD_OUT[h]);
         for l in 0..dims.len() - 1 {
-            put(&mut w, &names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], t.head_scale / (dims[l] as f32).sqrt(), t.head_dtype);
-            put(&mut w, &names::head_bias(head, l + 1), &[dims[l + 1]], 0.1, DType::F32);
+            let zero = if l == 0 && estimator && t.zero_estimator_xyz { 3 } else { 0 };
+            put_with(&mut w, &names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], t.head_scale / (dims[l] as f32).sqrt(), t.head_dtype, zero);
+            put_with(&mut w, &names::head_bias(head, l + 1), &[dims[l + 1]], 0.1, DType::F32, 0);
         }
     }
     if let Some(level) = t.embedded_template {
