@@ -49,7 +49,7 @@ fn train_kill_resume_export_reconstruct() {
     // 1. Start; SIGKILL once a checkpoint past step 16 exists.
     let mut child = bin().args(["train", "start", "--run-dir", run_s]).args(tiny).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
-    while !checkpoint_step(&run_dir).is_some_and(|s| s >= 16) {
+    while checkpoint_step(&run_dir).is_none_or(|s| s < 16) {
         if let Some(st) = child.try_wait().unwrap() {
             panic!("trainer exited before it was killed: {st}");
         }
@@ -78,7 +78,12 @@ fn train_kill_resume_export_reconstruct() {
     let s1: Vec<f64> = rows.iter().filter(|r| r.1 == "subnet1").map(|r| r.2).collect();
     let first = s1[..5].iter().sum::<f64>() / 5.0;
     let last = s1[s1.len() - 5..].iter().sum::<f64>() / 5.0;
-    eprintln!("subnet-1 Chamfer: first five steps {first:.4e}, last five {last:.4e}; killed at step {killed_at}");
+    let summary = format!("subnet-1 Chamfer: first five steps {first:.4e}, last five {last:.4e}; killed at step {killed_at}");
+    eprintln!("{summary}");
+    if let Some(report) = std::env::var_os("TMNET_SMOKE_REPORT") {
+        // scripts/test.sh prints it (the test harness captures stderr).
+        std::fs::write(report, format!("{summary}\n")).unwrap();
+    }
     assert!(last < 0.8 * first, "subnet-1 Chamfer did not decrease: {first} -> {last}");
 
     // 4. Export, inspect, reconstruct a bundled example with the exported model.

@@ -64,16 +64,16 @@ pub fn fold_head(h: &Head) -> Vec<(Vec<f32>, [usize; 2], Vec<f32>)> {
     };
     let wx = to_vec(h.w1x.val());
     let wz = to_vec(h.w1z.val());
-    let [_, h1] = h.w1x.val().dims();
+    let [pdim, h1] = h.w1x.val().dims();
     let latent = wz.len() / h1;
     let b1 = to_vec(h.b1.val());
     let (s, t) = bn_fold(&h.bn1);
     let mut w = Vec::with_capacity(wx.len() + wz.len());
     w.extend_from_slice(&wx);
     w.extend_from_slice(&wz);
-    let wt = tr(&w, 3 + latent, h1, Some(&s));
+    let wt = tr(&w, pdim + latent, h1, Some(&s));
     let bf: Vec<f32> = (0..h1).map(|j| s[j] * b1[j] + t[j]).collect();
-    out.push((wt, [h1, 3 + latent], bf));
+    out.push((wt, [h1, pdim + latent], bf));
     for l in &h.hidden {
         let [i, o] = l.w.val().dims();
         let (s, t) = bn_fold(&l.bn);
@@ -94,6 +94,7 @@ pub fn model_config(arch: &Arch, stages: usize, tau: [f32; 2]) -> ModelConfig {
     c.encoder_width = arch.enc_widths[0];
     c.stages = stages.clamp(1, 3);
     c.tau = tau;
+    c.estimator_input = if arch.est_stretch { tmnet_lite::config::EstimatorInput::XyzStretch } else { tmnet_lite::config::EstimatorInput::Xyz };
     c.name = "tmnet-lite-default".into();
     c
 }

@@ -221,6 +221,14 @@ pub fn sample_surface<R: Rng>(v: &[[f32; 3]], faces: &[[u32; 3]], n: usize, rng:
     s
 }
 
+/// The log stretch of each sample's face (`tmnet_lite::topology::stretch`, the same function the
+/// core computes at inference): the estimators' fourth input with `Arch::est_stretch`. Faces that
+/// a deformation stretches across empty space (between chair legs, under a table top) have a
+/// large one.
+pub fn sample_stretch(v: &[[f32; 3]], template: &[[f32; 3]], corners: &[[u32; 3]]) -> Vec<f32> {
+    corners.iter().map(|&c| tmnet_lite::topology::stretch::face_stretch(v, template, c)).collect()
+}
+
 // ---------------------------------------------------------------------------------------------
 // Pruning and boundaries (authors' `utils.py:70-102,209-255`)
 // ---------------------------------------------------------------------------------------------

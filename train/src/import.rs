@@ -50,6 +50,7 @@ pub fn describe(w: &Weights<'_>) -> Result<Imported> {
         latent: cfg.latent,
         head_widths: cfg.head_widths.clone(),
         enc_widths: [1, 2, 4, 8].map(|m| m * cfg.encoder_width),
+        est_stretch: cfg.estimator_input == tmnet_lite::config::EstimatorInput::XyzStretch,
     };
     let input = match cfg.encoder {
         EncoderKind::ResNet18 => InputKind::Image,
@@ -86,9 +87,24 @@ pub fn describe(w: &Weights<'_>) -> Result<Imported> {
 /// The network of a model file, on `dev`; `seed` initialises what the file does not hold (heads
 /// of stages it lacks, a PointNet's absence). Every tensor's shape is checked.
 pub fn import(w: &Weights<'_>, seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
+    import_as(w, None, seed, dev)
+}
+
+/// [`import`] into the architecture `arch` (default: the file's), which may differ from the
+/// file's only by `est_stretch`: a file without the stretch input widens its estimators' first
+/// layer with a zero stretch column, so the imported network computes the file's function and
+/// training starts from there.
+pub fn import_as(w: &Weights<'_>, arch: Option<&Arch>, seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
     let info = describe(w)?;
     let points = info.input == InputKind::Points;
-    let mut model = TmNet::with_pointnet(&info.arch, seed, points, dev);
+    let target = arch.unwrap_or(&info.arch).clone();
+    if (Arch { est_stretch: info.arch.est_stretch, ..target.clone() }) != info.arch {
+        bail!("the model file declares {:?}, the run {:?}", info.arch, target);
+    }
+    if info.arch.est_stretch && !target.est_stretch {
+        bail!("the model file's estimators take the face stretch; the run's cannot drop it");
+    }
+    let mut model = TmNet::with_pointnet(&target, seed, points, dev);
     let get = |name: &str, shape: &[usize]| -> Result<Vec<f32>> {
         Ok(w.f32(name, shape).map_err(|e| anyhow!("{e}")).with_context(|| format!("importing {name}"))?.into_owned())
     };
@@ -129,8 +145,9 @@ pub fn import(w: &Weights<'_>, seed: u64, dev: &Device) -> Result<(TmNet, Import
         _ => 5,
     };
     for (hi, h) in model.heads.iter_mut().enumerate().take(used) {
-        set_head(h, names::HEADS[hi], &get, dev)?;
+        set_head(h, names::HEADS[hi], info.arch.point_dim(crate::model::HEAD_IDS[hi]), &get, dev)?;
     }
+    let info = Imported { arch: target, ..info };
     Ok((model, info))
 }
 
@@ -161,14 +178,21 @@ fn identity_bn(shift: Vec<f32>, dev: &Device) -> BatchNorm {
 
 type Get<'a> = dyn Fn(&str, &[usize]) -> Result<Vec<f32>> + 'a;
 
-/// A head from `<head>.l<i>.{weight,bias}` (`[out, in]`, layer 1 on `[xyz; latent]`).
-fn set_head(h: &mut Head, head: &str, get: &Get<'_>, dev: &Device) -> Result<()> {
-    let [_, h1] = h.w1x.val().dims();
+/// A head from `<head>.l<i>.{weight,bias}` (`[out, in]`, layer 1 on `[xyz; latent]`, or
+/// `[xyz; stretch; latent]` when the file's per-point width `p_file` is 4). A head wider than the
+/// file's gets zero rows for the extra inputs.
+fn set_head(h: &mut Head, head: &str, p_file: usize, get: &Get<'_>, dev: &Device) -> Result<()> {
+    let [p, h1] = h.w1x.val().dims();
     let [latent, _] = h.w1z.val().dims();
-    let l1 = get(&names::head_weight(head, 1), &[h1, 3 + latent])?;
-    let t = transpose(&l1, h1, 3 + latent); // [3 + latent, h1]: xyz rows first
-    h.w1x = param(t[..3 * h1].to_vec(), [3, h1], dev);
-    h.w1z = param(t[3 * h1..].to_vec(), [latent, h1], dev);
+    let l1 = get(&names::head_weight(head, 1), &[h1, p_file + latent])?;
+    let t = transpose(&l1, h1, p_file + latent); // [p_file + latent, h1]: per-point rows first
+    if p < p_file {
+        bail!("{head}: the file's first layer takes {p_file} per-point inputs, the run's {p}");
+    }
+    let mut wx = t[..p_file * h1].to_vec();
+    wx.resize(p * h1, 0.0);
+    h.w1x = param(wx, [p, h1], dev);
+    h.w1z = param(t[p_file * h1..].to_vec(), [latent, h1], dev);
     h.b1 = param(vec![0.0; h1], [h1], dev);
     h.bn1 = identity_bn(get(&names::head_bias(head, 1), &[h1])?, dev);
     for (k, l) in h.hidden.iter_mut().enumerate() {

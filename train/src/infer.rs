@@ -108,15 +108,23 @@ pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: 
     if stages < 2 {
         return out;
     }
-    let est = |head: HeadId, pts: &[Vec<[f32; 3]>]| -> Vec<Vec<f32>> {
+    let est = |head: HeadId, vs: &[&[[f32; 3]]], smp: &[geom::Samples]| -> Vec<Vec<f32>> {
+        let pts: Vec<Vec<[f32; 3]>> = smp.iter().map(|s| s.points.clone()).collect();
         match oracle {
-            Some(gts) => oracle_estimates(pts, gts),
-            None => crate::steps::estimate(model, head, z.clone(), pts, dev),
+            Some(gts) => oracle_estimates(&pts, gts),
+            None => {
+                let stretch: Vec<Vec<f32>> = if model.head(head).point_dim() == 4 {
+                    smp.iter().enumerate().map(|(i, s)| geom::sample_stretch(vs[i], &geo.v, &s.corners)).collect()
+                } else {
+                    Vec::new()
+                };
+                crate::steps::estimate(model, head, z.clone(), &pts, &stretch, dev)
+            }
         }
     };
     let mut rngs: Vec<SmallRng> = (0..b).map(|i| SmallRng::seed_from_u64(mix(seed ^ (i as u64) << 20))).collect();
     let smp: Vec<geom::Samples> = (0..b).map(|i| geom::sample_surface(&out[i].v1, &geo.f, samples, &mut rngs[i])).collect();
-    let e1 = est(HeadId::Estimate1, &smp.iter().map(|s| s.points.clone()).collect::<Vec<_>>());
+    let e1 = est(HeadId::Estimate1, &out.iter().map(|o| &o.v1[..]).collect::<Vec<_>>(), &smp);
     for i in 0..b {
         out[i].f1 = crate::steps::prune_with(&out[i].v1, &geo.f, &smp[i], &e1[i], tau[0]);
     }
@@ -132,7 +140,7 @@ pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: 
     if smp.iter().any(|s| s.points.is_empty()) {
         return out;
     }
-    let e2 = est(HeadId::Estimate2, &smp.iter().map(|s| s.points.clone()).collect::<Vec<_>>());
+    let e2 = est(HeadId::Estimate2, &out.iter().map(|o| &o.v2[..]).collect::<Vec<_>>(), &smp);
     for i in 0..b {
         out[i].f2 = crate::steps::prune_with(&out[i].v2, &out[i].f1, &smp[i], &e2[i], tau[1]);
     }

@@ -160,6 +160,11 @@ pub struct StartArgs {
     /// with --init.
     #[arg(long)]
     pub frozen_bn: bool,
+    /// The error estimators also see the log stretch of each sample's face (model files declare
+    /// `estimator_input = xyz+stretch`). With --init of a file without it, the estimators start
+    /// with a zero weight on the stretch (the file's function) and learn to use it.
+    #[arg(long)]
+    pub est_stretch: bool,
     /// Overwrite an existing run directory's configuration (dangerous).
     #[arg(long)]
     pub force: bool,
@@ -286,7 +291,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
         bail!("--tau needs two values");
     }
     let cfg = RunConfig {
-        arch: Arch { input_size: a.input_size, latent: a.latent, head_widths: a.head_widths.clone(), enc_widths: [64, 128, 256, 512] },
+        arch: Arch { input_size: a.input_size, latent: a.latent, head_widths: a.head_widths.clone(), enc_widths: [64, 128, 256, 512], est_stretch: a.est_stretch },
         schedule: config::parse_schedule(&a.schedule, a.lr)?,
         weights: config::Weights { est_balance: a.est_balance, ..config::Weights::default() },
         batch: a.batch,
@@ -321,7 +326,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
             bail!("--init {} uses the {:?} template: pass --template {}", path.display(), info.template, if info.template == config::TemplateChoice::Square { "square" } else { "sphere" });
         }
         let checksum = w.checksum();
-        cfg.arch = info.arch;
+        cfg.arch = Arch { est_stretch: info.arch.est_stretch || a.est_stretch, ..info.arch };
         cfg.init = Some(config::InitModel { path: path.display().to_string(), checksum, stages: info.stages });
     }
     if cfg.input == config::InputKind::Points && !(16..=1 << 20).contains(&cfg.input_points) {

@@ -25,11 +25,26 @@ pub struct Arch {
     pub head_widths: Vec<usize>,
     /// ResNet stage widths (authors: 64, 128, 256, 512).
     pub enc_widths: [usize; 4],
+    /// The error estimators also see the log stretch of each sample's face (`ln(area / template
+    /// area)`, [`crate::geom::sample_stretch`]): input `[xyz; stretch; z]` instead of `[xyz; z]`.
+    #[serde(default)]
+    pub est_stretch: bool,
+}
+
+impl Arch {
+    /// Per-point input width of head `h` (3, or 4 for an estimator with `est_stretch`).
+    pub fn point_dim(&self, h: HeadId) -> usize {
+        if self.est_stretch && matches!(h, HeadId::Estimate1 | HeadId::Estimate2) {
+            4
+        } else {
+            3
+        }
+    }
 }
 
 impl Default for Arch {
     fn default() -> Self {
-        Arch { input_size: 128, latent: 512, head_widths: vec![512, 256, 128], enc_widths: [64, 128, 256, 512] }
+        Arch { input_size: 128, latent: 512, head_widths: vec![512, 256, 128], enc_widths: [64, 128, 256, 512], est_stretch: false }
     }
 }
 
@@ -50,6 +65,9 @@ pub enum HeadId {
 
 /// Output width of each head.
 pub const HEAD_OUT: [usize; 5] = [3, 1, 3, 1, 2];
+
+/// The heads in [`TmNet::heads`] order.
+pub const HEAD_IDS: [HeadId; 5] = [HeadId::Deform1, HeadId::Estimate1, HeadId::Deform2, HeadId::Estimate2, HeadId::Refine];
 
 /// Deterministic parameter initialisation.
 pub(crate) struct Init {
@@ -198,10 +216,11 @@ pub struct Hidden {
     pub bn: BatchNorm,
 }
 
-/// A per-point MLP head: `[xyz; z] -> widths... -> K`.
+/// A per-point MLP head: `[xyz; z] -> widths... -> K` (estimators with `est_stretch`:
+/// `[xyz; stretch; z]`).
 #[derive(Module, Debug)]
 pub struct Head {
-    /// First layer, xyz part `[3, h1]`.
+    /// First layer, per-point part `[P, h1]` (P = 3: xyz; 4: xyz and stretch).
     pub w1x: Param<Tensor<2>>,
     /// First layer, latent part `[latent, h1]`.
     pub w1z: Param<Tensor<2>>,
@@ -218,9 +237,9 @@ pub struct Head {
 }
 
 impl Head {
-    fn new(latent: usize, widths: &[usize], k: usize, init: &mut Init, dev: &Device) -> Self {
+    fn new(latent: usize, pdim: usize, widths: &[usize], k: usize, init: &mut Init, dev: &Device) -> Self {
         let h1 = widths[0];
-        let b0 = (6.0 / (3 + latent) as f32).sqrt();
+        let b0 = (6.0 / (pdim + latent) as f32).sqrt();
         let mut hidden = Vec::new();
         for i in 1..widths.len() {
             let b = (6.0 / widths[i - 1] as f32).sqrt();
@@ -233,9 +252,9 @@ impl Head {
         let last = *widths.last().unwrap_or(&h1);
         let bo = 1.0 / (last as f32).sqrt();
         Head {
-            w1x: init.uniform([3, h1], b0, dev),
+            w1x: init.uniform([pdim, h1], b0, dev),
             w1z: init.uniform([latent, h1], b0, dev),
-            b1: init.uniform([h1], 1.0 / ((3 + latent) as f32).sqrt(), dev),
+            b1: init.uniform([h1], 1.0 / ((pdim + latent) as f32).sqrt(), dev),
             bn1: bn(h1, dev),
             hidden,
             wo: init.uniform([last, k], bo, dev),
@@ -248,12 +267,17 @@ impl Head {
         z.matmul(self.w1z.val()) + self.b1.val().unsqueeze::<2>()
     }
 
-    /// Pre-activation outputs for points `[B, N, 3]` given `latent_term` `[B, h1]`:
+    /// Per-point input width (3, or 4 for an estimator that also sees the stretch).
+    pub fn point_dim(&self) -> usize {
+        self.w1x.val().dims()[0]
+    }
+
+    /// Pre-activation outputs for points `[B, N, P]` given `latent_term` `[B, h1]`:
     /// `[B * N, K]` (row `b * N + i`).
     pub fn forward(&self, pts: Tensor<3>, lt: Tensor<2>) -> Tensor<2> {
-        let [b, n, _] = pts.dims();
+        let [b, n, p] = pts.dims();
         let h1 = lt.dims()[1];
-        let x: Tensor<3> = pts.reshape([b * n, 3]).matmul(self.w1x.val()).reshape([b, n, h1]);
+        let x: Tensor<3> = pts.reshape([b * n, p]).matmul(self.w1x.val()).reshape([b, n, h1]);
         let x: Tensor<2> = (x + lt.unsqueeze_dim::<3>(1)).reshape([b * n, h1]);
         let mut x = relu(self.bn1.forward(x));
         for h in &self.hidden {
@@ -262,7 +286,7 @@ impl Head {
         x.matmul(self.wo.val()) + self.bo.val().unsqueeze::<2>()
     }
 
-    /// Pre-activation outputs for variable point counts: `pts [M, 3]`, `lt_rows [M, h1]` (the
+    /// Pre-activation outputs for variable point counts: `pts [M, P]`, `lt_rows [M, h1]` (the
     /// latent term already expanded per point).
     pub fn forward_rows(&self, pts: Tensor<2>, lt_rows: Tensor<2>) -> Tensor<2> {
         let mut x = relu(self.bn1.forward(pts.matmul(self.w1x.val()) + lt_rows));
@@ -350,7 +374,7 @@ impl TmNet {
     pub fn with_pointnet(arch: &Arch, seed: u64, pointnet: bool, dev: &Device) -> Self {
         let mut init = Init::new(seed);
         let encoder = Encoder::new(arch, &mut init, dev);
-        let heads = HEAD_OUT.iter().map(|&k| Head::new(arch.latent, &arch.head_widths, k, &mut init, dev)).collect();
+        let heads = HEAD_IDS.iter().zip(HEAD_OUT).map(|(&h, k)| Head::new(arch.latent, arch.point_dim(h), &arch.head_widths, k, &mut init, dev)).collect();
         let pointnet = pointnet.then(|| PointNet::new(arch.latent, &mut init, dev));
         TmNet { encoder, heads, pointnet }
     }

@@ -71,6 +71,32 @@ fn stack_pts(items: &[Vec<[f32; 3]>], dev: &Device) -> Tensor<3> {
     t2(v, items.len() * n, 3, dev).reshape([items.len(), n, 3])
 }
 
+/// Estimator input `[B, N, P]`: the samples' xyz, plus (P = 4) their faces' log stretch
+/// (`stretch[b]`, one value per sample) when head `h` takes it.
+pub fn est_input(h: &crate::model::Head, pts: &[Vec<[f32; 3]>], stretch: &[Vec<f32>], dev: &Device) -> Tensor<3> {
+    if h.point_dim() == 3 {
+        return stack_pts(pts, dev);
+    }
+    let n = pts[0].len();
+    let mut v = Vec::with_capacity(pts.len() * n * 4);
+    for (p, s) in pts.iter().zip(stretch) {
+        assert_eq!(s.len(), p.len(), "one stretch value per sample");
+        for (q, &st) in p.iter().zip(s) {
+            v.extend_from_slice(&[q[0], q[1], q[2], st]);
+        }
+    }
+    t2(v, pts.len() * n, 4, dev).reshape([pts.len(), n, 4])
+}
+
+/// The estimators' stretch input for samples `s` of mesh `v` (empty when `arch` does not use it).
+pub fn stretch_for(arch: &crate::model::Arch, v: &[[f32; 3]], template: &[[f32; 3]], s: &geom::Samples) -> Vec<f32> {
+    if arch.est_stretch {
+        geom::sample_stretch(v, template, &s.corners)
+    } else {
+        Vec::new()
+    }
+}
+
 /// The input cloud of TMNet-AE for one item: `n` GT points drawn without replacement by `rng`.
 pub fn input_cloud(gt: &ShapeData, n: usize, rng: &mut SmallRng) -> Vec<[f32; 3]> {
     geom::subset(gt.points.len(), n, rng).iter().map(|&i| gt.points[i as usize]).collect()
@@ -174,10 +200,11 @@ pub fn fill_frozen(cache: &mut FrozenCache, frozen: &TmNet, batch: &Batch, geo: 
 }
 
 /// Estimated errors (eval mode) for per-item sample sets of equal size: returns per-item vectors.
-pub fn estimate(model: &TmNet, head: HeadId, z: Tensor<2>, samples: &[Vec<[f32; 3]>], dev: &Device) -> Vec<Vec<f32>> {
+/// `stretch` holds each item's [`stretch_for`] values (ignored by heads without that input).
+pub fn estimate(model: &TmNet, head: HeadId, z: Tensor<2>, samples: &[Vec<[f32; 3]>], stretch: &[Vec<f32>], dev: &Device) -> Vec<Vec<f32>> {
     let h = model.head(head);
     let n = samples[0].len();
-    let e = to_vec(h.forward(stack_pts(samples, dev), h.latent_term(z)).pipe_sigmoid());
+    let e = to_vec(h.forward(est_input(h, samples, stretch, dev), h.latent_term(z)).pipe_sigmoid());
     e.chunks(n).map(|c| c.to_vec()).collect()
 }
 
@@ -240,6 +267,7 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
         vn: Vec<[f32; 3]>,
         idx: ChamferIdx,
         samples: Vec<[f32; 3]>,
+        stretch: Vec<f32>,
         target: Vec<f32>,
     }
     let items: Vec<Item> = (0..bsz)
@@ -250,14 +278,15 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
             let gt = &batch.shapes[b];
             let (gp, gn, idx) = chamfer_item(pred, gt, m, &mut rng, (b * n) as u32, (b * m) as u32);
             let vn = idx.pred_to_gt.iter().map(|&j| gn[j as usize - b * m]).collect();
-            let (samples, target) = if with_est {
+            let (samples, stretch, target) = if with_est {
                 let smp = geom::sample_surface(pred, &geo.f, ns, &mut rng);
                 let t = smp.points.iter().map(|&p| gt.tree.nearest(p).1.sqrt()).collect();
-                (smp.points, t)
+                let st = stretch_for(&cfg.arch, pred, &geo.v, &smp);
+                (smp.points, st, t)
             } else {
-                (Vec::new(), Vec::new())
+                (Vec::new(), Vec::new(), Vec::new())
             };
-            Item { gp, vn, idx, samples, target }
+            Item { gp, vn, idx, samples, stretch, target }
         })
         .collect();
     if prof {
@@ -283,9 +312,10 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
     let mut metrics = vec![("cd", scalar(&cd)), ("edge", scalar(&l_edge)), ("normal", scalar(&l_normal)), ("smooth", scalar(&l_smooth))];
     if with_est {
         let smp: Vec<Vec<[f32; 3]>> = items.iter().map(|i| i.samples.clone()).collect();
+        let st: Vec<Vec<f32>> = items.iter().map(|i| i.stretch.clone()).collect();
         let tgt: Vec<f32> = items.iter().flat_map(|i| i.target.iter().copied()).collect();
         let e1 = model.head(HeadId::Estimate1);
-        let pred = e1.forward(stack_pts(&smp, dev), e1.latent_term(z)).pipe_sigmoid();
+        let pred = e1.forward(est_input(e1, &smp, &st, dev), e1.latent_term(z)).pipe_sigmoid();
         let l_err = mse(pred, &tgt, dev);
         metrics.push(("err", scalar(&l_err)));
         total = total + l_err.mul_scalar(w.s1_err);
@@ -312,12 +342,13 @@ fn prune_stage1_seeded(frozen: &TmNet, fr: &[Arc<Frozen>], geo: &Geo, cfg: &RunC
         .collect();
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
     let pts: Vec<Vec<[f32; 3]>> = smp.iter().map(|s| s.points.clone()).collect();
-    let e = estimate(frozen, HeadId::Estimate1, z, &pts, dev);
+    let st: Vec<Vec<f32>> = (0..bsz).map(|b| stretch_for(&cfg.arch, &fr[b].v1, &geo.v, &smp[b])).collect();
+    let e = estimate(frozen, HeadId::Estimate1, z, &pts, &st, dev);
     (0..bsz).map(|b| prune_with(&fr[b].v1, &geo.f, &smp[b], &e[b], cfg.tau[0])).collect()
 }
 
 /// Per-item stage-2 pruning starting from `f1`.
-fn prune_stage2(frozen: &TmNet, fr: &[Arc<Frozen>], f1: &[Vec<[u32; 3]>], cfg: &RunConfig, step: usize, dev: &Device) -> Vec<Vec<[u32; 3]>> {
+fn prune_stage2(frozen: &TmNet, fr: &[Arc<Frozen>], f1: &[Vec<[u32; 3]>], template: &[[f32; 3]], cfg: &RunConfig, step: usize, dev: &Device) -> Vec<Vec<[u32; 3]>> {
     let bsz = fr.len();
     let smp: Vec<geom::Samples> = (0..bsz)
         .into_par_iter()
@@ -325,7 +356,10 @@ fn prune_stage2(frozen: &TmNet, fr: &[Arc<Frozen>], f1: &[Vec<[u32; 3]>], cfg: &
         .collect();
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
     let pts: Vec<Vec<[f32; 3]>> = smp.iter().map(|s| if s.points.is_empty() { vec![[0.0; 3]; cfg.prune_samples] } else { s.points.clone() }).collect();
-    let e = estimate(frozen, HeadId::Estimate2, z, &pts, dev);
+    let st: Vec<Vec<f32>> = (0..bsz)
+        .map(|b| if smp[b].points.is_empty() { vec![0.0; if cfg.arch.est_stretch { cfg.prune_samples } else { 0 }] } else { stretch_for(&cfg.arch, fr[b].v2.as_ref().expect("v2"), template, &smp[b]) })
+        .collect();
+    let e = estimate(frozen, HeadId::Estimate2, z, &pts, &st, dev);
     (0..bsz).map(|b| if smp[b].points.is_empty() { f1[b].clone() } else { prune_with(fr[b].v2.as_ref().unwrap(), &f1[b], &smp[b], &e[b], cfg.tau[1]) }).collect()
 }
 
@@ -367,6 +401,7 @@ pub fn subnet2(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
         weights: Vec<[f32; 3]>,
         idx: ChamferIdx,
         samples: Vec<[f32; 3]>,
+        stretch: Vec<f32>,
         target: Vec<f32>,
         edges: EdgeInfo,
         vn: Vec<[f32; 3]>,
@@ -383,7 +418,8 @@ pub fn subnet2(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
             let off = (b * n) as u32;
             let corners = smp.corners.iter().map(|c| [c[0] + off, c[1] + off, c[2] + off]).collect();
             let vn = pred.iter().map(|&p| gt.normals[gt.tree.nearest(p).0 as usize]).collect();
-            Item { gp, corners, weights: smp.weights, idx, samples: smp.points, target, edges: geom::edge_info(&f1[b]), vn }
+            let stretch = stretch_for(&cfg.arch, pred, &geo.v, &smp);
+            Item { gp, corners, weights: smp.weights, idx, samples: smp.points, stretch, target, edges: geom::edge_info(&f1[b]), vn }
         })
         .collect();
     let corners: Vec<[u32; 3]> = items.iter().flat_map(|i| i.corners.iter().copied()).collect();
@@ -396,9 +432,10 @@ pub fn subnet2(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     let cd = nn_term(samp.clone(), gt_t.clone(), &p2g, dev) + nn_term(gt_t, samp, &g2p, dev);
     // Error estimation on detached samples.
     let smp: Vec<Vec<[f32; 3]>> = items.iter().map(|i| i.samples.clone()).collect();
+    let st: Vec<Vec<f32>> = items.iter().map(|i| i.stretch.clone()).collect();
     let tgt: Vec<f32> = items.iter().flat_map(|i| i.target.iter().copied()).collect();
     let e2 = model.head(HeadId::Estimate2);
-    let l_err = mse(e2.forward(stack_pts(&smp, dev), e2.latent_term(z)).pipe_sigmoid(), &tgt, dev);
+    let l_err = mse(e2.forward(est_input(e2, &smp, &st, dev), e2.latent_term(z)).pipe_sigmoid(), &tgt, dev);
     // Regularisers over the pruned faces' edges.
     let mut eb = EdgeBatch::default();
     for (b, it) in items.iter().enumerate() {
@@ -446,7 +483,8 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
     }
     let f1: Vec<&Vec<[u32; 3]>> = fr.iter().map(|f| f.f1.get().expect("set above")).collect();
     let ns = cfg.samples;
-    type Targets = (Vec<[f32; 3]>, Vec<f32>);
+    /// Sample points, their stretch input, their true distances.
+    type Targets = (Vec<[f32; 3]>, Vec<f32>, Vec<f32>);
     let items: Vec<(Targets, Targets)> = (0..bsz)
         .into_par_iter()
         .map(|b| {
@@ -455,7 +493,8 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
             let mut on = |v: &[[f32; 3]], f: &[[u32; 3]]| -> Targets {
                 let s = geom::sample_surface(v, f, ns, &mut rng);
                 let t = s.points.iter().map(|&p| gt.tree.nearest(p).1.sqrt()).collect();
-                (s.points, t)
+                let st = stretch_for(&cfg.arch, v, &geo.v, &s);
+                (s.points, st, t)
             };
             let a = on(&fr[b].v1, &geo.f);
             let b2 = on(fr[b].v2.as_ref().expect("the estimate stage caches v2"), f1[b]);
@@ -465,9 +504,10 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
     let term = |head: HeadId, pick: &dyn Fn(&(Targets, Targets)) -> &Targets, tau: f32| {
         let smp: Vec<Vec<[f32; 3]>> = items.iter().map(|i| pick(i).0.clone()).collect();
-        let tgt: Vec<f32> = items.iter().flat_map(|i| pick(i).1.iter().copied()).collect();
+        let st: Vec<Vec<f32>> = items.iter().map(|i| pick(i).1.clone()).collect();
+        let tgt: Vec<f32> = items.iter().flat_map(|i| pick(i).2.iter().copied()).collect();
         let e = model.head(head);
-        let pred = e.forward(stack_pts(&smp, dev), e.latent_term(z.clone())).pipe_sigmoid();
+        let pred = e.forward(est_input(e, &smp, &st, dev), e.latent_term(z.clone())).pipe_sigmoid();
         let fit = balanced_mse(pred.clone(), &tgt, tau / 10.0, w.est_balance as f32, dev);
         if w.est_margin > 0.0 {
             fit + crate::loss::threshold_hinge(pred, &tgt, tau / 10.0, dev).mul_scalar(w.est_margin)
@@ -489,7 +529,7 @@ pub fn subnet3(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     let bsz = fr.len();
     let n = geo.n();
     let f1 = prune_stage1(frozen, fr, geo, cfg, batch.step, plain);
-    let f2 = prune_stage2(frozen, fr, &f1, cfg, batch.step, plain);
+    let f2 = prune_stage2(frozen, fr, &f1, &geo.v, cfg, batch.step, plain);
     let l = fr[0].z.len();
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, l, dev);
     let v2c: Vec<[f32; 3]> = fr.iter().flat_map(|f| f.v2.as_ref().expect("v2").iter().copied()).collect();

@@ -24,8 +24,12 @@ fn warmed_model(arch: &Arch, seed: u64) -> TmNet {
         let x: Tensor<4> = t2(imgs, 4, 3 * s * s, &dev).reshape([4, 3, s, s]);
         let z = model.encoder.forward(x);
         for h in &model.heads {
-            let pts: Vec<[f32; 3]> = (0..50).map(|i| [((i + k) as f32 * 0.37).sin(), (i as f32 * 0.11).cos(), (i as f32 * 0.05) - 1.0]).collect();
-            let p: Tensor<3> = t_pts(&[pts.clone(), pts.clone(), pts.clone(), pts].concat(), &dev).reshape([4, 50, 3]);
+            let pd = h.point_dim();
+            let rows: Vec<f32> = (0..4 * 50).map(|j| {
+                let i = j % 50;
+                [((i + k) as f32 * 0.37).sin(), (i as f32 * 0.11).cos(), (i as f32 * 0.05) - 1.0, (j as f32 * 0.13).sin() * 2.0]
+            }).flat_map(|r| r.into_iter().take(pd)).collect();
+            let p: Tensor<3> = t2(rows, 4 * 50, pd, &dev).reshape([4, 50, pd]);
             let _ = h.forward(p, h.latent_term(z.clone()));
         }
     }
@@ -34,7 +38,7 @@ fn warmed_model(arch: &Arch, seed: u64) -> TmNet {
 
 #[test]
 fn trainer_forward_matches_core_engine() {
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512] };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
     let model = warmed_model(&arch, 7);
     let s = arch.input_size;
     let plain = Device::flex();
@@ -76,7 +80,7 @@ fn trainer_forward_matches_core_engine() {
 #[test]
 fn trainer_pointnet_matches_core_engine() {
     // TMNet-AE: the PointNet (3-64-128-1024, max, fc + BN + ReLU) exported as `pointnet.*`.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512] };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
     let dev = Device::flex().autodiff();
     let mut model = TmNet::with_pointnet(&arch, 11, true, &dev);
     let cloud = |k: usize, n: usize| -> Vec<[f32; 3]> {
@@ -113,7 +117,7 @@ fn trainer_pointnet_matches_core_engine() {
 fn a_square_template_run_exports_its_template() {
     // The initial-mesh ablation: a model trained from the unit square carries the template in
     // the file, and the core deforms exactly that grid.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512] };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
     let dev = Device::flex().autodiff();
     let model = TmNet::with_pointnet(&arch, 5, true, &dev).valid();
     let kind = tmnet_lite_train::export::ExportKind { input: tmnet_lite_train::InputKind::Points, template: tmnet_lite_train::TemplateChoice::Square };
@@ -148,7 +152,7 @@ fn an_imported_model_file_computes_the_files_function() {
     // `start --init`: export (BN folded), import (identity BN carrying the folded bias), and the
     // eval-mode network gives the same latent and head outputs; exporting it again gives the
     // same tensors.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512] };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
     let dev = Device::flex().autodiff();
     let model = warmed_model(&arch, 11);
     let s = arch.input_size;
@@ -185,4 +189,71 @@ fn an_imported_model_file_computes_the_files_function() {
     // A truncated file is refused with a reason.
     let e = tmnet_lite_train::import::parse(&bytes[..bytes.len() / 2]).unwrap_err();
     assert!(!e.to_string().is_empty());
+}
+
+#[test]
+fn a_stretch_model_matches_core_engine() {
+    // `--est-stretch`: the estimators take [xyz; stretch; z]; the file says `xyz+stretch` and the
+    // core's 4-input heads give the trainer's outputs.
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: true };
+    let model = warmed_model(&arch, 13);
+    let s = arch.input_size;
+    let plain = Device::flex();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "stretch test", tmnet_lite_train::InputKind::Image).unwrap();
+    let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    assert_eq!(tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap().estimator_input, tmnet_lite::config::EstimatorInput::XyzStretch);
+    let engine = Engine::new(weights, EngineOptions::default()).unwrap();
+    let img: Vec<f32> = (0..3 * s * s).map(|i| ((i * 7919) % 251) as f32 / 251.0).collect();
+    let z = model.encoder.forward(t2(img.clone(), 1, 3 * s * s, &plain).reshape([1, 3, s, s]));
+    let z_core = engine.encode_tensor(&img).unwrap();
+    let rows: Vec<f32> = (0..203).flat_map(|i| [((i as f32) * 0.173).sin(), ((i as f32) * 0.291).cos(), ((i % 13) as f32) / 6.5 - 1.0, ((i as f32) * 0.07).cos() * 3.0]).collect();
+    for (hid, core) in [(HeadId::Estimate1, Head::Estimate1), (HeadId::Estimate2, Head::Estimate2)] {
+        let h = model.head(hid);
+        assert_eq!((h.point_dim(), engine.head_point_dim(core)), (4, 4));
+        let p: Tensor<3> = t2(rows.clone(), 203, 4, &plain).reshape([1, 203, 4]);
+        let a = to_vec(tmnet_lite_train::loss::Sigmoid::pipe_sigmoid(h.forward(p, h.latent_term(z.clone()))));
+        let b = engine.head_rows(core, &z_core, &rows).unwrap();
+        let d = max_abs_diff(&a, &b);
+        assert!(d <= 1e-4, "{hid:?}: trainer and core differ by {d}");
+        // The stretch matters (the column is not zero).
+        let flat: Vec<f32> = rows.chunks(4).flat_map(|r| [r[0], r[1], r[2], 0.0]).collect();
+        assert!(max_abs_diff(&b, &engine.head_rows(core, &z_core, &flat).unwrap()) > 1e-4);
+    }
+    assert_eq!(engine.head_point_dim(Head::Deform1), 3);
+}
+
+#[test]
+fn a_file_widened_to_the_stretch_input_keeps_its_function() {
+    // `start --init FILE --est-stretch`: the estimators get a zero stretch column, so the
+    // imported network, exported again as xyz+stretch, reconstructs the file's mesh (with
+    // pruning) in the core.
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let dev = Device::flex().autodiff();
+    let model = warmed_model(&arch, 17);
+    let kind = tmnet_lite_train::InputKind::Image;
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
+    let wide = Arch { est_stretch: true, ..arch.clone() };
+    let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    let (imported, info) = tmnet_lite_train::import::import_as(&w, Some(&wide), 3, &dev).unwrap();
+    assert_eq!(info.arch, wide);
+    assert_eq!(imported.head(HeadId::Estimate1).point_dim(), 4);
+    // A different per-point layout than the file's, other than widening, is refused.
+    let other = Arch { head_widths: vec![40, 24, 8], ..wide.clone() };
+    assert!(tmnet_lite_train::import::import_as(&w, Some(&other), 3, &dev).is_err());
+    let again = tmnet_lite_train::export::export(&imported.valid(), &wide, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
+    let (a, b) = (Engine::new(w, EngineOptions::default()).unwrap(), Engine::new(tmnet_lite::Weights::from_bytes(&again).unwrap(), EngineOptions::default()).unwrap());
+    assert_eq!(b.head_point_dim(Head::Estimate1), 4);
+    let s = arch.input_size;
+    let img: Vec<f32> = (0..3 * s * s).map(|i| ((i * 7919) % 251) as f32 / 251.0).collect();
+    let (za, zb) = (a.encode_tensor(&img).unwrap(), b.encode_tensor(&img).unwrap());
+    // Thresholds at the median sampled error of stage 1, so pruning removes faces.
+    let probe = a.reconstruct_latent(&za, &tmnet_lite::pipeline::ReconstructOptions { tau: Some([1e9, 1e9]), ..Default::default() }).unwrap();
+    let mut fe: Vec<f32> = probe.face_errors[0].iter().copied().filter(|&e| e > 0.0).collect();
+    fe.sort_by(f32::total_cmp);
+    let tau = 10.0 * fe[fe.len() / 2];
+    let opts = tmnet_lite::pipeline::ReconstructOptions { tau: Some([tau, tau]), ..Default::default() };
+    let (ra, rb) = (a.reconstruct_latent(&za, &opts).unwrap(), b.reconstruct_latent(&zb, &opts).unwrap());
+    assert!(ra.stats.pruned1 > 100, "pruned {}", ra.stats.pruned1);
+    assert_eq!(ra.mesh.faces, rb.mesh.faces);
+    assert!(max_abs_diff(ra.mesh.positions.as_flattened(), rb.mesh.positions.as_flattened()) <= 1e-4);
 }
