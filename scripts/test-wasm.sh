@@ -44,10 +44,13 @@ run_wasm_tests() {
     node_args="$NODE_RELAXED_FLAGS"
   fi
   log "wasm32 ($flavour): cargo test -p tmnet-lite-wasm --target $WASM_TARGET $* under Node${node_args:+ ($node_args)}"
-  # No debuginfo in the test profile: faster to link and to post-process. Same target dir as the
+  # No debuginfo in the test profile: faster to link and to post-process; opt-level 1 (the
+  # tests are small, the builds are most of this suite's time; results are the same at every
+  # level, as Rust does not reassociate or contract floating point). Same target dir as the
   # release build of this flavour (scripts/lib-wasm.sh), so build scripts and proc macros are shared.
   TMNET_NATIVE_MESH="$NATIVE_MESH" \
   CARGO_PROFILE_TEST_DEBUG=false \
+  CARGO_PROFILE_TEST_OPT_LEVEL=1 \
   CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
   WASM_BINDGEN_TEST_TIMEOUT=300 \
   NODE_ARGS="$node_args" \

@@ -17,17 +17,20 @@ step "toolchain"
 rustup target add wasm32-unknown-unknown thumbv7em-none-eabihf >/dev/null 2>&1 || rustup target add wasm32-unknown-unknown thumbv7em-none-eabihf
 rustc --version
 
-step "native tests"
-# The wasm package's native tests run in scripts/test-wasm.sh (they write the mesh the wasm build
-# is compared against).
-cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-data -p tmnet-lite-eval \
-  -p tmnet-lite-capi -p tmnet-lite-cli 2>&1 | tail -n 400
-
-step "trainer (--features train): trainer/core equivalence, tiny training run through tmnet-lite train"
-# Its own invocation: burn is only ever built here. The smoke test trains 50 steps on the built-in
-# procedural data, kills and resumes the run, exports it and reconstructs an example image.
-cargo test -p tmnet-lite-train -p tmnet-lite-cli --features tmnet-lite-cli/train --test equivalence --test recalibrate --test train_smoke \
-  -- --nocapture 2>&1 | grep -v '^\s*$' | tail -n 80
+step "native tests, with the trainer (--features train)"
+# One cargo invocation for every native suite, the trainer's included: a second invocation with
+# another package set or feature set rebuilds the crates whose features unify differently (the
+# core, the CLI, image, clap, ...), which cost minutes on CI. burn is only ever built here. The
+# trainer's suites: trainer/core equivalence, recalibration, and the smoke test (50 steps on the
+# built-in procedural data through `tmnet-lite train`, killed and resumed, exported, an example
+# image reconstructed with the export). The wasm package's native tests run in
+# scripts/test-wasm.sh (they write the mesh the wasm build is compared against).
+SMOKE_REPORT="$ROOT/target/train-smoke.txt"
+rm -f "$SMOKE_REPORT"
+TMNET_SMOKE_REPORT="$SMOKE_REPORT" cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-data -p tmnet-lite-eval \
+  -p tmnet-lite-capi -p tmnet-lite-cli -p tmnet-lite-train --features tmnet-lite-cli/train 2>&1 | tail -n 400
+[ -s "$SMOKE_REPORT" ] || { echo "the training smoke test did not run (no $SMOKE_REPORT)"; exit 1; }
+echo "training smoke test: $(cat "$SMOKE_REPORT")"
 
 step "core without std: thumbv7em-none-eabihf and wasm32"
 cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf
