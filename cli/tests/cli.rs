@@ -264,7 +264,8 @@ fn inspect_shows_header_config_and_tensors() {
     assert!(o.status.success(), "{}", stderr(&o));
     let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(j["format"], "TMNW");
-    assert_eq!(j["version"], "1.0");
+    assert_eq!(j["version"], "1.1");
+    assert_eq!(j["config"]["estimator_input"], "xyz");
     assert_eq!(j["checksum_ok"], true);
     assert_eq!(j["loadable"], true);
     assert_eq!(j["config"]["input_size"], 64);

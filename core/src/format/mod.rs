@@ -18,8 +18,8 @@ pub use write::WeightsWriter;
 pub const MAGIC: [u8; 4] = *b"TMNW";
 /// The major version this crate writes and the newest it reads.
 pub const VERSION_MAJOR: u16 = 1;
-/// The minor version this crate writes. Readers accept any minor of a major they know.
-pub const VERSION_MINOR: u16 = 0;
+/// The minor version this crate writes (1: the `estimator_input` key). Readers accept any minor of a major they know.
+pub const VERSION_MINOR: u16 = 1;
 /// Size of the fixed header in bytes.
 pub const HEADER_LEN: usize = 64;
 /// Alignment of every tensor's data, in bytes (covers AVX-512 loads).

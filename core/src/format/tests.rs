@@ -21,7 +21,7 @@ fn sample() -> Vec<u8> {
 fn round_trip() {
     let bytes = sample();
     let w = Weights::from_bytes(&bytes).unwrap();
-    assert_eq!(w.version(), (1, 0));
+    assert_eq!(w.version(), (1, super::VERSION_MINOR));
     assert_eq!(w.metadata().str("arch"), Some("tmnet-svr"));
     assert_eq!(w.metadata().u32("input_size"), Some(224));
     assert_eq!(w.metadata().f32s("tau"), Some(&[0.1f32, 0.05][..]));
