@@ -293,6 +293,9 @@ pub struct InitModel {
     pub checksum: u64,
     /// Stages the file holds trained heads for.
     pub stages: usize,
+    /// Heads (`names::HEADS`) left at their fresh initialisation instead of the file's weights.
+    #[serde(default)]
+    pub fresh: Vec<String>,
 }
 
 /// The initial mesh stage 1 deforms (the paper's initial-mesh ablation).

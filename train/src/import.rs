@@ -95,6 +95,11 @@ pub fn import(w: &Weights<'_>, seed: u64, dev: &Device) -> Result<(TmNet, Import
 /// layer with a zero stretch column, so the imported network computes the file's function and
 /// training starts from there.
 pub fn import_as(w: &Weights<'_>, arch: Option<&Arch>, seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
+    import_fresh(w, arch, &[], seed, dev)
+}
+
+/// [`import_as`], leaving the heads named in `fresh` at their seeded initialisation.
+pub fn import_fresh(w: &Weights<'_>, arch: Option<&Arch>, fresh: &[String], seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
     let info = describe(w)?;
     let points = info.input == InputKind::Points;
     let target = arch.unwrap_or(&info.arch).clone();
@@ -145,6 +150,9 @@ pub fn import_as(w: &Weights<'_>, arch: Option<&Arch>, seed: u64, dev: &Device) 
         _ => 5,
     };
     for (hi, h) in model.heads.iter_mut().enumerate().take(used) {
+        if fresh.iter().any(|f| f == names::HEADS[hi]) {
+            continue;
+        }
         set_head(h, names::HEADS[hi], info.arch.point_dim(crate::model::HEAD_IDS[hi]), &get, dev)?;
     }
     let info = Imported { arch: target, ..info };

@@ -85,6 +85,11 @@ pub struct StartArgs {
     /// `--head-widths`; `--input` and `--template` must match it.
     #[arg(long)]
     pub init: Option<PathBuf>,
+    /// With --init: heads to start fresh (seeded initialisation) instead of from the file,
+    /// comma-separated (deform1, estimate1, deform2, estimate2, refine), e.g. to train new
+    /// estimators on the file's deformations.
+    #[arg(long, value_delimiter = ',', requires = "init")]
+    pub init_fresh: Vec<String>,
     /// Stages `kind:steps[@lr],...` with kind in ae, pretrain, subnet1, subnet2, subnet3, finetune.
     #[arg(long, default_value = "subnet1:6000,subnet2:1500,subnet3:600")]
     pub schedule: String,
@@ -327,7 +332,12 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
         }
         let checksum = w.checksum();
         cfg.arch = Arch { est_stretch: info.arch.est_stretch || a.est_stretch, ..info.arch };
-        cfg.init = Some(config::InitModel { path: path.display().to_string(), checksum, stages: info.stages });
+        for h in &a.init_fresh {
+            if !tmnet_lite::config::names::HEADS.contains(&h.as_str()) {
+                bail!("--init-fresh {h}: not a head (deform1, estimate1, deform2, estimate2, refine)");
+            }
+        }
+        cfg.init = Some(config::InitModel { path: path.display().to_string(), checksum, stages: info.stages, fresh: a.init_fresh.clone() });
     }
     if cfg.input == config::InputKind::Points && !(16..=1 << 20).contains(&cfg.input_points) {
         bail!("--input-points must be in 16..=1048576");

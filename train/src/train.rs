@@ -114,7 +114,7 @@ pub fn load_model(run: &RunDir, cfg: &RunConfig, dev: &Device) -> Result<(TmNet,
                 if sum != init.checksum {
                     bail!("{} is not the model this run started from (checksum {sum:#x}, the run recorded {:#x})", init.path, init.checksum);
                 }
-                let (model, info) = crate::import::import_as(&w, Some(&cfg.arch), cfg.seed, dev)?;
+                let (model, info) = crate::import::import_fresh(&w, Some(&cfg.arch), &init.fresh, cfg.seed, dev)?;
                 if info.arch != cfg.arch {
                     bail!("{} declares {:?}, the run {:?}", init.path, info.arch, cfg.arch);
                 }

@@ -257,3 +257,23 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     assert_eq!(ra.mesh.faces, rb.mesh.faces);
     assert!(max_abs_diff(ra.mesh.positions.as_flattened(), rb.mesh.positions.as_flattened()) <= 1e-4);
 }
+
+#[test]
+fn init_fresh_heads_are_not_taken_from_the_file() {
+    // `start --init FILE --init-fresh estimate1`: that head keeps its seeded initialisation, the
+    // others are the file's.
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let dev = Device::flex().autodiff();
+    let model = warmed_model(&arch, 19);
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh test", tmnet_lite_train::InputKind::Image).unwrap();
+    let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    let (full, _) = tmnet_lite_train::import::import(&w, 3, &dev).unwrap();
+    let (fresh, _) = tmnet_lite_train::import::import_fresh(&w, None, &["estimate1".to_string()], 3, &dev).unwrap();
+    let seeded = TmNet::new(&arch, 3, &dev);
+    let weights = |m: &TmNet, h: HeadId| to_vec(m.head(h).w1z.val());
+    assert_eq!(weights(&fresh, HeadId::Estimate1), weights(&seeded, HeadId::Estimate1));
+    assert_ne!(weights(&fresh, HeadId::Estimate1), weights(&full, HeadId::Estimate1));
+    for h in [HeadId::Deform1, HeadId::Deform2, HeadId::Estimate2, HeadId::Refine] {
+        assert_eq!(weights(&fresh, h), weights(&full, h), "{h:?}");
+    }
+}
