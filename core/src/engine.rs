@@ -189,13 +189,10 @@ impl<'w> Engine<'w> {
             if h == Head::Estimate1 && cfg.stages == 1 && weights.get(&names::head_weight(h.name(), 1)).is_none() {
                 continue;
             }
-            let act = match h {
-                Head::Estimate1 | Head::Estimate2 => Act::Sigmoid,
-                _ => Act::Tanh,
-            };
-            let pdim = match h {
-                Head::Estimate1 | Head::Estimate2 => cfg.estimator_input.point_dim(),
-                _ => 3,
+            // Estimators: sigmoid, and the model's per-sample input; the others tanh on xyz.
+            let (act, pdim) = match h {
+                Head::Estimate1 | Head::Estimate2 => (Act::Sigmoid, cfg.estimator_input.point_dim()),
+                _ => (Act::Tanh, 3),
             };
             heads[h.index()] = Some(nn::Head::load_with(&weights, isa, packing, opts.precision, h.name(), pdim, cfg.latent, &cfg.head_widths, h.out_dim(), act)?);
         }

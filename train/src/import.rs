@@ -87,18 +87,14 @@ pub fn describe(w: &Weights<'_>) -> Result<Imported> {
 /// The network of a model file, on `dev`; `seed` initialises what the file does not hold (heads
 /// of stages it lacks, a PointNet's absence). Every tensor's shape is checked.
 pub fn import(w: &Weights<'_>, seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
-    import_as(w, None, seed, dev)
+    import_fresh(w, None, &[], seed, dev)
 }
 
-/// [`import`] into the architecture `arch` (default: the file's), which may differ from the
-/// file's only by `est_stretch`: a file without the stretch input widens its estimators' first
-/// layer with a zero stretch column, so the imported network computes the file's function and
-/// training starts from there.
-pub fn import_as(w: &Weights<'_>, arch: Option<&Arch>, seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
-    import_fresh(w, arch, &[], seed, dev)
-}
-
-/// [`import_as`], leaving the heads named in `fresh` at their seeded initialisation.
+/// [`import`] into the architecture `arch` (default: the file's), leaving the heads named in
+/// `fresh` at their seeded initialisation. `arch` may differ from the file's only by
+/// `est_stretch`: a file without the stretch input widens its estimators' first layer with a zero
+/// stretch column, so the imported network computes the file's function and training starts
+/// from there.
 pub fn import_fresh(w: &Weights<'_>, arch: Option<&Arch>, fresh: &[String], seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
     let info = describe(w)?;
     let points = info.input == InputKind::Points;

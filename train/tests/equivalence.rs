@@ -234,12 +234,12 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
     let wide = Arch { est_stretch: true, ..arch.clone() };
     let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
-    let (imported, info) = tmnet_lite_train::import::import_as(&w, Some(&wide), 3, &dev).unwrap();
+    let (imported, info) = tmnet_lite_train::import::import_fresh(&w, Some(&wide), &[], 3, &dev).unwrap();
     assert_eq!(info.arch, wide);
     assert_eq!(imported.head(HeadId::Estimate1).point_dim(), 4);
     // A different per-point layout than the file's, other than widening, is refused.
     let other = Arch { head_widths: vec![40, 24, 8], ..wide.clone() };
-    assert!(tmnet_lite_train::import::import_as(&w, Some(&other), 3, &dev).is_err());
+    assert!(tmnet_lite_train::import::import_fresh(&w, Some(&other), &[], 3, &dev).is_err());
     let again = tmnet_lite_train::export::export(&imported.valid(), &wide, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
     let (a, b) = (Engine::new(w, EngineOptions::default()).unwrap(), Engine::new(tmnet_lite::Weights::from_bytes(&again).unwrap(), EngineOptions::default()).unwrap());
     assert_eq!(b.head_point_dim(Head::Estimate1), 4);
