@@ -385,6 +385,21 @@ fn data_build_then_eval() {
     assert_ne!(j["columns"][3]["class_mean"]["cd"].as_f64(), Some(cd(2)), "a stage-2 threshold of its own changes the column");
     let png = std::fs::read(&plot).unwrap();
     assert!(png.starts_with(b"\x89PNG"), "tau plot is a PNG");
+    // The oracle columns: stage 1 pruned by the true distance to the GT. A threshold nothing exceeds
+    // gives the baseline's mesh (same samples, same metrics); a small one removes far faces, so the
+    // prediction -> GT term falls.
+    let o = run(&[
+        "eval", ds.to_str().unwrap(), "--model", &model_arg(), "--split", "train", "--max-shapes", "2", "--protocol", "readme", "--no-emd", "--json", "-q",
+        "--columns", "baseline", "--oracle-tau", "1000,0.3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let cols: Vec<&str> = j["columns"].as_array().unwrap().iter().map(|c| c["column"].as_str().unwrap()).collect();
+    assert_eq!(cols, ["baseline (deform only)", "oracle tau=1000", "oracle tau=0.3"]);
+    let m = |i: usize, k: &str| j["columns"][i]["class_mean"][k].as_f64().unwrap();
+    assert_eq!(m(1, "cd"), m(0, "cd"), "an oracle that prunes nothing is the baseline");
+    assert!(m(2, "a_to_b") < m(0, "a_to_b"), "oracle {} baseline {}", m(2, "a_to_b"), m(0, "a_to_b"));
+    expect_failure(&["eval", ds.to_str().unwrap(), "--model", &model_arg(), "--oracle-tau=-1"], 2, "--oracle-tau");
     expect_failure(&["eval", ds.to_str().unwrap(), "--model", &model_arg(), "--tau-sweep=0.1,-1"], 2, "--tau-sweep");
     expect_failure(&["eval", ds.to_str().unwrap(), "--model", &model_arg(), "--tau-sweep=0.1/x"], 2, "--tau-sweep");
     // A point-cloud (TMNet-AE) model reads each shape's own GT points, the same draw every run,

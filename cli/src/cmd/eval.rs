@@ -87,6 +87,11 @@ pub struct EvalArgs {
     /// Draw the sweep (CD and both directional terms against tau) into this PNG.
     #[arg(long, value_name = "FILE.png", requires = "tau_sweep")]
     pub tau_plot: Option<PathBuf>,
+    /// The estimator's ceiling: one extra column `oracle tau=T` per value, stage 1's mesh pruned by
+    /// the *true* distance of its samples to the ground-truth points (max d^2 per face > T / 10, then
+    /// the authors' cleanup; no stage 2, no refinement). What a perfect stage-1 estimator would give.
+    #[arg(long, value_name = "T,...", value_delimiter = ',')]
+    pub oracle_tau: Vec<f32>,
     /// Metric protocol.
     #[arg(long, value_enum, default_value = "paper")]
     pub protocol: Protocol,
@@ -155,6 +160,9 @@ fn to_loaded(img: &tmnet_lite_data::RgbaImage) -> CliResult<Loaded> {
 }
 
 pub fn run(a: &EvalArgs) -> CliResult<Code> {
+    if a.oracle_tau.iter().any(|t| !t.is_finite() || *t < 0.0) {
+        return Err(CliError::msg(Code::Usage, format!("--oracle-tau {:?}: thresholds must be finite and non-negative", a.oracle_tau)));
+    }
     let ds = Dataset::open(&a.dataset).map_err(|e| CliError::msg(Code::Input, e))?;
     let split = Split::parse(&a.split).expect("clap checked the split");
     let mut shapes: Vec<_> = ds
@@ -206,6 +214,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
         };
         runs.push((t.label(), tmnet_lite::pipeline::ReconstructOptions { tau: Some(tau), prune: true, ..base.clone() }));
     }
+    let stage1 = tmnet_lite::pipeline::ReconstructOptions { stages: Some(1), prune: false, ..base.clone() };
     let mut items = Vec::new();
     let mut gt = GroundTruth::new();
     let mut failures = 0usize;
@@ -226,6 +235,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
                     }
                 }
             }
+            failures += oracle_columns(&engine, &z, &pc.points, &a.oracle_tau, &stage1, &s.category, &s.id, &ui, &mut items)?;
             gt.insert(format!("{}/{}", s.category, s.id), pc.points.clone());
             ui.done();
             continue;
@@ -253,6 +263,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
                     }
                 }
             }
+            failures += oracle_columns(&engine, &z, &pc.points, &a.oracle_tau, &stage1, &s.category, &id, &ui, &mut items)?;
             gt.insert(format!("{}/{}", s.category, id), pc.points.clone());
             ui.done();
         }
@@ -289,6 +300,67 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
         output::write_atomic(p, body.as_bytes())?;
     }
     Ok(Code::Ok)
+}
+
+/// The `--oracle-tau` columns of one input (latent `z`): pushes one item per threshold, returns how
+/// many failed (every face pruned).
+#[allow(clippy::too_many_arguments)]
+fn oracle_columns(
+    engine: &tmnet_lite::Engine<'_>,
+    z: &[f32],
+    gt_points: &[[f32; 3]],
+    taus: &[f32],
+    stage1: &tmnet_lite::pipeline::ReconstructOptions,
+    category: &str,
+    id: &str,
+    ui: &Ui,
+    items: &mut Vec<EvalItem>,
+) -> CliResult<usize> {
+    if taus.is_empty() {
+        return Ok(0);
+    }
+    let v1 = engine.reconstruct_latent(z, stage1).map_err(|e| from_core(e, id))?.template_positions;
+    let tree = tmnet_lite_eval::KdTree::new(gt_points);
+    let mut failures = 0;
+    for &t in taus {
+        let (positions, faces) = match oracle_prune(engine.template().1, &v1, &tree, t, stage1, engine.config().num_samples) {
+            Ok(m) if !m.faces.is_empty() => (m.positions, m.faces),
+            Ok(_) => {
+                failures += 1;
+                ui.warn(&format!("{id}: the oracle at tau {t} removed every face"));
+                (vec![], vec![])
+            }
+            Err(e) => {
+                failures += 1;
+                ui.warn(&format!("{}", from_core(e, id)));
+                (vec![], vec![])
+            }
+        };
+        items.push(EvalItem { category: category.to_string(), id: id.to_string(), column: format!("oracle tau={t}"), positions, faces });
+    }
+    Ok(failures)
+}
+
+/// Stage 1's mesh `v1` pruned as the pipeline prunes it (same samples, same `max e^2 > tau / 10` rule,
+/// same cleanup), but with each sample's error the true distance to the nearest ground-truth point.
+fn oracle_prune(
+    faces: &[[u32; 3]],
+    v1: &[[f32; 3]],
+    gt: &tmnet_lite_eval::KdTree,
+    tau: f32,
+    opts: &tmnet_lite::pipeline::ReconstructOptions,
+    model_samples: usize,
+) -> tmnet_lite::Result<tmnet_lite::Mesh> {
+    use tmnet_lite::topology::{cleanup, face_errors, prune, sample_surface, SplitMix64};
+    let mut alive = vec![true; faces.len()];
+    let mut rng = SplitMix64::for_stage(opts.seed, 1);
+    let n = opts.num_samples.unwrap_or(model_samples);
+    let samples = sample_surface(v1, faces, &alive, n, opts.min_samples_per_face, &mut rng)?;
+    let err: Vec<f32> = samples.points.iter().map(|&p| gt.nearest(p).map_or(f32::INFINITY, |(_, d2)| d2.sqrt())).collect();
+    let fe = face_errors(faces.len(), &samples.face, &err);
+    prune(&mut alive, &fe, tau);
+    cleanup(faces, &mut alive);
+    tmnet_lite::Mesh::compact(v1, faces, &alive)
 }
 
 /// `n` of `points` without replacement (all of them, in order, when there are at most `n`), by a
