@@ -16,7 +16,7 @@
 //! | `background` | u32[] | [0, 0, 0] | RGB the image's alpha is composited onto |
 //! | `pixel_mean`, `pixel_std` | f32[] | none | optional per-channel normalization after /255 |
 //! | `template` | str | `sphere2562` | `sphere2562` (built in) or `embedded` (tensors `template.vertices`, `template.faces`) |
-//! | `estimator_input` | str | `xyz` | per-sample input of the error estimators: `xyz` (the authors') or `xyz+stretch` (also the log stretch of the sample's face, [`crate::topology::stretch`]) |
+//! | `estimator_input` | str | `xyz` | per-sample input of the error estimators: `xyz` (the authors'), `xyz+stretch` (also the log stretch of the sample's face, [`crate::topology::stretch`]), `xyz+fourierL` / `xyz+stretch+fourierL` (also `L` octaves of Fourier features, [`crate::topology::features`]) |
 //! | `name`, `description`, `source` | str | | provenance |
 
 use alloc::string::String;
@@ -43,31 +43,78 @@ pub enum TemplateKind {
     Embedded,
 }
 
-/// What the error estimators see of each surface sample (besides the latent).
+/// What the error estimators see of each surface sample (besides the latent): its position, and
+/// optionally the log stretch of its face ([`crate::topology::stretch`]) and Fourier features of its
+/// position ([`crate::topology::features`]). Metadata names: `xyz` (the authors'), `xyz+stretch`,
+/// `xyz+fourierL`, `xyz+stretch+fourierL` (`L` octaves, 1..=[`EstimatorInput::MAX_FOURIER`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EstimatorInput {
-    /// Its position (the authors' `[xyz; z]`).
-    Xyz,
-    /// Its position and the log stretch of its face against the template (`[xyz; s; z]`,
-    /// [`crate::topology::stretch`]).
-    XyzStretch,
+pub struct EstimatorInput {
+    /// The sample's face stretch follows xyz.
+    pub stretch: bool,
+    /// Octaves of Fourier features (0: none): `sin(2^k pi p)`, `cos(2^k pi p)` per coordinate.
+    pub fourier: u8,
 }
 
 impl EstimatorInput {
-    /// The metadata value: `xyz` or `xyz+stretch`.
-    pub fn name(self) -> &'static str {
-        match self {
-            EstimatorInput::Xyz => "xyz",
-            EstimatorInput::XyzStretch => "xyz+stretch",
+    /// The authors' `[xyz; z]`.
+    pub const XYZ: EstimatorInput = EstimatorInput { stretch: false, fourier: 0 };
+    /// `[xyz; s; z]`.
+    pub const XYZ_STRETCH: EstimatorInput = EstimatorInput { stretch: true, fourier: 0 };
+    /// Most Fourier octaves a file may declare.
+    pub const MAX_FOURIER: u8 = 12;
+
+    /// The metadata value, e.g. `xyz`, `xyz+stretch`, `xyz+fourier6`.
+    pub fn name(self) -> String {
+        let mut n = String::from("xyz");
+        if self.stretch {
+            n.push_str("+stretch");
         }
+        if self.fourier > 0 {
+            n.push_str(&alloc::format!("+fourier{}", self.fourier));
+        }
+        n
     }
 
-    /// Per-sample input width (3 or 4).
-    pub fn point_dim(self) -> usize {
-        match self {
-            EstimatorInput::Xyz => 3,
-            EstimatorInput::XyzStretch => 4,
+    /// Parse a metadata value written by [`EstimatorInput::name`] (`None` for anything else).
+    pub fn parse(s: &str) -> Option<EstimatorInput> {
+        let mut parts = s.split('+');
+        if parts.next() != Some("xyz") {
+            return None;
         }
+        let mut out = EstimatorInput::XYZ;
+        let mut rest: Vec<&str> = parts.collect();
+        if rest.first() == Some(&"stretch") {
+            out.stretch = true;
+            rest.remove(0);
+        }
+        match rest.as_slice() {
+            [] => {}
+            [f] => {
+                let l: u8 = f.strip_prefix("fourier")?.parse().ok()?;
+                if l == 0 || l > Self::MAX_FOURIER || alloc::format!("fourier{l}") != *f {
+                    return None;
+                }
+                out.fourier = l;
+            }
+            _ => return None,
+        }
+        Some(out)
+    }
+
+    /// The input whose rows have `d` values (`None` if none has): the width decides it, since
+    /// `3 + 6 L` is odd and `4 + 6 L` even.
+    pub fn from_point_dim(d: usize) -> Option<EstimatorInput> {
+        let stretch = d >= 4 && d.is_multiple_of(2);
+        let rest = d.checked_sub(3 + stretch as usize)?;
+        if !rest.is_multiple_of(6) || rest / 6 > Self::MAX_FOURIER as usize {
+            return None;
+        }
+        Some(EstimatorInput { stretch, fourier: (rest / 6) as u8 })
+    }
+
+    /// Per-sample input width: 3, +1 with the stretch, +6 per Fourier octave.
+    pub fn point_dim(self) -> usize {
+        3 + self.stretch as usize + 6 * self.fourier as usize
     }
 }
 
@@ -120,7 +167,7 @@ impl ModelConfig {
             pixel_mean: None,
             pixel_std: None,
             template: TemplateKind::Sphere2562,
-            estimator_input: EstimatorInput::Xyz,
+            estimator_input: EstimatorInput::XYZ,
             name: String::from("tmnet-svr"),
         }
     }
@@ -178,9 +225,16 @@ impl ModelConfig {
             Some(t) => bail!(Config, "unknown template '{}'", t),
         };
         c.estimator_input = match meta.str("estimator_input") {
-            None | Some("xyz") => EstimatorInput::Xyz,
-            Some("xyz+stretch") => EstimatorInput::XyzStretch,
-            Some(t) => bail!(Config, "unknown estimator_input '{}' (expected 'xyz' or 'xyz+stretch')", t),
+            None => EstimatorInput::XYZ,
+            Some(t) => match EstimatorInput::parse(t) {
+                Some(e) => e,
+                None => bail!(
+                    Config,
+                    "unknown estimator_input '{}' (expected xyz, xyz+stretch, xyz+fourierL or xyz+stretch+fourierL with L in 1..={})",
+                    t,
+                    EstimatorInput::MAX_FOURIER
+                ),
+            },
         };
         c.name = String::from(meta.str("name").unwrap_or(arch));
         c.validate()?;
@@ -189,6 +243,9 @@ impl ModelConfig {
 
     /// Check ranges (also used for configurations built in code).
     pub fn validate(&self) -> Result<()> {
+        if self.estimator_input.fourier > EstimatorInput::MAX_FOURIER {
+            bail!(Config, "estimator_input has {} Fourier octaves (at most {})", self.estimator_input.fourier, EstimatorInput::MAX_FOURIER);
+        }
         if self.encoder == EncoderKind::ResNet18 && !(32..=1024).contains(&self.input_size) {
             bail!(Config, "input_size {} is out of range 32..=1024", self.input_size);
         }
@@ -243,8 +300,8 @@ impl ModelConfig {
                 TemplateKind::Embedded => "embedded".into(),
             }),
         );
-        if self.estimator_input == EstimatorInput::XyzStretch {
-            m.set("estimator_input", MetaValue::Str(self.estimator_input.name().into()));
+        if self.estimator_input != EstimatorInput::XYZ {
+            m.set("estimator_input", MetaValue::Str(self.estimator_input.name()));
         }
         m.set("name", MetaValue::Str(self.name.clone()));
         m

@@ -341,19 +341,19 @@ impl<'w> Engine<'w> {
 
     /// Evaluate `head` at `points` for `latent`: one row of `head.out_dim()` values per point, after the
     /// head's tanh or sigmoid. For heads with 3 inputs per point (every head but the estimators of
-    /// `xyz+stretch` models, which take [`Engine::head_rows`]).
+    /// models whose `estimator_input` is not `xyz`, which take [`Engine::head_rows`]).
     pub fn head(&self, head: Head, latent: &[f32], points: &[[f32; 3]]) -> Result<Vec<f32>> {
         self.with_scratch(|s| self.head_with(head, latent, points, s))
     }
 
-    /// [`Engine::head`] on rows of [`Engine::head_point_dim`] values per point (xyz, then the
-    /// stretch for an `xyz+stretch` estimator).
+    /// [`Engine::head`] on rows of [`Engine::head_point_dim`] values per point (for the
+    /// estimators: the rows of [`crate::topology::features::estimator_rows`]).
     pub fn head_rows(&self, head: Head, latent: &[f32], rows: &[f32]) -> Result<Vec<f32>> {
         self.with_scratch(|s| self.head_rows_with(head, latent, rows, s))
     }
 
-    /// Values per point `head` takes (3, or 4 for the estimators of `xyz+stretch` models); 0 when
-    /// the model lacks the head.
+    /// Values per point `head` takes (3; the estimators: the model's
+    /// `estimator_input.point_dim()`); 0 when the model lacks the head.
     pub fn head_point_dim(&self, head: Head) -> usize {
         self.heads[head.index()].as_ref().map_or(0, |h| h.point_dim())
     }
@@ -367,7 +367,7 @@ impl<'w> Engine<'w> {
     pub(crate) fn head_with(&self, head: Head, latent: &[f32], points: &[[f32; 3]], s: &mut Scratch) -> Result<Vec<f32>> {
         let pd = self.loaded_head(head)?.point_dim();
         if pd != 3 {
-            bail!(InvalidOptions, "the '{}' head takes {} values per point (xyz and the face stretch): use head_rows", head.name(), pd);
+            bail!(InvalidOptions, "the '{}' head takes {} values per point (estimator input '{}'): use head_rows", head.name(), pd, self.cfg.estimator_input.name());
         }
         self.head_rows_with(head, latent, points.as_flattened(), s)
     }

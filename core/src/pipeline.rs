@@ -16,7 +16,8 @@ use crate::error::{bail, Result};
 use crate::kernels::Scratch;
 use crate::mesh::Mesh;
 use crate::simd::Isa;
-use crate::topology::{boundary, prune, refine, rng::SplitMix64, sampling, stretch};
+use crate::config::EstimatorInput;
+use crate::topology::{boundary, features, prune, refine, rng::SplitMix64, sampling, stretch};
 
 
 /// Default seed of the sampling stream.
@@ -283,10 +284,17 @@ pub fn estimate_and_prune(
     let mut rng = SplitMix64::for_stage(sampling.seed, stage);
     let samples = sampling::sample_surface(positions, faces, alive, sampling.num_samples, sampling.min_samples_per_face, &mut rng)?;
     let c1 = engine.now();
-    let e = if engine.head_point_dim(head) == 4 {
-        // xyz+stretch estimators: each sample also carries its face's log stretch.
-        let stretch = stretch::face_stretches(positions, &engine.template.positions, faces);
-        let rows: Vec<f32> = samples.points.iter().zip(&samples.face).flat_map(|(p, &f)| [p[0], p[1], p[2], stretch[f as usize]]).collect();
+    let input = engine.config().estimator_input;
+    let e = if input != EstimatorInput::XYZ {
+        // Richer estimator inputs: each sample's row also carries its face's log stretch and/or
+        // Fourier features of its position (`topology::features`).
+        let stretch: Vec<f32> = if input.stretch {
+            let per_face = stretch::face_stretches(positions, &engine.template.positions, faces);
+            samples.face.iter().map(|&f| per_face[f as usize]).collect()
+        } else {
+            Vec::new()
+        };
+        let rows = features::estimator_rows(input, &samples.points, &stretch);
         engine.head_rows_with(head, z, &rows, scratch)?
     } else {
         engine.head_with(head, z, &samples.points, scratch)?

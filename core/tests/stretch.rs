@@ -11,7 +11,7 @@ use tmnet_lite::topology::stretch::{face_stretch, face_stretches, CLAMP};
 use tmnet_lite::{Engine, EngineOptions, ErrorKind, Weights, WeightsWriter};
 
 fn stretch_tiny() -> Tiny {
-    Tiny { estimator_input: EstimatorInput::XyzStretch, ..Tiny::default() }
+    Tiny { estimator_input: EstimatorInput::XYZ_STRETCH, ..Tiny::default() }
 }
 
 #[test]
@@ -33,7 +33,7 @@ fn face_stretch_is_the_log_area_ratio() {
 fn config_round_trips_and_unknown_inputs_are_refused() {
     let cfg = tiny_config(&stretch_tiny());
     let back = tmnet_lite::ModelConfig::from_metadata(&cfg.to_metadata()).unwrap();
-    assert_eq!(back.estimator_input, EstimatorInput::XyzStretch);
+    assert_eq!(back.estimator_input, EstimatorInput::XYZ_STRETCH);
     // The authors' files do not carry the key: xyz.
     let plain = tiny_config(&Tiny::default());
     assert!(plain.to_metadata().str("estimator_input").is_none());

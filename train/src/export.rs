@@ -94,7 +94,7 @@ pub fn model_config(arch: &Arch, stages: usize, tau: [f32; 2]) -> ModelConfig {
     c.encoder_width = arch.enc_widths[0];
     c.stages = stages.clamp(1, 3);
     c.tau = tau;
-    c.estimator_input = if arch.est_stretch { tmnet_lite::config::EstimatorInput::XyzStretch } else { tmnet_lite::config::EstimatorInput::Xyz };
+    c.estimator_input = arch.estimator_input();
     c.name = "tmnet-lite-default".into();
     c
 }

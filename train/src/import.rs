@@ -50,7 +50,8 @@ pub fn describe(w: &Weights<'_>) -> Result<Imported> {
         latent: cfg.latent,
         head_widths: cfg.head_widths.clone(),
         enc_widths: [1, 2, 4, 8].map(|m| m * cfg.encoder_width),
-        est_stretch: cfg.estimator_input == tmnet_lite::config::EstimatorInput::XyzStretch,
+        est_stretch: cfg.estimator_input.stretch,
+        est_fourier: cfg.estimator_input.fourier,
     };
     let input = match cfg.encoder {
         EncoderKind::ResNet18 => InputKind::Image,
@@ -91,19 +92,23 @@ pub fn import(w: &Weights<'_>, seed: u64, dev: &Device) -> Result<(TmNet, Import
 }
 
 /// [`import`] into the architecture `arch` (default: the file's), leaving the heads named in
-/// `fresh` at their seeded initialisation. `arch` may differ from the file's only by
-/// `est_stretch`: a file without the stretch input widens its estimators' first layer with a zero
-/// stretch column, so the imported network computes the file's function and training starts
-/// from there.
+/// `fresh` at their seeded initialisation. `arch` may differ from the file's only by the
+/// estimators' input, and only by adding to it (`widens`): the estimators' first layer gets zero
+/// weights on the new inputs, so the imported network computes the file's function and training
+/// starts from there.
 pub fn import_fresh(w: &Weights<'_>, arch: Option<&Arch>, fresh: &[String], seed: u64, dev: &Device) -> Result<(TmNet, Imported)> {
     let info = describe(w)?;
     let points = info.input == InputKind::Points;
     let target = arch.unwrap_or(&info.arch).clone();
-    if (Arch { est_stretch: info.arch.est_stretch, ..target.clone() }) != info.arch {
+    if (Arch { est_stretch: info.arch.est_stretch, est_fourier: info.arch.est_fourier, ..target.clone() }) != info.arch {
         bail!("the model file declares {:?}, the run {:?}", info.arch, target);
     }
-    if info.arch.est_stretch && !target.est_stretch {
-        bail!("the model file's estimators take the face stretch; the run's cannot drop it");
+    if !widens(info.arch.estimator_input(), target.estimator_input()) {
+        bail!(
+            "the model file's estimators take '{}', the run's '{}': a run may only add inputs after the file's (stretch before any Fourier octaves, more octaves)",
+            info.arch.estimator_input().name(),
+            target.estimator_input().name()
+        );
     }
     let mut model = TmNet::with_pointnet(&target, seed, points, dev);
     let get = |name: &str, shape: &[usize]| -> Result<Vec<f32>> {
@@ -155,6 +160,13 @@ pub fn import_fresh(w: &Weights<'_>, arch: Option<&Arch>, fresh: &[String], seed
     Ok((model, info))
 }
 
+/// Whether `to`'s estimator rows start with `from`'s (`topology::features` layout: xyz, stretch,
+/// octave 0, 1, ...), so that zero weights on the rest keep `from`'s function.
+pub fn widens(from: tmnet_lite::config::EstimatorInput, to: tmnet_lite::config::EstimatorInput) -> bool {
+    let stretch_ok = from.stretch == to.stretch || (!from.stretch && from.fourier == 0);
+    stretch_ok && to.fourier >= from.fourier
+}
+
 fn param<const D: usize>(v: Vec<f32>, shape: [usize; D], dev: &Device) -> Param<Tensor<D>> {
     Param::from_tensor(Tensor::from_data(TensorData::new(v, shape), dev))
 }
@@ -182,9 +194,9 @@ fn identity_bn(shift: Vec<f32>, dev: &Device) -> BatchNorm {
 
 type Get<'a> = dyn Fn(&str, &[usize]) -> Result<Vec<f32>> + 'a;
 
-/// A head from `<head>.l<i>.{weight,bias}` (`[out, in]`, layer 1 on `[xyz; latent]`, or
-/// `[xyz; stretch; latent]` when the file's per-point width `p_file` is 4). A head wider than the
-/// file's gets zero rows for the extra inputs.
+/// A head from `<head>.l<i>.{weight,bias}` (`[out, in]`, layer 1 on `[row; latent]` with `p_file`
+/// per-point values, `topology::features`). A head wider than the file's gets zero rows for the
+/// extra inputs.
 fn set_head(h: &mut Head, head: &str, p_file: usize, get: &Get<'_>, dev: &Device) -> Result<()> {
     let [p, h1] = h.w1x.val().dims();
     let [latent, _] = h.w1z.val().dims();

@@ -170,6 +170,11 @@ pub struct StartArgs {
     /// with a zero weight on the stretch (the file's function) and learn to use it.
     #[arg(long)]
     pub est_stretch: bool,
+    /// The error estimators also see L octaves of Fourier features of each sample's position
+    /// (`sin/cos(2^k pi x)`, k < L; model files declare `estimator_input = xyz+fourierL`). With
+    /// --init of a file without them, the new inputs start at zero weight.
+    #[arg(long, default_value_t = 0, value_name = "L", value_parser = clap::value_parser!(u8).range(0..=12))]
+    pub est_fourier: u8,
     /// Overwrite an existing run directory's configuration (dangerous).
     #[arg(long)]
     pub force: bool,
@@ -296,7 +301,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
         bail!("--tau needs two values");
     }
     let cfg = RunConfig {
-        arch: Arch { input_size: a.input_size, latent: a.latent, head_widths: a.head_widths.clone(), enc_widths: [64, 128, 256, 512], est_stretch: a.est_stretch },
+        arch: Arch { input_size: a.input_size, latent: a.latent, head_widths: a.head_widths.clone(), enc_widths: [64, 128, 256, 512], est_stretch: a.est_stretch, est_fourier: a.est_fourier },
         schedule: config::parse_schedule(&a.schedule, a.lr)?,
         weights: config::Weights { est_balance: a.est_balance, ..config::Weights::default() },
         batch: a.batch,
@@ -331,7 +336,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
             bail!("--init {} uses the {:?} template: pass --template {}", path.display(), info.template, if info.template == config::TemplateChoice::Square { "square" } else { "sphere" });
         }
         let checksum = w.checksum();
-        cfg.arch = Arch { est_stretch: info.arch.est_stretch || a.est_stretch, ..info.arch };
+        cfg.arch = Arch { est_stretch: info.arch.est_stretch || a.est_stretch, est_fourier: info.arch.est_fourier.max(a.est_fourier), ..info.arch };
         for h in &a.init_fresh {
             if !tmnet_lite::config::names::HEADS.contains(&h.as_str()) {
                 bail!("--init-fresh {h}: not a head (deform1, estimate1, deform2, estimate2, refine)");

@@ -29,13 +29,22 @@ pub struct Arch {
     /// area)`, [`crate::geom::sample_stretch`]): input `[xyz; stretch; z]` instead of `[xyz; z]`.
     #[serde(default)]
     pub est_stretch: bool,
+    /// Octaves of Fourier features of each sample's position the error estimators also see
+    /// (`tmnet_lite::topology::features`; 0: none).
+    #[serde(default)]
+    pub est_fourier: u8,
 }
 
 impl Arch {
-    /// Per-point input width of head `h` (3, or 4 for an estimator with `est_stretch`).
+    /// What the error estimators see per sample (the exported `estimator_input`).
+    pub fn estimator_input(&self) -> tmnet_lite::config::EstimatorInput {
+        tmnet_lite::config::EstimatorInput { stretch: self.est_stretch, fourier: self.est_fourier }
+    }
+
+    /// Per-point input width of head `h` (3; an estimator: `estimator_input().point_dim()`).
     pub fn point_dim(&self, h: HeadId) -> usize {
-        if self.est_stretch && matches!(h, HeadId::Estimate1 | HeadId::Estimate2) {
-            4
+        if matches!(h, HeadId::Estimate1 | HeadId::Estimate2) {
+            self.estimator_input().point_dim()
         } else {
             3
         }
@@ -44,7 +53,7 @@ impl Arch {
 
 impl Default for Arch {
     fn default() -> Self {
-        Arch { input_size: 128, latent: 512, head_widths: vec![512, 256, 128], enc_widths: [64, 128, 256, 512], est_stretch: false }
+        Arch { input_size: 128, latent: 512, head_widths: vec![512, 256, 128], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 }
     }
 }
 
@@ -216,6 +225,10 @@ pub struct Hidden {
     pub bn: BatchNorm,
 }
 
+/// A fresh error estimator's initial output (its sigmoid's bias): about the mean distance of the
+/// stage-1 surface samples to the ground truth on the training data (0.050 for the shipped model).
+pub const EST_INIT_MEAN: f32 = 0.05;
+
 /// A per-point MLP head: `[xyz; z] -> widths... -> K` (estimators with `est_stretch`:
 /// `[xyz; stretch; z]`).
 #[derive(Module, Debug)]
@@ -374,7 +387,22 @@ impl TmNet {
     pub fn with_pointnet(arch: &Arch, seed: u64, pointnet: bool, dev: &Device) -> Self {
         let mut init = Init::new(seed);
         let encoder = Encoder::new(arch, &mut init, dev);
-        let heads = HEAD_IDS.iter().zip(HEAD_OUT).map(|(&h, k)| Head::new(arch.latent, arch.point_dim(h), &arch.head_widths, k, &mut init, dev)).collect();
+        let heads = HEAD_IDS
+            .iter()
+            .zip(HEAD_OUT)
+            .map(|(&h, k)| {
+                let mut head = Head::new(arch.latent, arch.point_dim(h), &arch.head_widths, k, &mut init, dev);
+                if matches!(h, HeadId::Estimate1 | HeadId::Estimate2) {
+                    // Start the sigmoid at a typical distance: from 0.5, the first Adam steps drive
+                    // the estimates of every sample towards the (small) targets together and can
+                    // saturate the sigmoid at 0, where no gradient comes back (measured: a fresh
+                    // estimator at lr 1e-3 stuck at 1e-7 within 100 steps).
+                    let logit = (EST_INIT_MEAN / (1.0 - EST_INIT_MEAN)).ln();
+                    head.bo = Param::from_tensor(Tensor::from_data(TensorData::new(vec![logit; k], [k]), dev));
+                }
+                head
+            })
+            .collect();
         let pointnet = pointnet.then(|| PointNet::new(arch.latent, &mut init, dev));
         TmNet { encoder, heads, pointnet }
     }

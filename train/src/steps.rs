@@ -71,21 +71,26 @@ fn stack_pts(items: &[Vec<[f32; 3]>], dev: &Device) -> Tensor<3> {
     t2(v, items.len() * n, 3, dev).reshape([items.len(), n, 3])
 }
 
-/// Estimator input `[B, N, P]`: the samples' xyz, plus (P = 4) their faces' log stretch
-/// (`stretch[b]`, one value per sample) when head `h` takes it.
+/// Estimator input `[B, N, P]`: the rows `tmnet_lite::topology::features::estimator_rows` builds for
+/// head `h`'s input (`EstimatorInput::from_point_dim`; the core's own function, so training sees what inference computes): the samples' xyz,
+/// their faces' log stretch (`stretch[b]`, one value per sample) when the input has it, then the
+/// Fourier features.
 pub fn est_input(h: &crate::model::Head, pts: &[Vec<[f32; 3]>], stretch: &[Vec<f32>], dev: &Device) -> Tensor<3> {
-    if h.point_dim() == 3 {
+    let input = tmnet_lite::config::EstimatorInput::from_point_dim(h.point_dim()).expect("an estimator's input width");
+    if input == tmnet_lite::config::EstimatorInput::XYZ {
         return stack_pts(pts, dev);
     }
     let n = pts[0].len();
-    let mut v = Vec::with_capacity(pts.len() * n * 4);
-    for (p, s) in pts.iter().zip(stretch) {
-        assert_eq!(s.len(), p.len(), "one stretch value per sample");
-        for (q, &st) in p.iter().zip(s) {
-            v.extend_from_slice(&[q[0], q[1], q[2], st]);
+    let d = input.point_dim();
+    let mut v = Vec::with_capacity(pts.len() * n * d);
+    for (b, p) in pts.iter().enumerate() {
+        let s: &[f32] = stretch.get(b).map_or(&[], |s| s.as_slice());
+        if input.stretch {
+            assert_eq!(s.len(), p.len(), "one stretch value per sample");
         }
+        v.extend(tmnet_lite::topology::features::estimator_rows(input, p, s));
     }
-    t2(v, pts.len() * n, 4, dev).reshape([pts.len(), n, 4])
+    t2(v, pts.len() * n, d, dev).reshape([pts.len(), n, d])
 }
 
 /// The estimators' stretch input for samples `s` of mesh `v` (empty when `arch` does not use it).
@@ -496,8 +501,8 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
                 let st = stretch_for(&cfg.arch, v, &geo.v, &s);
                 (s.points, st, t)
             };
-            let a = on(&fr[b].v1, &geo.f);
-            let b2 = on(fr[b].v2.as_ref().expect("the estimate stage caches v2"), f1[b]);
+            let a = if w.s1_err != 0.0 { on(&fr[b].v1, &geo.f) } else { Default::default() };
+            let b2 = if w.s2_err != 0.0 { on(fr[b].v2.as_ref().expect("the estimate stage caches v2"), f1[b]) } else { Default::default() };
             (a, b2)
         })
         .collect();
@@ -515,8 +520,10 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
             fit
         }
     };
-    let l1 = term(HeadId::Estimate1, &|i| &i.0, cfg.tau[0]);
-    let l2 = term(HeadId::Estimate2, &|i| &i.1, cfg.tau[1]);
+    // A head whose weight is 0 is neither sampled nor evaluated (its loss is logged as 0).
+    let zero = || Tensor::<1>::zeros([1], dev);
+    let l1 = if w.s1_err != 0.0 { term(HeadId::Estimate1, &|i| &i.0, cfg.tau[0]) } else { zero() };
+    let l2 = if w.s2_err != 0.0 { term(HeadId::Estimate2, &|i| &i.1, cfg.tau[1]) } else { zero() };
     let total = l1.clone().mul_scalar(w.s1_err) + l2.clone().mul_scalar(w.s2_err);
     let faces_kept = f1.iter().map(|f| f.len()).sum::<usize>() as f32 / bsz as f32;
     (total.clone(), vec![("loss", scalar(&total)), ("err", scalar(&l1)), ("err2", scalar(&l2)), ("faces", faces_kept)])

@@ -25,10 +25,11 @@ fn warmed_model(arch: &Arch, seed: u64) -> TmNet {
         let z = model.encoder.forward(x);
         for h in &model.heads {
             let pd = h.point_dim();
-            let rows: Vec<f32> = (0..4 * 50).map(|j| {
+            let rows: Vec<f32> = (0..4 * 50).flat_map(|j| {
                 let i = j % 50;
-                [((i + k) as f32 * 0.37).sin(), (i as f32 * 0.11).cos(), (i as f32 * 0.05) - 1.0, (j as f32 * 0.13).sin() * 2.0]
-            }).flat_map(|r| r.into_iter().take(pd)).collect();
+                let r = [((i + k) as f32 * 0.37).sin(), (i as f32 * 0.11).cos(), (i as f32 * 0.05) - 1.0, (j as f32 * 0.13).sin() * 2.0];
+                (0..pd).map(move |c| if c < 4 { r[c] } else { ((c * 7 + j) as f32 * 0.29).sin() })
+            }).collect();
             let p: Tensor<3> = t2(rows, 4 * 50, pd, &dev).reshape([4, 50, pd]);
             let _ = h.forward(p, h.latent_term(z.clone()));
         }
@@ -38,7 +39,7 @@ fn warmed_model(arch: &Arch, seed: u64) -> TmNet {
 
 #[test]
 fn trainer_forward_matches_core_engine() {
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let model = warmed_model(&arch, 7);
     let s = arch.input_size;
     let plain = Device::flex();
@@ -80,7 +81,7 @@ fn trainer_forward_matches_core_engine() {
 #[test]
 fn trainer_pointnet_matches_core_engine() {
     // TMNet-AE: the PointNet (3-64-128-1024, max, fc + BN + ReLU) exported as `pointnet.*`.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let dev = Device::flex().autodiff();
     let mut model = TmNet::with_pointnet(&arch, 11, true, &dev);
     let cloud = |k: usize, n: usize| -> Vec<[f32; 3]> {
@@ -117,7 +118,7 @@ fn trainer_pointnet_matches_core_engine() {
 fn a_square_template_run_exports_its_template() {
     // The initial-mesh ablation: a model trained from the unit square carries the template in
     // the file, and the core deforms exactly that grid.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let dev = Device::flex().autodiff();
     let model = TmNet::with_pointnet(&arch, 5, true, &dev).valid();
     let kind = tmnet_lite_train::export::ExportKind { input: tmnet_lite_train::InputKind::Points, template: tmnet_lite_train::TemplateChoice::Square };
@@ -152,7 +153,7 @@ fn an_imported_model_file_computes_the_files_function() {
     // `start --init`: export (BN folded), import (identity BN carrying the folded bias), and the
     // eval-mode network gives the same latent and head outputs; exporting it again gives the
     // same tensors.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let dev = Device::flex().autodiff();
     let model = warmed_model(&arch, 11);
     let s = arch.input_size;
@@ -193,33 +194,41 @@ fn an_imported_model_file_computes_the_files_function() {
 
 #[test]
 fn a_stretch_model_matches_core_engine() {
-    // `--est-stretch`: the estimators take [xyz; stretch; z]; the file says `xyz+stretch` and the
-    // core's 4-input heads give the trainer's outputs.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: true };
-    let model = warmed_model(&arch, 13);
-    let s = arch.input_size;
-    let plain = Device::flex();
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "stretch test", tmnet_lite_train::InputKind::Image).unwrap();
-    let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
-    assert_eq!(tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap().estimator_input, tmnet_lite::config::EstimatorInput::XyzStretch);
-    let engine = Engine::new(weights, EngineOptions::default()).unwrap();
-    let img: Vec<f32> = (0..3 * s * s).map(|i| ((i * 7919) % 251) as f32 / 251.0).collect();
-    let z = model.encoder.forward(t2(img.clone(), 1, 3 * s * s, &plain).reshape([1, 3, s, s]));
-    let z_core = engine.encode_tensor(&img).unwrap();
-    let rows: Vec<f32> = (0..203).flat_map(|i| [((i as f32) * 0.173).sin(), ((i as f32) * 0.291).cos(), ((i % 13) as f32) / 6.5 - 1.0, ((i as f32) * 0.07).cos() * 3.0]).collect();
-    for (hid, core) in [(HeadId::Estimate1, Head::Estimate1), (HeadId::Estimate2, Head::Estimate2)] {
-        let h = model.head(hid);
-        assert_eq!((h.point_dim(), engine.head_point_dim(core)), (4, 4));
-        let p: Tensor<3> = t2(rows.clone(), 203, 4, &plain).reshape([1, 203, 4]);
-        let a = to_vec(tmnet_lite_train::loss::Sigmoid::pipe_sigmoid(h.forward(p, h.latent_term(z.clone()))));
-        let b = engine.head_rows(core, &z_core, &rows).unwrap();
-        let d = max_abs_diff(&a, &b);
-        assert!(d <= 1e-4, "{hid:?}: trainer and core differ by {d}");
-        // The stretch matters (the column is not zero).
-        let flat: Vec<f32> = rows.chunks(4).flat_map(|r| [r[0], r[1], r[2], 0.0]).collect();
-        assert!(max_abs_diff(&b, &engine.head_rows(core, &z_core, &flat).unwrap()) > 1e-4);
+    // `--est-stretch` / `--est-fourier L`: the estimators take the rows of
+    // `topology::features::estimator_rows` (the trainer builds them with `steps::est_input`); the
+    // file declares the input and the core's wide heads give the trainer's outputs.
+    for (stretch, fourier) in [(true, 0u8), (false, 2), (true, 3)] {
+        let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: stretch, est_fourier: fourier };
+        let input = arch.estimator_input();
+        let d = input.point_dim();
+        let model = warmed_model(&arch, 13);
+        let s = arch.input_size;
+        let plain = Device::flex();
+        let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "input test", tmnet_lite_train::InputKind::Image).unwrap();
+        let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+        assert_eq!(tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap().estimator_input, input);
+        let engine = Engine::new(weights, EngineOptions::default()).unwrap();
+        let img: Vec<f32> = (0..3 * s * s).map(|i| ((i * 7919) % 251) as f32 / 251.0).collect();
+        let z = model.encoder.forward(t2(img.clone(), 1, 3 * s * s, &plain).reshape([1, 3, s, s]));
+        let z_core = engine.encode_tensor(&img).unwrap();
+        let pts: Vec<[f32; 3]> = (0..203).map(|i| [((i as f32) * 0.173).sin() * 0.5, ((i as f32) * 0.291).cos() * 0.5, ((i % 13) as f32) / 13.0 - 0.5]).collect();
+        let st: Vec<f32> = (0..203).map(|i| ((i as f32) * 0.07).cos() * 3.0).collect();
+        let rows = tmnet_lite::topology::features::estimator_rows(input, &pts, &st);
+        for (hid, core) in [(HeadId::Estimate1, Head::Estimate1), (HeadId::Estimate2, Head::Estimate2)] {
+            let h = model.head(hid);
+            assert_eq!((h.point_dim(), engine.head_point_dim(core)), (d, d));
+            let p = tmnet_lite_train::steps::est_input(h, std::slice::from_ref(&pts), std::slice::from_ref(&st), &plain);
+            assert_eq!(p.dims(), [1, 203, d]);
+            let a = to_vec(tmnet_lite_train::loss::Sigmoid::pipe_sigmoid(h.forward(p, h.latent_term(z.clone()))));
+            let b = engine.head_rows(core, &z_core, &rows).unwrap();
+            let diff = max_abs_diff(&a, &b);
+            assert!(diff <= 1e-4, "{} {hid:?}: trainer and core differ by {diff}", input.name());
+            // The extra columns matter (their weights are not zero).
+            let flat: Vec<f32> = rows.chunks(d).flat_map(|r| r[..3].iter().copied().chain(std::iter::repeat_n(0.0, d - 3))).collect();
+            assert!(max_abs_diff(&b, &engine.head_rows(core, &z_core, &flat).unwrap()) > 1e-4, "{}", input.name());
+        }
+        assert_eq!(engine.head_point_dim(Head::Deform1), 3);
     }
-    assert_eq!(engine.head_point_dim(Head::Deform1), 3);
 }
 
 #[test]
@@ -227,22 +236,23 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     // `start --init FILE --est-stretch`: the estimators get a zero stretch column, so the
     // imported network, exported again as xyz+stretch, reconstructs the file's mesh (with
     // pruning) in the core.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let dev = Device::flex().autodiff();
     let model = warmed_model(&arch, 17);
     let kind = tmnet_lite_train::InputKind::Image;
     let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
-    let wide = Arch { est_stretch: true, ..arch.clone() };
+    for wide in [Arch { est_stretch: true, ..arch.clone() }, Arch { est_stretch: true, est_fourier: 2, ..arch.clone() }] {
     let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let (imported, info) = tmnet_lite_train::import::import_fresh(&w, Some(&wide), &[], 3, &dev).unwrap();
     assert_eq!(info.arch, wide);
-    assert_eq!(imported.head(HeadId::Estimate1).point_dim(), 4);
+    let d = wide.estimator_input().point_dim();
+    assert_eq!(imported.head(HeadId::Estimate1).point_dim(), d);
     // A different per-point layout than the file's, other than widening, is refused.
     let other = Arch { head_widths: vec![40, 24, 8], ..wide.clone() };
     assert!(tmnet_lite_train::import::import_fresh(&w, Some(&other), &[], 3, &dev).is_err());
     let again = tmnet_lite_train::export::export(&imported.valid(), &wide, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
     let (a, b) = (Engine::new(w, EngineOptions::default()).unwrap(), Engine::new(tmnet_lite::Weights::from_bytes(&again).unwrap(), EngineOptions::default()).unwrap());
-    assert_eq!(b.head_point_dim(Head::Estimate1), 4);
+    assert_eq!(b.head_point_dim(Head::Estimate1), d);
     let s = arch.input_size;
     let img: Vec<f32> = (0..3 * s * s).map(|i| ((i * 7919) % 251) as f32 / 251.0).collect();
     let (za, zb) = (a.encode_tensor(&img).unwrap(), b.encode_tensor(&img).unwrap());
@@ -256,13 +266,20 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     assert!(ra.stats.pruned1 > 100, "pruned {}", ra.stats.pruned1);
     assert_eq!(ra.mesh.faces, rb.mesh.faces);
     assert!(max_abs_diff(ra.mesh.positions.as_flattened(), rb.mesh.positions.as_flattened()) <= 1e-4);
+    }
+    // Inputs can only be added after the file's: stretch, then octaves, then more octaves.
+    use tmnet_lite::config::EstimatorInput as E;
+    let e = |stretch, fourier| E { stretch, fourier };
+    for (from, to, ok) in [(e(false, 0), e(true, 4), true), (e(true, 0), e(true, 2), true), (e(false, 2), e(false, 5), true), (e(false, 2), e(true, 2), false), (e(true, 0), e(false, 1), false), (e(false, 3), e(false, 2), false)] {
+        assert_eq!(tmnet_lite_train::import::widens(from, to), ok, "{} -> {}", from.name(), to.name());
+    }
 }
 
 #[test]
 fn init_fresh_heads_are_not_taken_from_the_file() {
     // `start --init FILE --init-fresh estimate1`: that head keeps its seeded initialisation, the
     // others are the file's.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false };
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let dev = Device::flex().autodiff();
     let model = warmed_model(&arch, 19);
     let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh test", tmnet_lite_train::InputKind::Image).unwrap();

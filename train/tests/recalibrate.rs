@@ -11,7 +11,7 @@ use tmnet_lite_train::model::{Arch, TmNet};
 
 fn tiny_config() -> RunConfig {
     RunConfig {
-        arch: Arch { input_size: 32, latent: 24, head_widths: vec![16, 12, 8], enc_widths: [64, 128, 256, 512], est_stretch: false },
+        arch: Arch { input_size: 32, latent: 24, head_widths: vec![16, 12, 8], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 },
         schedule: config::parse_schedule("subnet1:2,subnet2:2", 1e-3).unwrap(),
         weights: Weights::default(),
         batch: 2,

@@ -94,7 +94,8 @@ impl Head {
         Self::load_with(w, isa, packing, Precision::F32, name, 3, latent, widths, out, act)
     }
 
-    /// [`Head::load`] with a choice of [`Precision`] and `pdim` per-point inputs (3 or 4): with
+    /// [`Head::load`] with a choice of [`Precision`] and `pdim` per-point inputs (3, or an estimator's
+    /// `EstimatorInput::point_dim()`): with
     /// [`Precision::Bf16`] the layers after the first are rounded to bf16 and packed (whatever
     /// `packing`); an `InvalidOptions` error when this host cannot run the bf16 kernel.
     #[allow(clippy::too_many_arguments)]
@@ -113,8 +114,9 @@ impl Head {
         if precision == Precision::Bf16 && !crate::simd::bf16_available() {
             bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16 (and AVX-512F/BW/VL), which this machine lacks");
         }
-        if !(3..=4).contains(&pdim) {
-            bail!(InvalidOptions, "a head takes 3 or 4 values per point, not {}", pdim);
+        let max_pdim = crate::config::EstimatorInput { stretch: true, fourier: crate::config::EstimatorInput::MAX_FOURIER }.point_dim();
+        if !(3..=max_pdim).contains(&pdim) {
+            bail!(InvalidOptions, "a head takes 3..={} values per point, not {}", max_pdim, pdim);
         }
         let mut dims = vec![pdim + latent];
         dims.extend_from_slice(widths);

@@ -8,7 +8,7 @@
 //! ```text
 //! let mut rng = SplitMix64::for_stage(seed, stage);                       // rng
 //! let s = sample_surface(&v, &faces, &alive, 10_000, 0, &mut rng)?;       // sampling
-//! let e = /* estimator MLP at s.points (xyz+stretch models: and stretch::face_stretches) */;
+//! let e = /* estimator MLP at features::estimator_rows(input, &s.points, stretch) */;
 //! let fe = face_errors(faces.len(), &s.face, &e);                         // prune
 //! prune(&mut alive, &fe, tau);        // tau = 0.1 (stage 1), 0.05 (stage 2)
 //! cleanup(&faces, &mut alive);
@@ -20,6 +20,7 @@
 #![forbid(unsafe_code)]
 
 pub mod boundary;
+pub mod features;
 pub mod prune;
 pub mod refine;
 pub mod rng;

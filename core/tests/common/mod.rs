@@ -37,7 +37,7 @@ pub struct Tiny {
 
 impl Default for Tiny {
     fn default() -> Self {
-        Tiny { head_dtype: DType::F32, embedded_template: Some(1), seed: 7, head_scale: 1.5, estimator_input: EstimatorInput::Xyz, zero_estimator_xyz: false }
+        Tiny { head_dtype: DType::F32, embedded_template: Some(1), seed: 7, head_scale: 1.5, estimator_input: EstimatorInput::XYZ, zero_estimator_xyz: false }
     }
 }
 
