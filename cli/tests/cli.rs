@@ -511,3 +511,32 @@ fn point_cloud_errors() {
     expect_failure(&["reconstruct", "--points", &d.join("missing.ply").display().to_string(), "-o", o, "--model", &pm], 3, "missing.ply");
     assert!(!out.exists(), "no output left behind");
 }
+
+/// The shipped model's topology modification helps on shapes it never saw (procedural shapes of a
+/// seed other than the training set's): full TMNet's class-mean CD at most 85 % of its deform-only
+/// baseline's, and lower in every category (issue #5; `docs/results.md` has the test-split figures).
+#[cfg(all(feature = "data", feature = "eval"))]
+#[test]
+fn default_model_topology_modification_beats_its_baseline() {
+    let m = repo_root().join("models/tmnet-lite-default.tmw");
+    if !m.is_file() {
+        eprintln!("skipped: {} does not exist", m.display());
+        return;
+    }
+    let d = tempdir("default-topology");
+    let ds = d.join("ds");
+    let o = run(&["data", "build", "--out", ds.to_str().unwrap(), "--procedural-per-category", "12", "--views", "1", "--categories", "chair,table,bench,plane", "--seed", "8", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["eval", ds.to_str().unwrap(), "--model", m.to_str().unwrap(), "--split", "train", "--protocol", "readme", "--no-emd", "--json", "-q", "--columns", "baseline,full"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let (base, full) = (&j["columns"][0], &j["columns"][1]);
+    let (b, f) = (base["class_mean"]["cd"].as_f64().unwrap(), full["class_mean"]["cd"].as_f64().unwrap());
+    assert!(f <= 0.85 * b, "class-mean CD: full {f} vs deform-only {b}");
+    let cats = base["categories"].as_array().unwrap();
+    assert_eq!(cats.len(), 4);
+    for (cb, cf) in cats.iter().zip(full["categories"].as_array().unwrap()) {
+        let (x, y) = (cb["cd"].as_f64().unwrap(), cf["cd"].as_f64().unwrap());
+        assert!(y < x, "{}: full {y} vs deform-only {x}", cb["category"]);
+    }
+}
