@@ -3,13 +3,13 @@
 
 mod common;
 
-use common::{tiny_config, tiny_model, Tiny};
+use common::{tiny_config, tiny_model, with_metadata, Tiny};
 use tmnet_lite::config::{names, EstimatorInput};
 use tmnet_lite::engine::Head;
 use tmnet_lite::pipeline::ReconstructOptions;
 use tmnet_lite::topology::features::estimator_rows;
 use tmnet_lite::topology::{face_errors, sample_surface, stretch::face_stretches, SplitMix64};
-use tmnet_lite::{Engine, EngineOptions, ErrorKind, Weights, WeightsWriter};
+use tmnet_lite::{Engine, EngineOptions, ErrorKind, Weights};
 
 const FOURIER2: EstimatorInput = EstimatorInput { stretch: false, fourier: 2 };
 const STRETCH_FOURIER3: EstimatorInput = EstimatorInput { stretch: true, fourier: 3 };
@@ -121,19 +121,7 @@ fn the_pipeline_feeds_the_estimators_the_rows_of_features() {
 
 #[test]
 fn a_file_declaring_fourier_features_with_narrow_estimators_is_refused() {
-    let plain = tiny_model(&Tiny::default());
-    let w = Weights::from_bytes(&plain).unwrap();
-    let mut out = WeightsWriter::new();
-    out.meta_all(&tiny_config(&Tiny { estimator_input: FOURIER2, ..Tiny::default() }).to_metadata());
-    for t in w.tensors() {
-        let v = w.get(&t.name).unwrap();
-        if t.name.starts_with("template.faces") {
-            out.u32(&t.name, &t.shape, &v.to_u32().unwrap()).unwrap();
-        } else {
-            out.f32(&t.name, &t.shape, &v.to_f32().unwrap(), tmnet_lite::DType::F32).unwrap();
-        }
-    }
-    let bytes = out.to_bytes();
+    let bytes = with_metadata(&tiny_model(&Tiny::default()), &tiny_config(&Tiny { estimator_input: FOURIER2, ..Tiny::default() }).to_metadata());
     let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::ShapeMismatch, "{e}");
     assert!(e.to_string().contains(&names::head_weight("estimate1", 1)), "{e}");

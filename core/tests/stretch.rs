@@ -3,12 +3,12 @@
 
 mod common;
 
-use common::{tiny_config, tiny_model, Tiny};
+use common::{tiny_config, tiny_model, with_metadata, Tiny};
 use tmnet_lite::config::{names, EstimatorInput};
 use tmnet_lite::engine::Head;
 use tmnet_lite::pipeline::ReconstructOptions;
 use tmnet_lite::topology::stretch::{face_stretch, face_stretches, CLAMP};
-use tmnet_lite::{Engine, EngineOptions, ErrorKind, Weights, WeightsWriter};
+use tmnet_lite::{Engine, EngineOptions, ErrorKind, Weights};
 
 fn stretch_tiny() -> Tiny {
     Tiny { estimator_input: EstimatorInput::XYZ_STRETCH, ..Tiny::default() }
@@ -103,19 +103,7 @@ fn stretch_heads_take_rows_of_four_and_say_so() {
 #[test]
 fn a_file_whose_estimators_do_not_match_the_declared_input_is_refused() {
     // Declared xyz+stretch, but estimate1's first layer has 3 + latent columns.
-    let plain = tiny_model(&Tiny::default());
-    let w = Weights::from_bytes(&plain).unwrap();
-    let mut out = WeightsWriter::new();
-    out.meta_all(&tiny_config(&stretch_tiny()).to_metadata());
-    for t in w.tensors() {
-        let v = w.get(&t.name).unwrap();
-        if t.name.starts_with("template.faces") {
-            out.u32(&t.name, &t.shape, &v.to_u32().unwrap()).unwrap();
-        } else {
-            out.f32(&t.name, &t.shape, &v.to_f32().unwrap(), tmnet_lite::DType::F32).unwrap();
-        }
-    }
-    let bytes = out.to_bytes();
+    let bytes = with_metadata(&tiny_model(&Tiny::default()), &tiny_config(&stretch_tiny()).to_metadata());
     let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::ShapeMismatch, "{e}");
     assert!(e.to_string().contains(&names::head_weight("estimate1", 1)), "{e}");

@@ -117,6 +117,22 @@ pub fn tiny_model(t: &Tiny) -> Vec<u8> {
     w.to_bytes()
 }
 
+/// The tensors of model file `bytes` (f32, template faces u32) under other metadata `meta`.
+pub fn with_metadata(bytes: &[u8], meta: &tmnet_lite::format::Metadata) -> Vec<u8> {
+    let w = tmnet_lite::Weights::from_bytes(bytes).unwrap();
+    let mut out = WeightsWriter::new();
+    out.meta_all(meta);
+    for t in w.tensors() {
+        let v = w.get(&t.name).unwrap();
+        if t.name.starts_with("template.faces") {
+            out.u32(&t.name, &t.shape, &v.to_u32().unwrap()).unwrap();
+        } else {
+            out.f32(&t.name, &t.shape, &v.to_f32().unwrap(), DType::F32).unwrap();
+        }
+    }
+    out.to_bytes()
+}
+
 /// Recompute the checksum of an edited file so that only the structural checks can reject it.
 pub fn reseal(b: &mut [u8]) {
     if b.len() >= HEADER_LEN {
