@@ -31,6 +31,9 @@ TMNET_SMOKE_REPORT="$SMOKE_REPORT" cargo test -p tmnet-lite -p tmnet-lite-tests 
   -p tmnet-lite-capi -p tmnet-lite-cli -p tmnet-lite-train --features tmnet-lite-cli/train 2>&1 | tail -n 400
 [ -s "$SMOKE_REPORT" ] || { echo "the training smoke test did not run (no $SMOKE_REPORT)"; exit 1; }
 echo "training smoke test: $(cat "$SMOKE_REPORT")"
+# The kernel benchmark (`cargo bench -p tmnet-lite --bench kernels`) is not a test target: type-check
+# it so an API change cannot leave it broken.
+cargo check -q -p tmnet-lite --benches
 
 step "core without std: thumbv7em-none-eabihf and wasm32"
 cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf

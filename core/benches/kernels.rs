@@ -309,7 +309,7 @@ fn bf16_rows(budget: Duration, thread_counts: &[usize], keep: &dyn Fn(&str) -> b
                 if !wanted(&name) {
                     continue;
                 }
-                let load = |p| nn::Head::load_with(&w, Isa::Avx512, Packing::Auto, p, head, latent, &widths, out, act).unwrap();
+                let load = |p| nn::Head::load_with(&w, Isa::Avx512, Packing::Auto, p, head, 3, latent, &widths, out, act).unwrap();
                 let h32 = load(Precision::F32);
                 let bias = h32.latent_bias(&st, &ctx, &z).unwrap();
                 let t32 = time_it(budget, || {

@@ -271,12 +271,55 @@ pub fn estimate_and_prune(
     sampling: &Sampling,
     scratch: &mut Scratch,
 ) -> Result<PruneOutcome> {
-    let faces = &engine.template.faces;
     let head = match stage {
         1 => Head::Estimate1,
         2 => Head::Estimate2,
-        s => bail!(InvalidOptions, "topology modification runs at stage 1 or 2, not {}", s),
+        s => bail!(InvalidOptions, "topology modification runs at stage {}: only 1 and 2 have estimators", s),
     };
+    let faces = &engine.template.faces;
+    let template = &engine.template.positions;
+    let input = engine.config().estimator_input;
+    prune_on_errors(engine, positions, alive, stage, tau, sampling, |samples| {
+        if input == EstimatorInput::XYZ {
+            return engine.head_with(head, z, &samples.points, scratch);
+        }
+        // Richer estimator inputs: each sample's row also carries its face's log stretch and/or
+        // Fourier features of its position (`topology::features`).
+        let stretch: Vec<f32> = if input.stretch {
+            let per_face = stretch::face_stretches(positions, template, faces);
+            samples.face.iter().map(|&f| per_face[f as usize]).collect()
+        } else {
+            Vec::new()
+        };
+        let rows = features::estimator_rows(input, &samples.points, &stretch);
+        engine.head_rows_with(head, z, &rows, scratch)
+    })
+}
+
+/// The step of [`estimate_and_prune`] with the per-sample errors from `errors` instead of the
+/// stage's estimator: the same samples (same stream, same counts), the same `max e^2 > tau / 10`
+/// rule and the same cleanup. `errors` gets the samples and returns one unsquared error per sample;
+/// giving it each sample's true distance to the ground truth prunes as a perfect estimator would
+/// (`tmnet-lite eval --oracle-tau`).
+///
+/// Errors: `stage` not 1 or 2, or `positions`/`alive` not covering the template:
+/// [`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions); `errors` failing or returning a
+/// count other than one per sample: its error, or `InvalidOptions`; every face removed:
+/// [`ErrorKind::DegenerateMesh`](crate::ErrorKind::DegenerateMesh).
+#[allow(clippy::too_many_arguments)]
+pub fn prune_on_errors(
+    engine: &Engine<'_>,
+    positions: &[[f32; 3]],
+    alive: &mut [bool],
+    stage: u32,
+    tau: f32,
+    sampling: &Sampling,
+    errors: impl FnOnce(&sampling::Samples) -> Result<Vec<f32>>,
+) -> Result<PruneOutcome> {
+    let faces = &engine.template.faces;
+    if stage != 1 && stage != 2 {
+        bail!(InvalidOptions, "topology modification runs at stage {}: only 1 and 2 have estimators", stage);
+    }
     if positions.len() != engine.template.positions.len() || alive.len() != faces.len() {
         bail!(InvalidOptions, "positions/alive must cover the template ({} vertices, {} faces)", engine.template.positions.len(), faces.len());
     }
@@ -284,21 +327,10 @@ pub fn estimate_and_prune(
     let mut rng = SplitMix64::for_stage(sampling.seed, stage);
     let samples = sampling::sample_surface(positions, faces, alive, sampling.num_samples, sampling.min_samples_per_face, &mut rng)?;
     let c1 = engine.now();
-    let input = engine.config().estimator_input;
-    let e = if input != EstimatorInput::XYZ {
-        // Richer estimator inputs: each sample's row also carries its face's log stretch and/or
-        // Fourier features of its position (`topology::features`).
-        let stretch: Vec<f32> = if input.stretch {
-            let per_face = stretch::face_stretches(positions, &engine.template.positions, faces);
-            samples.face.iter().map(|&f| per_face[f as usize]).collect()
-        } else {
-            Vec::new()
-        };
-        let rows = features::estimator_rows(input, &samples.points, &stretch);
-        engine.head_rows_with(head, z, &rows, scratch)?
-    } else {
-        engine.head_with(head, z, &samples.points, scratch)?
-    };
+    let e = errors(&samples)?;
+    if e.len() != samples.len() {
+        bail!(InvalidOptions, "{} errors for {} samples: one per sample", e.len(), samples.len());
+    }
     let c2 = engine.now();
     let face_errors = prune::face_errors(faces.len(), &samples.face, &e);
     let before = alive.iter().filter(|&&a| a).count();

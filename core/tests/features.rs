@@ -126,3 +126,52 @@ fn a_file_declaring_fourier_features_with_narrow_estimators_is_refused() {
     assert_eq!(e.kind(), ErrorKind::ShapeMismatch, "{e}");
     assert!(e.to_string().contains(&names::head_weight("estimate1", 1)), "{e}");
 }
+
+#[test]
+fn pruning_on_given_errors_matches_the_estimators_and_checks_its_inputs() {
+    use tmnet_lite::pipeline::{estimate_and_prune, prune_on_errors, Sampling};
+    let bytes = tiny_model(&Tiny { estimator_input: FOURIER2, ..Tiny::default() });
+    let engine = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { threads: 1, ..Default::default() }).unwrap();
+    let z = [0.3, -0.2, 0.5, 0.1];
+    let v1 = engine.reconstruct_latent(&z, &ReconstructOptions { stages: Some(1), prune: false, ..Default::default() }).unwrap().template_positions;
+    let faces = engine.template().1;
+    let sampling = Sampling { num_samples: engine.config().num_samples, min_samples_per_face: 0, seed: 11 };
+    let mut scratch = tmnet_lite::kernels::Scratch::default();
+    // A tau that keeps some faces and removes others.
+    let mut probe = vec![true; faces.len()];
+    let fe = estimate_and_prune(&engine, &z, &v1, &mut probe, 1, 1e9, &sampling, &mut scratch).unwrap().face_errors;
+    let mut sorted: Vec<f32> = fe.iter().copied().filter(|&e| e > 0.0).collect();
+    sorted.sort_by(f32::total_cmp);
+    let tau = 10.0 * sorted[sorted.len() / 2];
+
+    // The estimator's own errors, handed in, prune exactly as estimate_and_prune does.
+    let mut a = vec![true; faces.len()];
+    let oa = estimate_and_prune(&engine, &z, &v1, &mut a, 1, tau, &sampling, &mut scratch).unwrap();
+    assert!(oa.pruned > 0 && a.iter().any(|&x| x), "tau {tau} should prune some faces, not all");
+    let mut b = vec![true; faces.len()];
+    let ob = prune_on_errors(&engine, &v1, &mut b, 1, tau, &sampling, |s| {
+        engine.head_rows(Head::Estimate1, &z, &estimator_rows(FOURIER2, &s.points, &[]))
+    })
+    .unwrap();
+    assert_eq!((a.clone(), oa.face_errors.clone(), oa.pruned), (b, ob.face_errors, ob.pruned));
+
+    // Zero errors prune nothing; huge ones on every face (each sampled at least once) are a typed
+    // DegenerateMesh, not an empty mesh.
+    let mut c = vec![true; faces.len()];
+    assert_eq!(prune_on_errors(&engine, &v1, &mut c, 2, tau, &sampling, |s| Ok(vec![0.0; s.len()])).unwrap().pruned, 0);
+    let mut d = vec![true; faces.len()];
+    let every_face = Sampling { min_samples_per_face: 1, ..sampling };
+    let e = prune_on_errors(&engine, &v1, &mut d, 1, tau, &every_face, |s| Ok(vec![1e3; s.len()])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::DegenerateMesh, "{e}");
+    // One error per sample, stages 1 and 2 only, the template's sizes; the callback's error passes through.
+    let mut f = vec![true; faces.len()];
+    let e = prune_on_errors(&engine, &v1, &mut f, 1, tau, &sampling, |s| Ok(vec![0.0; s.len() - 1])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidOptions, "{e}");
+    assert!(e.to_string().contains("one per sample"), "{e}");
+    let e = prune_on_errors(&engine, &v1, &mut f, 3, tau, &sampling, |s| Ok(vec![0.0; s.len()])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidOptions, "{e}");
+    let e = prune_on_errors(&engine, &v1[1..], &mut f, 1, tau, &sampling, |s| Ok(vec![0.0; s.len()])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidOptions, "{e}");
+    let e = prune_on_errors(&engine, &v1, &mut f, 1, tau, &sampling, |_| engine.head(Head::Estimate1, &z, &[[0.0; 3]])).unwrap_err();
+    assert!(e.to_string().contains(&FOURIER2.name()), "{e}");
+}

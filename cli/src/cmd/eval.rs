@@ -321,46 +321,32 @@ fn oracle_columns(
     }
     let v1 = engine.reconstruct_latent(z, stage1).map_err(|e| from_core(e, id))?.template_positions;
     let tree = tmnet_lite_eval::KdTree::new(gt_points);
+    let sampling = tmnet_lite::pipeline::Sampling {
+        num_samples: stage1.num_samples.unwrap_or(engine.config().num_samples),
+        min_samples_per_face: stage1.min_samples_per_face,
+        seed: stage1.seed,
+    };
+    let faces = engine.template().1;
     let mut failures = 0;
     for &t in taus {
-        let (positions, faces) = match oracle_prune(engine.template().1, &v1, &tree, t, stage1, engine.config().num_samples) {
-            Ok(m) if !m.faces.is_empty() => (m.positions, m.faces),
-            Ok(_) => {
-                failures += 1;
-                ui.warn(&format!("{id}: the oracle at tau {t} removed every face"));
-                (vec![], vec![])
-            }
+        // Stage 1's mesh pruned as the pipeline prunes it, each sample's error its true distance to
+        // the nearest ground-truth point.
+        let mut alive = vec![true; faces.len()];
+        let pruned = tmnet_lite::pipeline::prune_on_errors(engine, &v1, &mut alive, 1, t, &sampling, |samples| {
+            Ok(samples.points.iter().map(|&p| tree.nearest(p).map_or(f32::INFINITY, |(_, d2)| d2.sqrt())).collect())
+        })
+        .and_then(|_| tmnet_lite::Mesh::compact(&v1, faces, &alive));
+        let (positions, faces) = match pruned {
+            Ok(m) => (m.positions, m.faces),
             Err(e) => {
                 failures += 1;
-                ui.warn(&format!("{}", from_core(e, id)));
+                ui.warn(&format!("{} (the oracle at tau {t})", from_core(e, id)));
                 (vec![], vec![])
             }
         };
         items.push(EvalItem { category: category.to_string(), id: id.to_string(), column: format!("oracle tau={t}"), positions, faces });
     }
     Ok(failures)
-}
-
-/// Stage 1's mesh `v1` pruned as the pipeline prunes it (same samples, same `max e^2 > tau / 10` rule,
-/// same cleanup), but with each sample's error the true distance to the nearest ground-truth point.
-fn oracle_prune(
-    faces: &[[u32; 3]],
-    v1: &[[f32; 3]],
-    gt: &tmnet_lite_eval::KdTree,
-    tau: f32,
-    opts: &tmnet_lite::pipeline::ReconstructOptions,
-    model_samples: usize,
-) -> tmnet_lite::Result<tmnet_lite::Mesh> {
-    use tmnet_lite::topology::{cleanup, face_errors, prune, sample_surface, SplitMix64};
-    let mut alive = vec![true; faces.len()];
-    let mut rng = SplitMix64::for_stage(opts.seed, 1);
-    let n = opts.num_samples.unwrap_or(model_samples);
-    let samples = sample_surface(v1, faces, &alive, n, opts.min_samples_per_face, &mut rng)?;
-    let err: Vec<f32> = samples.points.iter().map(|&p| gt.nearest(p).map_or(f32::INFINITY, |(_, d2)| d2.sqrt())).collect();
-    let fe = face_errors(faces.len(), &samples.face, &err);
-    prune(&mut alive, &fe, tau);
-    cleanup(faces, &mut alive);
-    tmnet_lite::Mesh::compact(v1, faces, &alive)
 }
 
 /// `n` of `points` without replacement (all of them, in order, when there are at most `n`), by a
