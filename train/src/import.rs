@@ -152,6 +152,14 @@ pub fn import_fresh(w: &Weights<'_>, arch: Option<&Arch>, fresh: &[String], seed
     };
     for (hi, h) in model.heads.iter_mut().enumerate().take(used) {
         if fresh.iter().any(|f| f == names::HEADS[hi]) {
+            if crate::model::HEAD_IDS[hi] == crate::model::HeadId::Refine {
+                // A fresh refinement on a trained model starts as the identity (output layer 0:
+                // tanh(0) moves no vertex), so its first steps do not make the file's meshes worse;
+                // the hidden layers keep their seeded values, so the output layer's gradient is not 0.
+                let [hl, k] = h.wo.val().dims();
+                h.wo = param(vec![0.0; hl * k], [hl, k], dev);
+                h.bo = param(vec![0.0; k], [k], dev);
+            }
             continue;
         }
         set_head(h, names::HEADS[hi], info.arch.point_dim(crate::model::HEAD_IDS[hi]), &get, dev)?;

@@ -294,3 +294,43 @@ fn init_fresh_heads_are_not_taken_from_the_file() {
         assert_eq!(weights(&fresh, h), weights(&full, h), "{h:?}");
     }
 }
+
+#[test]
+fn a_fresh_refinement_starts_as_the_identity() {
+    // `--init-fresh refine`: seeded hidden layers, a zero output layer, so the imported model's
+    // final mesh is its stage-2 mesh until training moves it; the other heads are the file's.
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
+    let dev = Device::flex().autodiff();
+    let model = warmed_model(&arch, 23);
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh refine test", tmnet_lite_train::InputKind::Image).unwrap();
+    let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    let (full, _) = tmnet_lite_train::import::import(&w, 3, &dev).unwrap();
+    let (fresh, _) = tmnet_lite_train::import::import_fresh(&w, None, &["refine".to_string()], 3, &dev).unwrap();
+    let seeded = TmNet::new(&arch, 3, &dev);
+    let r = |m: &TmNet| (to_vec(m.head(HeadId::Refine).w1z.val()), to_vec(m.head(HeadId::Refine).wo.val()), to_vec(m.head(HeadId::Refine).bo.val()));
+    let (w1z, wo, bo) = r(&fresh);
+    assert_eq!(w1z, r(&seeded).0);
+    assert!(wo.iter().chain(&bo).all(|&x| x == 0.0), "fresh refine output layer not zero");
+    assert!(r(&full).1.iter().any(|&x| x != 0.0), "the file's refine output layer should not be zero");
+    for h in [HeadId::Deform1, HeadId::Estimate1, HeadId::Deform2, HeadId::Estimate2] {
+        assert_eq!(to_vec(fresh.head(h).w1z.val()), to_vec(full.head(h).w1z.val()), "{h:?}");
+    }
+    // Exported, the core moves no boundary vertex: the full mesh is the stage-2 mesh (where the
+    // file's refinement moves some).
+    let file_engine = tmnet_lite::Engine::new(tmnet_lite::Weights::from_bytes(&bytes).unwrap(), tmnet_lite::EngineOptions::default()).unwrap();
+    let fresh_bytes = tmnet_lite_train::export::export(&fresh, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh refine test", tmnet_lite_train::InputKind::Image).unwrap();
+    let engine = tmnet_lite::Engine::new(tmnet_lite::Weights::from_bytes(&fresh_bytes).unwrap(), tmnet_lite::EngineOptions::default()).unwrap();
+    let z: Vec<f32> = (0..arch.latent).map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0).collect();
+    // Thresholds that prune about half the faces, so there is an open boundary to refine.
+    let probe = file_engine.reconstruct_latent(&z, &tmnet_lite::ReconstructOptions { stages: Some(1), tau: Some([1e9, 1e9]), ..Default::default() }).unwrap();
+    let mut fe: Vec<f32> = probe.face_errors[0].iter().copied().filter(|&e| e > 0.0).collect();
+    fe.sort_by(f32::total_cmp);
+    let t = 10.0 * fe[fe.len() / 2];
+    let opts = |stages| tmnet_lite::ReconstructOptions { stages: Some(stages), tau: Some([t, 1e9]), ..Default::default() };
+    let two = engine.reconstruct_latent(&z, &opts(2)).unwrap();
+    let three = engine.reconstruct_latent(&z, &opts(3)).unwrap();
+    assert!(two.mesh.faces.len() < probe.mesh.faces.len(), "nothing pruned");
+    assert!(two.mesh.faces == three.mesh.faces && two.mesh.positions == three.mesh.positions, "a fresh refinement moved vertices");
+    let moved = file_engine.reconstruct_latent(&z, &opts(3)).unwrap().mesh.positions;
+    assert!(moved != file_engine.reconstruct_latent(&z, &opts(2)).unwrap().mesh.positions, "the file's refinement moved nothing: the check above proves nothing");
+}
