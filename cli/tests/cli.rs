@@ -513,8 +513,10 @@ fn point_cloud_errors() {
 }
 
 /// The shipped model's topology modification helps on shapes it never saw (procedural shapes of a
-/// seed other than the training set's): full TMNet's class-mean CD at most 85 % of its deform-only
+/// seed other than the training set's): full TMNet's class-mean CD at most 75 % of its deform-only
 /// baseline's, and lower in every category (issue #5; `docs/results.md` has the test-split figures).
+/// Measured: 5.727 -> 4.075 (71 %); the previous default (`fr1`) gave 4.344 (76 %), and `v5` failed
+/// the earlier 85 % bound.
 #[cfg(all(feature = "data", feature = "eval"))]
 #[test]
 fn default_model_topology_modification_beats_its_baseline() {
@@ -532,7 +534,7 @@ fn default_model_topology_modification_beats_its_baseline() {
     let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
     let (base, full) = (&j["columns"][0], &j["columns"][1]);
     let (b, f) = (base["class_mean"]["cd"].as_f64().unwrap(), full["class_mean"]["cd"].as_f64().unwrap());
-    assert!(f <= 0.85 * b, "class-mean CD: full {f} vs deform-only {b}");
+    assert!(f <= 0.75 * b, "class-mean CD: full {f} vs deform-only {b}");
     let cats = base["categories"].as_array().unwrap();
     assert_eq!(cats.len(), 4);
     for (cb, cf) in cats.iter().zip(full["categories"].as_array().unwrap()) {
