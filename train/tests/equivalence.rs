@@ -275,18 +275,33 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     }
 }
 
+/// A warmed model exported to a file (`bytes`), imported whole (`full`) and with `head` fresh
+/// (`fresh`), and the seeded initialisation that head should keep (`seeded`).
+struct Fresh {
+    arch: Arch,
+    bytes: Vec<u8>,
+    full: TmNet,
+    fresh: TmNet,
+    seeded: TmNet,
+}
+
+fn fresh_from_file(seed: u64, head: &str) -> Fresh {
+    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
+    let dev = Device::flex().autodiff();
+    let model = warmed_model(&arch, seed);
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh test", tmnet_lite_train::InputKind::Image).unwrap();
+    let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
+    let (full, _) = tmnet_lite_train::import::import(&w, 3, &dev).unwrap();
+    let (fresh, _) = tmnet_lite_train::import::import_fresh(&w, None, &[head.to_string()], 3, &dev).unwrap();
+    let seeded = TmNet::new(&arch, 3, &dev);
+    Fresh { arch, bytes, full, fresh, seeded }
+}
+
 #[test]
 fn init_fresh_heads_are_not_taken_from_the_file() {
     // `start --init FILE --init-fresh estimate1`: that head keeps its seeded initialisation, the
     // others are the file's.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
-    let dev = Device::flex().autodiff();
-    let model = warmed_model(&arch, 19);
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh test", tmnet_lite_train::InputKind::Image).unwrap();
-    let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
-    let (full, _) = tmnet_lite_train::import::import(&w, 3, &dev).unwrap();
-    let (fresh, _) = tmnet_lite_train::import::import_fresh(&w, None, &["estimate1".to_string()], 3, &dev).unwrap();
-    let seeded = TmNet::new(&arch, 3, &dev);
+    let Fresh { full, fresh, seeded, .. } = fresh_from_file(19, "estimate1");
     let weights = |m: &TmNet, h: HeadId| to_vec(m.head(h).w1z.val());
     assert_eq!(weights(&fresh, HeadId::Estimate1), weights(&seeded, HeadId::Estimate1));
     assert_ne!(weights(&fresh, HeadId::Estimate1), weights(&full, HeadId::Estimate1));
@@ -299,14 +314,7 @@ fn init_fresh_heads_are_not_taken_from_the_file() {
 fn a_fresh_refinement_starts_as_the_identity() {
     // `--init-fresh refine`: seeded hidden layers, a zero output layer, so the imported model's
     // final mesh is its stage-2 mesh until training moves it; the other heads are the file's.
-    let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
-    let dev = Device::flex().autodiff();
-    let model = warmed_model(&arch, 23);
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh refine test", tmnet_lite_train::InputKind::Image).unwrap();
-    let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
-    let (full, _) = tmnet_lite_train::import::import(&w, 3, &dev).unwrap();
-    let (fresh, _) = tmnet_lite_train::import::import_fresh(&w, None, &["refine".to_string()], 3, &dev).unwrap();
-    let seeded = TmNet::new(&arch, 3, &dev);
+    let Fresh { arch, bytes, full, fresh, seeded } = fresh_from_file(23, "refine");
     let r = |m: &TmNet| (to_vec(m.head(HeadId::Refine).w1z.val()), to_vec(m.head(HeadId::Refine).wo.val()), to_vec(m.head(HeadId::Refine).bo.val()));
     let (w1z, wo, bo) = r(&fresh);
     assert_eq!(w1z, r(&seeded).0);
