@@ -333,11 +333,7 @@ fn closed_glb_reads_back() {
 /// The trained default model on a bundled example (skipped when models/tmnet-lite-default.tmw is absent).
 #[test]
 fn default_model_on_an_example() {
-    let m = repo_root().join("models/tmnet-lite-default.tmw");
-    if !m.is_file() {
-        eprintln!("skipped: {} does not exist", m.display());
-        return;
-    }
+    let Some(m) = shipped_model() else { return };
     let ex = examples();
     let d = tempdir("default-model");
     let out = d.join("e.obj");
@@ -520,11 +516,7 @@ fn point_cloud_errors() {
 #[cfg(all(feature = "data", feature = "eval"))]
 #[test]
 fn default_model_topology_modification_beats_its_baseline() {
-    let m = repo_root().join("models/tmnet-lite-default.tmw");
-    if !m.is_file() {
-        eprintln!("skipped: {} does not exist", m.display());
-        return;
-    }
+    let Some(m) = shipped_model() else { return };
     let d = tempdir("default-topology");
     let ds = d.join("ds");
     let o = run(&["data", "build", "--out", ds.to_str().unwrap(), "--procedural-per-category", "12", "--views", "1", "--categories", "chair,table,bench,plane", "--seed", "8", "--quiet"]);
@@ -540,5 +532,16 @@ fn default_model_topology_modification_beats_its_baseline() {
     for (cb, cf) in cats.iter().zip(full["categories"].as_array().unwrap()) {
         let (x, y) = (cb["cd"].as_f64().unwrap(), cf["cd"].as_f64().unwrap());
         assert!(y < x, "{}: full {y} vs deform-only {x}", cb["category"]);
+    }
+}
+
+/// `models/tmnet-lite-default.tmw`, or `None` (and a note on stderr) in a checkout without it.
+fn shipped_model() -> Option<std::path::PathBuf> {
+    let m = repo_root().join("models/tmnet-lite-default.tmw");
+    if m.is_file() {
+        Some(m)
+    } else {
+        eprintln!("skipped: {} does not exist", m.display());
+        None
     }
 }

@@ -271,11 +271,8 @@ pub fn estimate_and_prune(
     sampling: &Sampling,
     scratch: &mut Scratch,
 ) -> Result<PruneOutcome> {
-    let head = match stage {
-        1 => Head::Estimate1,
-        2 => Head::Estimate2,
-        s => bail!(InvalidOptions, "topology modification runs at stage {}: only 1 and 2 have estimators", s),
-    };
+    // prune_on_errors refuses any stage but 1 and 2 before it asks for errors.
+    let head = if stage == 1 { Head::Estimate1 } else { Head::Estimate2 };
     let faces = &engine.template.faces;
     let template = &engine.template.positions;
     let input = engine.config().estimator_input;

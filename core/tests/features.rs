@@ -170,6 +170,8 @@ fn pruning_on_given_errors_matches_the_estimators_and_checks_its_inputs() {
     assert!(e.to_string().contains("one per sample"), "{e}");
     let e = prune_on_errors(&engine, &v1, &mut f, 3, tau, &sampling, |s| Ok(vec![0.0; s.len()])).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidOptions, "{e}");
+    let e = estimate_and_prune(&engine, &z, &v1, &mut f, 3, tau, &sampling, &mut scratch).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidOptions, "{e}");
     let e = prune_on_errors(&engine, &v1[1..], &mut f, 1, tau, &sampling, |s| Ok(vec![0.0; s.len()])).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidOptions, "{e}");
     let e = prune_on_errors(&engine, &v1, &mut f, 1, tau, &sampling, |_| engine.head(Head::Estimate1, &z, &[[0.0; 3]])).unwrap_err();
