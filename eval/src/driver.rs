@@ -62,6 +62,11 @@ pub struct EvalConfig {
     pub fscore_squared: bool,
     /// Align the prediction to the ground truth with rigid ICP first (the paper's protocol).
     pub icp: Option<IcpOptions>,
+    /// Normalise the prediction and the ground truth, each by its own axis-aligned bounding box,
+    /// to centre 0 and diagonal 1 before ICP and every metric (the literature's F-score protocol,
+    /// where thresholds are fractions of the diagonal).
+    #[serde(default)]
+    pub normalize: bool,
     /// Evaluate shapes in parallel (needs the `parallel` feature).
     pub parallel: bool,
     /// Keep per-shape results in the report.
@@ -90,15 +95,61 @@ impl EvalConfig {
             fscore_thresholds: vec![0.002],
             fscore_squared: true,
             icp: Some(IcpOptions::default()),
+            normalize: false,
             parallel: true,
             keep_per_shape: true,
         }
+    }
+
+    /// The literature's protocol (Pixel2Mesh / Mesh R-CNN style): both shapes normalised to bounding
+    /// box centre 0 and diagonal 1, 10 000 points sampled on the mesh, 10 000 ground-truth points,
+    /// no ICP, CD and F-score at 1 % and 2 % of the diagonal (plain distance); no EMD.
+    pub fn bbox() -> Self {
+        Self {
+            protocol: "bbox".into(),
+            num_points: 10_000,
+            gt_points: Some(10_000),
+            emd: false,
+            fscore_thresholds: vec![0.01, 0.02],
+            fscore_squared: false,
+            icp: None,
+            normalize: true,
+            ..Self::paper()
+        }
+    }
+
+    /// [`EvalConfig::bbox`] with rigid ICP alignment after the normalisation.
+    pub fn bbox_icp() -> Self {
+        Self { protocol: "bbox-icp".into(), icp: Some(IcpOptions::default()), ..Self::bbox() }
     }
 
     /// The authors' README protocol: 2048 ground-truth points and 2048 points sampled on the mesh, no
     /// ICP, CD x1000, EMD x100, F-score at 0.002 on squared distance.
     pub fn readme() -> Self {
         Self { protocol: "readme".into(), num_points: 2048, gt_points: Some(2048), icp: None, ..Self::paper() }
+    }
+}
+
+/// Move and scale `points` in place so that their axis-aligned bounding box has centre 0 and
+/// diagonal 1 (unchanged when the box is a single point or the input is empty).
+pub fn normalize_bbox(points: &mut [[f32; 3]]) {
+    let Some(first) = points.first() else { return };
+    let (mut lo, mut hi) = (*first, *first);
+    for p in points.iter() {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let c: [f64; 3] = core::array::from_fn(|k| 0.5 * (lo[k] as f64 + hi[k] as f64));
+    let d = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum::<f64>().sqrt();
+    if !(d > 0.0) || !d.is_finite() {
+        return;
+    }
+    for p in points.iter_mut() {
+        for k in 0..3 {
+            p[k] = ((p[k] as f64 - c[k]) / d) as f32;
+        }
     }
 }
 
@@ -204,9 +255,19 @@ impl Evaluator {
             return ShapeResult::failed(category, id, column, "empty ground truth".into());
         }
         let seed = self.shape_seed(category, id);
-        let gt_pts: Vec<[f32; 3]> = match c.gt_points {
+        let mut gt_pts: Vec<[f32; 3]> = match c.gt_points {
             Some(m) => subsample(gt, m, mix(seed, 2)),
             None => gt.to_vec(),
+        };
+        let normalized;
+        let pred = if c.normalize {
+            normalize_bbox(&mut gt_pts);
+            let mut p = pred.to_vec();
+            normalize_bbox(&mut p);
+            normalized = p;
+            &normalized[..]
+        } else {
+            pred
         };
         let (pred_pts, rigid) = match &c.icp {
             Some(o) => {
@@ -475,7 +536,12 @@ impl EvalReport {
         let s = &self.display_scale;
         let c = &self.config;
         let mut out = String::new();
-        let icp = if c.icp.is_some() { "ICP-aligned" } else { "no ICP" };
+        let icp = match (c.icp.is_some(), c.normalize) {
+            (true, true) => "both normalised to bounding-box centre 0 / diagonal 1, then ICP-aligned",
+            (true, false) => "ICP-aligned",
+            (false, true) => "both normalised to bounding-box centre 0 / diagonal 1, no ICP",
+            (false, false) => "no ICP",
+        };
         let gt = c.gt_points.map_or("all GT points".to_string(), |g| format!("{g} GT points"));
         let _ = writeln!(
             out,
@@ -657,5 +723,39 @@ mod tests {
         let r = with_icp.evaluate_item(&item, &gt);
         assert!(r.chamfer.unwrap().cd < 0.5 * a, "{} vs {a}", r.chamfer.unwrap().cd);
         assert!((r.icp.unwrap().t[0] + 0.05).abs() < 0.01);
+    }
+
+    #[test]
+    fn bbox_protocol_ignores_scale_and_offset_and_reports_diagonal_fscores() {
+        let (gp, gf) = cube(1.0, 0.0);
+        let gt = crate::sample_mesh(&gp, &gf, 10_000, 1);
+        // The same cube, twice as large and moved: only the normalisation can make it match.
+        let (p, f) = cube(1.0, 0.0);
+        let p: Vec<[f32; 3]> = p.iter().map(|v| [2.0 * v[0] + 0.3, 2.0 * v[1] - 0.1, 2.0 * v[2]]).collect();
+        let item = EvalItem { category: "x".into(), id: "y".into(), column: "c".into(), positions: p, faces: f };
+        let bbox = Evaluator::new(EvalConfig::bbox());
+        assert_eq!(bbox.config.fscore_thresholds, vec![0.01, 0.02]);
+        assert!(!bbox.config.fscore_squared && bbox.config.icp.is_none() && !bbox.config.emd);
+        let r = bbox.evaluate_item(&item, &gt);
+        let raw = Evaluator::new(EvalConfig { normalize: false, ..EvalConfig::bbox() }).evaluate_item(&item, &gt);
+        assert!(r.chamfer.unwrap().cd < 3e-4, "{:?}", r.chamfer);
+        assert!(raw.chamfer.unwrap().cd > 100.0 * r.chamfer.unwrap().cd);
+        // 10 000 points on a cube of diagonal 1 (area 2): spacing ~0.014, so most points are within 2 %.
+        assert!(r.fscore[1].f > 0.95, "{:?}", r.fscore);
+        assert!(r.fscore[0].f < r.fscore[1].f);
+        assert!(raw.fscore[1].f < 0.2, "{:?}", raw.fscore);
+    }
+
+    #[test]
+    fn normalize_bbox_centres_and_scales_to_unit_diagonal() {
+        let mut p = vec![[1.0f32, 2.0, 3.0], [3.0, 6.0, 7.0], [2.0, 4.0, 5.0]];
+        normalize_bbox(&mut p);
+        let d = ((p[1][0] - p[0][0]).powi(2) + (p[1][1] - p[0][1]).powi(2) + (p[1][2] - p[0][2]).powi(2)).sqrt();
+        assert!((d - 1.0).abs() < 1e-6);
+        assert!(p[2].iter().all(|x| x.abs() < 1e-6));
+        let mut single = vec![[5.0f32, 5.0, 5.0]];
+        normalize_bbox(&mut single);
+        assert_eq!(single, vec![[5.0, 5.0, 5.0]]);
+        normalize_bbox(&mut []);
     }
 }

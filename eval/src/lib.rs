@@ -44,7 +44,7 @@ pub use chamfer::{
 };
 pub use driver::{
     CategorySummary, ColumnSummary, DisplayScale, EvalConfig, EvalItem, EvalReport, Evaluator, GroundTruth,
-    MetricSummary, Progress, ReportBuilder, ShapeResult,
+    MetricSummary, Progress, ReportBuilder, ShapeResult, normalize_bbox,
 };
 pub use emd::{emd, emd_assignment, EmdError, EmdOptions, EmdResult};
 pub use icp::{apply, icp, kabsch, IcpOptions, Rigid};

@@ -53,6 +53,11 @@ pub enum Protocol {
     Paper,
     /// The authors' README: 2048 points each side, no ICP.
     Readme,
+    /// The literature's: both shapes normalised to bounding-box centre 0 / diagonal 1, 10 000
+    /// points each side, no ICP, CD and F-score at 1 % and 2 % of the diagonal (no EMD).
+    Bbox,
+    /// As `bbox`, with rigid ICP alignment after the normalisation.
+    BboxIcp,
 }
 
 #[derive(Debug, Args)]
@@ -271,6 +276,8 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     let mut ec = match a.protocol {
         Protocol::Paper => EvalConfig::paper(),
         Protocol::Readme => EvalConfig::readme(),
+        Protocol::Bbox => EvalConfig::bbox(),
+        Protocol::BboxIcp => EvalConfig::bbox_icp(),
     };
     if a.no_emd {
         ec.emd = false;
