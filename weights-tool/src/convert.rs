@@ -755,7 +755,8 @@ pub(crate) fn compact_blocks(sd: &StateDict, config: &ModelConfig) -> Vec<Block>
     };
     for (canon, src, k, stage) in HEADS {
         if stage <= config.stages && (canon != "estimate1" || sd.contains("estimate1.l1.weight")) {
-            blocks.push(head_block(canon, src, k, &d));
+            let point_dim = if canon.starts_with("estimate") { config.estimator_input.point_dim() } else { 3 };
+            blocks.push(crate::layout::head_block_with_input(canon, src, k, &d, point_dim));
         }
     }
     blocks

@@ -317,8 +317,14 @@ pub fn encoder_block(src: &str, d: &Dims) -> Block {
 
 /// One head (`canon` e.g. "deform1", `src` e.g. "decoder.0", `k` output width).
 pub fn head_block(canon: &str, src: &str, k: usize, d: &Dims) -> Block {
+    head_block_with_input(canon, src, k, d, 3)
+}
+
+/// [`head_block`] for a head whose per-point input has `point_dim` values before the latent (an
+/// estimator with `estimator_input` other than `xyz`: `EstimatorInput::point_dim`).
+pub fn head_block_with_input(canon: &str, src: &str, k: usize, d: &Dims, point_dim: usize) -> Block {
     let mut l = Vec::new();
-    let mut cin = 3 + d.latent;
+    let mut cin = point_dim + d.latent;
     for (i, &h) in d.head.iter().enumerate() {
         l.push(LayerMap {
             canon: format!("{canon}.l{}", i + 1),

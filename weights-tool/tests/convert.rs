@@ -335,3 +335,19 @@ fn converted_files_load_in_the_core_engine_and_match_pytorch() {
     let (bytes, _) = convert(&sd_of("svr_tiny_legacy.pth"), &ConvertOptions { input_size: Some(32), dtype: Some(DType::I8), ..Default::default() }).unwrap();
     assert!(Engine::new(Weights::from_vec(bytes).unwrap(), EngineOptions::default()).is_ok());
 }
+
+#[test]
+fn canonical_files_with_fourier_estimators_re_encode() {
+    // The shipped model's estimators read xyz + 6 Fourier octaves (first layer 3 + 36 + latent wide);
+    // canonical-name inputs (compact files, safetensors from train/torch/tmnet_train.py) must be
+    // checked against that width, not the authors' 3 + latent.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/tmnet-lite-default.tmw");
+    let bytes = std::fs::read(&path).unwrap();
+    let sd = read_checkpoint(&bytes).unwrap();
+    let (w, _) = conv(&sd, ConvertOptions { dtype: Some(DType::F32), stages: Some(2), ..Default::default() });
+    let cfg = ModelConfig::from_metadata(w.metadata()).unwrap();
+    assert_eq!(cfg.estimator_input.fourier, 6);
+    let first = w.get("estimate1.l1.weight").unwrap();
+    assert_eq!(first.info.shape, vec![cfg.head_widths[0], 3 + 36 + cfg.latent]);
+    assert!(w.get("refine.l1.weight").is_none());
+}

@@ -1,0 +1,779 @@
+#!/usr/bin/env python3
+"""TMNet in PyTorch: the staged recipe of issue #22 (CPU or CUDA), exported to tmnet-lite's compact names.
+
+Stages (each resumes from its run directory after any interruption: `state.pt` is written atomically):
+
+  ae        PointNet (3-64-128-1024, max, fc + ReLU) -> deform1 on the sphere: TMNet-AE stage 1 on GT
+            point clouds, every category of the dataset. No CNN in the step.
+  latent    ResNet-18 regresses the frozen AE latent of each shape from its views (3D-LMNet's latent
+            matching); targets are computed once per shape from a fixed cloud.
+  finetune  image -> ResNet-18 -> deform1, end to end on the vertex Chamfer loss (+ edge), the AE's
+            decoder as the start.
+  export    writes safetensors with canonical names (batch norm folded) and the model metadata, for
+            `tmnet-weights convert X.safetensors -o X.tmw` (docs/weights-tool.md).
+
+The heads have no batch norm (they export as plain dense layers: the trained function is the shipped
+one, no train/eval gap); the first head layer is split into xyz and latent parts (the latent part
+once per shape), as in the Rust trainer and the engine. The PointNet's convolutions keep a batch norm
+over points (statistics of batch x points values, stable in eval mode).
+
+  python3 train/torch/tmnet_train.py ae --data ~/.cache/tmnet-lite/datasets/v1 --run ~/.cache/tmnet-lite/torch/ae1 --minutes 60
+  python3 train/torch/tmnet_train.py export --run ~/.cache/tmnet-lite/torch/ae1 --out ae1.safetensors
+  tmnet-weights convert ae1.safetensors -o ae1.tmw --dtype f16
+
+Data: the tmnet-lite dataset format (docs/dataset.md): manifest.json, splits, shapes/<id>/points.bin
+(n x 6 f32: xyz, normal), view_XX.png (RGBA). Images are preprocessed exactly as the core does
+(Pillow bilinear resize of RGBA, alpha-0 pixels onto black, /255).
+"""
+import argparse
+import json
+import math
+import os
+import struct
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SHARED = os.environ.get("TMNET_SHARED", os.path.join(HERE, "..", "..", "..", "shared"))
+
+
+# ------------------------------------------------------------------------------------------------
+# Template and data
+# ------------------------------------------------------------------------------------------------
+
+def load_sphere():
+    path = os.path.join(SHARED, "reference", "sphere2562.obj")
+    v, f = [], []
+    for line in open(path):
+        if line.startswith("v "):
+            v.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            f.append([int(x) - 1 for x in line.split()[1:4]])
+    return np.asarray(v, np.float32), np.asarray(f, np.int64)
+
+
+def mesh_edges(faces):
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    return np.unique(e, axis=0)
+
+
+class Dataset:
+    """Shapes of one split, their points in memory, views loaded (and cached) on demand."""
+
+    def __init__(self, root, split, categories=None, input_size=128, max_views=0):
+        self.root = os.path.expanduser(root)
+        man = json.load(open(os.path.join(self.root, "manifest.json")))
+        shapes = man["shapes"]
+        ids = [l.strip() for l in open(os.path.join(self.root, "splits", split + ".txt")) if l.strip()]
+        by_id = {s["id"]: s for s in shapes}
+        self.shapes = [by_id[i] for i in ids if (not categories or by_id[i]["category"] in categories)]
+        self.input_size = input_size
+        self.max_views = max_views
+        self.points = []
+        for s in self.shapes:
+            a = np.fromfile(os.path.join(self.root, "shapes", s["id"], "points.bin"), dtype="<f4").reshape(-1, 6)
+            self.points.append(torch.from_numpy(a[:, :3].copy()))
+        self.cache = {}
+
+    def __len__(self):
+        return len(self.shapes)
+
+    def n_views(self, i):
+        n = int(self.shapes[i]["n_views"])
+        return min(n, self.max_views) if self.max_views else n
+
+    def view(self, i, v):
+        key = (i, v)
+        t = self.cache.get(key)
+        if t is None:
+            from PIL import Image
+            p = os.path.join(self.root, "shapes", self.shapes[i]["id"], "view_%02d.png" % v)
+            im = Image.open(p).convert("RGBA").resize((self.input_size, self.input_size), Image.BILINEAR)
+            a = np.asarray(im).copy()
+            a[a[:, :, 3] == 0, :3] = 0
+            t = torch.from_numpy(a[:, :, :3].transpose(2, 0, 1).copy())  # uint8 CHW
+            self.cache[key] = t
+        return t
+
+    def cloud(self, i, n, gen):
+        p = self.points[i]
+        idx = torch.randint(0, p.shape[0], (n,), generator=gen)
+        return p[idx]
+
+    def fixed_cloud(self, i, n, seed=2019):
+        g = torch.Generator().manual_seed(seed * 1000003 + i)
+        return self.cloud(i, n, g)
+
+
+# ------------------------------------------------------------------------------------------------
+# Network (canonical layout of docs/weights-format.md section 6)
+# ------------------------------------------------------------------------------------------------
+
+class Head(nn.Module):
+    """l1 on [xyz; z] (split: lx on xyz, lz on z), ReLU, l2, ReLU, l3, ReLU, l4, activation."""
+
+    def __init__(self, latent, widths, k, act, zero_out=False, fourier=0):
+        super().__init__()
+        w1, w2, w3 = widths
+        self.fourier = fourier
+        self.lx = nn.Linear(3 + 6 * fourier, w1, bias=False)
+        self.lz = nn.Linear(latent, w1)
+        self.l2 = nn.Linear(w1, w2)
+        self.l3 = nn.Linear(w2, w3)
+        self.l4 = nn.Linear(w3, k)
+        self.act = act
+        if zero_out:
+            nn.init.zeros_(self.l4.weight)
+            nn.init.zeros_(self.l4.bias)
+        if act == "sigmoid":
+            # Start every estimate near 0.05 (the Rust trainer's EST_INIT_MEAN): a sigmoid that starts
+            # at 0.5 saturates towards 0 within a few steps and stops learning.
+            nn.init.zeros_(self.l4.weight)
+            nn.init.constant_(self.l4.bias, math.log(0.05 / 0.95))
+
+    def rows(self, pts):
+        """Per-point input: xyz, then sin/cos(2^k pi x) per octave (core::topology::features)."""
+        if not self.fourier:
+            return pts
+        feats = [pts]
+        for k in range(self.fourier):
+            a = pts * (math.pi * (1 << k))
+            feats += [torch.sin(a), torch.cos(a)]
+        return torch.cat(feats, dim=-1)
+
+    def forward(self, pts, z):
+        """pts [B,N,3], z [B,latent] -> [B,N,K]."""
+        h = F.relu(self.lx(self.rows(pts)) + self.lz(z).unsqueeze(1))
+        h = F.relu(self.l2(h))
+        h = F.relu(self.l3(h))
+        y = self.l4(h)
+        return torch.tanh(y) if self.act == "tanh" else torch.sigmoid(y)
+
+    def canonical(self, name):
+        w1 = torch.cat([self.lx.weight, self.lz.weight], 1)
+        out = {f"{name}.l1.weight": w1, f"{name}.l1.bias": self.lz.bias}
+        for i, l in ((2, self.l2), (3, self.l3), (4, self.l4)):
+            out[f"{name}.l{i}.weight"] = l.weight
+            out[f"{name}.l{i}.bias"] = l.bias
+        return out
+
+
+class PointNet(nn.Module):
+    def __init__(self, latent):
+        super().__init__()
+        self.c1, self.c2, self.c3 = nn.Linear(3, 64), nn.Linear(64, 128), nn.Linear(128, 1024)
+        self.b1, self.b2, self.b3 = nn.BatchNorm1d(64), nn.BatchNorm1d(128), nn.BatchNorm1d(1024)
+        self.fc = nn.Linear(1024, latent)
+
+    @staticmethod
+    def _bn(bn, x):
+        b, n, c = x.shape
+        return bn(x.reshape(b * n, c)).reshape(b, n, c)
+
+    def forward(self, pts):
+        x = F.relu(self._bn(self.b1, self.c1(pts)))
+        x = F.relu(self._bn(self.b2, self.c2(x)))
+        x = self._bn(self.b3, self.c3(x))
+        x = x.max(dim=1).values
+        return F.relu(self.fc(x))
+
+    def canonical(self):
+        out = {}
+        for i, (l, bn) in enumerate(((self.c1, self.b1), (self.c2, self.b2), (self.c3, self.b3)), 1):
+            w, b = fold(l.weight, l.bias, bn)
+            out[f"pointnet.conv{i}.weight"] = w
+            out[f"pointnet.conv{i}.bias"] = b
+        out["pointnet.fc.weight"] = self.fc.weight
+        out["pointnet.fc.bias"] = self.fc.bias
+        return out
+
+
+def fold(w, b, bn):
+    w = w.detach().double()
+    s = bn.weight.detach().double() / torch.sqrt(bn.running_var.double() + bn.eps)
+    b0 = torch.zeros(w.shape[0], dtype=torch.float64) if b is None else b.detach().double()
+    wf = w * s.reshape(-1, *([1] * (w.dim() - 1)))
+    bf = s * (b0 - bn.running_mean.double()) + bn.bias.detach().double()
+    return wf.float(), bf.float()
+
+
+class BasicBlock(nn.Module):
+    def __init__(self, cin, c, stride):
+        super().__init__()
+        self.conv1 = nn.Conv2d(cin, c, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(c)
+        self.conv2 = nn.Conv2d(c, c, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(c)
+        self.down = None
+        if stride != 1 or cin != c:
+            self.down = nn.Sequential(nn.Conv2d(cin, c, 1, stride, bias=False), nn.BatchNorm2d(c))
+
+    def forward(self, x):
+        y = F.relu(self.bn1(self.conv1(x)))
+        y = self.bn2(self.conv2(y))
+        return F.relu(y + (x if self.down is None else self.down(x)))
+
+
+class ResNet18(nn.Module):
+    def __init__(self, latent, width=64):
+        super().__init__()
+        self.conv1 = nn.Conv2d(3, width, 7, 2, 3, bias=False)
+        self.bn1 = nn.BatchNorm2d(width)
+        chans = [width, width * 2, width * 4, width * 8]
+        layers, cin = [], width
+        for li, c in enumerate(chans):
+            blocks = [BasicBlock(cin, c, 1 if li == 0 else 2), BasicBlock(c, c, 1)]
+            layers.append(nn.Sequential(*blocks))
+            cin = c
+        self.layers = nn.ModuleList(layers)
+        self.fc = nn.Linear(width * 8, latent)
+        self.width = width
+
+    def forward(self, x):
+        x = F.max_pool2d(F.relu(self.bn1(self.conv1(x))), 3, 2, 1)
+        for l in self.layers:
+            x = l(x)
+        return self.fc(x.mean(dim=(2, 3)))
+
+    def canonical(self):
+        out = {}
+        w, b = fold(self.conv1.weight, None, self.bn1)
+        out["encoder.conv1.weight"], out["encoder.conv1.bias"] = w, b
+        for li, layer in enumerate(self.layers, 1):
+            for bi, blk in enumerate(layer):
+                p = f"encoder.layer{li}.{bi}"
+                out[f"{p}.conv1.weight"], out[f"{p}.conv1.bias"] = fold(blk.conv1.weight, None, blk.bn1)
+                out[f"{p}.conv2.weight"], out[f"{p}.conv2.bias"] = fold(blk.conv2.weight, None, blk.bn2)
+                if blk.down is not None:
+                    out[f"{p}.downsample.weight"], out[f"{p}.downsample.bias"] = fold(blk.down[0].weight, None, blk.down[1])
+        out["encoder.fc.weight"], out["encoder.fc.bias"] = self.fc.weight, self.fc.bias
+        return out
+
+
+HEADS = (("deform1", 3, "tanh"), ("estimate1", 1, "sigmoid"), ("deform2", 3, "tanh"),
+         ("estimate2", 1, "sigmoid"), ("refine", 2, "tanh"))
+
+
+class TmNet(nn.Module):
+    def __init__(self, latent, widths, encoder, est_fourier=0):
+        super().__init__()
+        self.latent, self.widths = latent, tuple(widths)
+        self.pointnet = PointNet(latent) if encoder in ("points", "both") else None
+        self.resnet = ResNet18(latent) if encoder in ("image", "both") else None
+        self.heads = nn.ModuleDict({n: Head(latent, widths, k, a, zero_out=(n in ("deform2", "refine")),
+                                            fourier=est_fourier if a == "sigmoid" else 0)
+                                    for n, k, a in HEADS})
+
+
+# ------------------------------------------------------------------------------------------------
+# Losses
+# ------------------------------------------------------------------------------------------------
+
+def nn_indices(a, b):
+    """Nearest-neighbour indices both ways for a [B,N,3], b [B,M,3] (no gradient; k-d trees)."""
+    from scipy.spatial import cKDTree
+    an = a.detach().cpu().numpy()
+    bn = b.detach().cpu().numpy()
+    ia = np.empty(an.shape[:2], np.int64)
+    ib = np.empty(bn.shape[:2], np.int64)
+    for i in range(an.shape[0]):
+        ia[i] = cKDTree(bn[i]).query(an[i], workers=-1)[1]
+        ib[i] = cKDTree(an[i]).query(bn[i], workers=-1)[1]
+    return torch.from_numpy(ia).to(a.device), torch.from_numpy(ib).to(a.device)
+
+
+def gather_pts(p, idx):
+    return torch.gather(p, 1, idx.unsqueeze(2).expand(-1, -1, 3))
+
+
+def chamfer(pred, gt):
+    """The authors' squared Chamfer, mean d1 + mean d2; gradient to both sides through the matched
+    points (same value and gradient as the dense form)."""
+    ia, ib = nn_indices(pred, gt)
+    d1 = ((pred - gather_pts(gt, ia)) ** 2).sum(2)
+    d2 = ((gt - gather_pts(pred, ib)) ** 2).sum(2)
+    return d1.mean() + d2.mean()
+
+
+def edge_loss(v, edges):
+    e = v[:, edges[:, 0]] - v[:, edges[:, 1]]
+    return (e ** 2).sum(2).mean()
+
+
+def sample_surface(v, faces, n, gen=None):
+    """Area-weighted samples on the mesh (v [B,V,3]): differentiable in v, areas fixed."""
+    a, b, c = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
+    with torch.no_grad():
+        area = torch.linalg.norm(torch.cross(b - a, c - a, dim=2), dim=2) + 1e-12
+        fid = torch.multinomial(area, n, replacement=True)
+        r1 = torch.rand(v.shape[0], n, 1, device=v.device)
+        r2 = torch.rand(v.shape[0], n, 1, device=v.device)
+        s = r1.sqrt()
+        wa, wb, wc = 1 - s, s * (1 - r2), s * r2
+    g = lambda t: torch.gather(t, 1, fid.unsqueeze(2).expand(-1, -1, 3))
+    return wa * g(a) + wb * g(b) + wc * g(c)
+
+
+# ------------------------------------------------------------------------------------------------
+# Runs
+# ------------------------------------------------------------------------------------------------
+
+def save_state(run, state):
+    tmp = os.path.join(run, "state.pt.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, os.path.join(run, "state.pt"))
+
+
+def log_row(run, row):
+    path = os.path.join(run, "log.csv")
+    new = not os.path.exists(path)
+    with open(path, "a") as f:
+        if new:
+            f.write(",".join(row.keys()) + "\n")
+        f.write(",".join(str(v) for v in row.values()) + "\n")
+
+
+def batch_images(ds, items, dev):
+    return torch.stack([ds.view(i, v) for i, v in items]).to(dev).float().div_(255.0)
+
+
+def augment(x, strength, gen):
+    """Photo-like jitter of a batch [B,3,H,W] on its black background: scale and shift (the object
+    stays inside the frame mostly), brightness and colour gains. Black stays black, as the core
+    composites every transparent pixel onto the model's background."""
+    if strength <= 0:
+        return x
+    b = x.shape[0]
+    r = lambda *shape: torch.rand(*shape, generator=gen).to(x.device) * 2 - 1
+    scale = 1 + 0.15 * strength * r(b)
+    shift = 0.1 * strength * r(b, 2)
+    theta = torch.zeros(b, 2, 3, device=x.device)
+    theta[:, 0, 0] = 1 / scale
+    theta[:, 1, 1] = 1 / scale
+    theta[:, :, 2] = shift
+    grid = F.affine_grid(theta, list(x.shape), align_corners=False)
+    x = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    gain = (1 + 0.25 * strength * r(b, 1, 1, 1)) * (1 + 0.1 * strength * r(b, 3, 1, 1))
+    return (x * gain).clamp_(0, 1)
+
+
+def spaced(n, k):
+    """k indices spread evenly over range(n) (every category of a sorted split)."""
+    k = min(k, n)
+    return [int(i * n / k) for i in range(k)]
+
+
+def evaluate(model, stage, ds, sphere, cfg, dev, limit=64):
+    """Mean vertex Chamfer (x1000) of the eval-mode stage-1 mesh on `limit` evenly spread shapes
+    (view 0; for an AE run the fixed input cloud)."""
+    model.eval()
+    tot, k = 0.0, 0
+    ids_all = spaced(len(ds), limit)
+    with torch.no_grad():
+        for s in range(0, len(ids_all), 16):
+            ids = ids_all[s:s + 16]
+            gt = torch.stack([ds.fixed_cloud(i, cfg["gt_points"], seed=7) for i in ids]).to(dev)
+            if stage == "ae":
+                z = model.pointnet(torch.stack([ds.fixed_cloud(i, cfg["input_points"]) for i in ids]).to(dev))
+            else:
+                z = model.resnet(batch_images(ds, [(i, 0) for i in ids], dev))
+            v1 = model.heads["deform1"](sphere.expand(len(ids), -1, -1), z)
+            for j in range(len(ids)):
+                tot += float(chamfer(v1[j:j + 1], gt[j:j + 1]))
+                k += 1
+    model.train()
+    return 1000.0 * tot / max(k, 1)
+
+
+ENCODER = {"ae": "points", "latent": "both", "finetune": "image", "estimate": "image"}
+
+
+def build_model(cfg):
+    return TmNet(cfg["latent"], [int(w) for w in str(cfg["widths"]).split(",")], ENCODER[cfg["stage"]],
+                 est_fourier=cfg.get("est_fourier", 0))
+
+
+def true_distance(points, ds, ids, trees):
+    """Distance of each of points [B,N,3] to the nearest of its shape's GT points."""
+    from scipy.spatial import cKDTree
+    out = np.empty(points.shape[:2], np.float32)
+    pn = points.detach().cpu().numpy()
+    for j, i in enumerate(ids):
+        t = trees.get(i)
+        if t is None:
+            t = trees[i] = cKDTree(ds.points[i].numpy())
+        out[j] = t.query(pn[j], workers=-1)[0]
+    return torch.from_numpy(out).to(points.device)
+
+
+def read_safetensors(path):
+    """{name: torch tensor} of a safetensors file (F32/F16/BF16/I64), and its __metadata__."""
+    with open(path, "rb") as f:
+        n = struct.unpack("<Q", f.read(8))[0]
+        header = json.loads(f.read(n))
+        data = f.read()
+    meta = header.pop("__metadata__", {})
+    out = {}
+    for k, v in header.items():
+        a, b = v["data_offsets"]
+        raw = data[a:b]
+        if v["dtype"] == "BF16":
+            t = torch.frombuffer(bytearray(raw), dtype=torch.bfloat16).float()
+        else:
+            dt = {"F32": np.float32, "F16": np.float16, "I64": np.int64, "F64": np.float64}[v["dtype"]]
+            t = torch.from_numpy(np.frombuffer(raw, dtype=dt).copy())
+            if t.dtype in (torch.float16, torch.float64):
+                t = t.float()
+        out[k] = t.reshape(v["shape"])
+    return out, meta
+
+
+AUTHOR_HEADS = {"decoder.0": "deform1", "estimate": "estimate1", "decoder2.0": "deform2",
+                "estimate2": "estimate2", "refine": "refine"}
+
+
+def import_authors(model, sd, eps=1e-5):
+    """Load a state dict in the authors' layout, as `tmnet-weights export MODEL.tmw` writes it
+    (identity batch norms after folding), into `model`: restarting from a committed model file.
+    Head batch norms are folded into the dense layers (the heads here have none)."""
+    def bn_fold(w, b, pre):
+        g, beta = sd[pre + ".weight"], sd[pre + ".bias"]
+        s = g / torch.sqrt(sd[pre + ".running_var"] + eps)
+        return w * s.reshape(-1, *([1] * (w.dim() - 1))), s * (b - sd[pre + ".running_mean"]) + beta
+    taken = 0
+    with torch.no_grad():
+        for src, name in AUTHOR_HEADS.items():
+            if src + ".conv1.weight" not in sd:
+                continue
+            h = model.heads[name]
+            w1, b1 = bn_fold(sd[src + ".conv1.weight"][..., 0], sd[src + ".conv1.bias"], src + ".bn1")
+            p = h.lx.weight.shape[1]
+            if w1.shape[1] != p + h.lz.weight.shape[1]:
+                raise SystemExit(f"{src}.conv1: {w1.shape[1]} inputs, this run's head has {p} + latent")
+            h.lx.weight.copy_(w1[:, :p])
+            h.lz.weight.copy_(w1[:, p:])
+            h.lz.bias.copy_(b1)
+            for i, l in ((2, h.l2), (3, h.l3)):
+                w, b = bn_fold(sd[f"{src}.conv{i}.weight"][..., 0], sd[f"{src}.conv{i}.bias"], f"{src}.bn{i}")
+                l.weight.copy_(w)
+                l.bias.copy_(b)
+            h.l4.weight.copy_(sd[src + ".conv4.weight"][..., 0])
+            h.l4.bias.copy_(sd[src + ".conv4.bias"])
+            taken += 1
+        if model.pointnet is not None and "pc_encoder.0.conv1.weight" in sd:
+            pn = model.pointnet
+            for i, (l, bn) in enumerate(((pn.c1, pn.b1), (pn.c2, pn.b2), (pn.c3, pn.b3)), 1):
+                l.weight.copy_(sd[f"pc_encoder.0.conv{i}.weight"][..., 0])
+                l.bias.copy_(sd[f"pc_encoder.0.conv{i}.bias"])
+                for k in ("weight", "bias", "running_mean", "running_var"):
+                    getattr(bn, k).copy_(sd[f"pc_encoder.0.bn{i}.{k}"])
+            w, b = bn_fold(sd["pc_encoder.1.weight"], sd["pc_encoder.1.bias"], "pc_encoder.2")
+            pn.fc.weight.copy_(w)
+            pn.fc.bias.copy_(b)
+            taken += 1
+        if model.resnet is not None and "encoder.conv1.weight" in sd:
+            r = model.resnet
+            def put_bn(bn, pre):
+                for k in ("weight", "bias", "running_mean", "running_var"):
+                    getattr(bn, k).copy_(sd[f"{pre}.{k}"])
+            r.conv1.weight.copy_(sd["encoder.conv1.weight"])
+            put_bn(r.bn1, "encoder.bn1")
+            for li, layer in enumerate(r.layers, 1):
+                for bi, blk in enumerate(layer):
+                    p = f"encoder.layer{li}.{bi}"
+                    blk.conv1.weight.copy_(sd[p + ".conv1.weight"])
+                    put_bn(blk.bn1, p + ".bn1")
+                    blk.conv2.weight.copy_(sd[p + ".conv2.weight"])
+                    put_bn(blk.bn2, p + ".bn2")
+                    if blk.down is not None:
+                        blk.down[0].weight.copy_(sd[p + ".downsample.0.weight"])
+                        put_bn(blk.down[1], p + ".downsample.1")
+            r.fc.weight.copy_(sd["encoder.fc.weight"])
+            r.fc.bias.copy_(sd["encoder.fc.bias"])
+            taken += 1
+    return taken
+
+
+def init_from(model, path, dev):
+    """Start from a run directory (its state.pt) or from `tmnet-weights export` safetensors."""
+    path = os.path.expanduser(path)
+    if os.path.isdir(path):
+        ist = torch.load(os.path.join(path, "state.pt"), map_location=dev)
+        own = model.state_dict()
+        keep = {k: v for k, v in ist["model"].items() if k in own and own[k].shape == v.shape}
+        model.load_state_dict(keep, strict=False)
+        print(f"init from {path}: {len(keep)} tensors taken, {len(own) - len(keep)} fresh", flush=True)
+    else:
+        sd, _ = read_safetensors(path)
+        n = import_authors(model, sd)
+        print(f"init from {path}: {n} modules taken (authors' layout)", flush=True)
+
+
+def init_arch(path):
+    """(latent, widths, input_size) of what `init_from` would load."""
+    path = os.path.expanduser(path)
+    if os.path.isdir(path):
+        c = json.load(open(os.path.join(path, "config.json")))
+        return c["latent"], c["widths"], c["input_size"], c.get("est_fourier", 0)
+    sd, meta = read_safetensors(path)
+    m = {k: v for k, _, v in json.loads(meta.get("tmnet_lite.metadata", "[]"))} if meta else {}
+    w = [sd[f"decoder.0.conv{i}.weight"].shape[0] for i in (1, 2, 3)]
+    latent = sd["decoder.0.conv1.weight"].shape[1] - 3
+    ei = m.get("estimator_input", "xyz")
+    fourier = int(ei.split("fourier")[1]) if "fourier" in ei else 0
+    return latent, ",".join(map(str, w)), int(m.get("input_size", 128)), fourier
+
+
+def cmd_train(args):
+    torch.set_num_threads(args.threads)
+    dev = torch.device(args.device)
+    run = os.path.expanduser(args.run)
+    os.makedirs(run, exist_ok=True)
+    cfg_path = os.path.join(run, "config.json")
+    if os.path.exists(cfg_path):
+        cfg = json.load(open(cfg_path))
+        if cfg["stage"] != args.cmd:
+            sys.exit(f"{run} is a '{cfg['stage']}' run, not '{args.cmd}'")
+    else:
+        cfg = dict(stage=args.cmd, data=args.data, latent=args.latent, widths=args.widths, batch=args.batch,
+                   input_points=args.input_points, gt_points=args.gt_points, samples=args.samples,
+                   w_edge=args.w_edge, w_sample=args.w_sample, input_size=args.input_size,
+                   categories=args.categories, seed=args.seed, init=args.init, max_views=args.max_views,
+                   aug=args.aug, est_fourier=args.est_fourier)
+        if args.init:
+            # Architecture from the run or model file this one starts from.
+            cfg["latent"], cfg["widths"], cfg["input_size"], f = init_arch(args.init)
+            if args.cmd != "estimate":
+                cfg["est_fourier"] = f
+        json.dump(cfg, open(cfg_path, "w"), indent=1)
+    cats = [c for c in (cfg["categories"] or "").split(",") if c]
+    train = Dataset(cfg["data"], "train", cats, cfg["input_size"], cfg["max_views"])
+    val = Dataset(cfg["data"], "val", cats, cfg["input_size"])
+    print(f"{len(train)} train shapes, {len(val)} val shapes", flush=True)
+    sv, sf = load_sphere()
+    sphere = torch.from_numpy(sv).to(dev).unsqueeze(0)
+    faces = torch.from_numpy(sf).to(dev)
+    edges = torch.from_numpy(mesh_edges(sf)).to(dev)
+    stage = cfg["stage"]
+    model = build_model(cfg).to(dev)
+    state_path = os.path.join(run, "state.pt")
+    step = 0
+    st = None
+    if os.path.exists(state_path):
+        st = torch.load(state_path, map_location=dev)
+        model.load_state_dict(st["model"])
+        step = st["step"]
+    elif cfg["init"]:
+        init_from(model, cfg["init"], dev)
+    if stage == "ae":
+        params = list(model.pointnet.parameters()) + list(model.heads["deform1"].parameters())
+    elif stage == "latent":
+        params = list(model.resnet.parameters())
+    elif stage == "finetune":
+        params = [{"params": list(model.resnet.parameters())},
+                  {"params": list(model.heads["deform1"].parameters()), "lr_scale": args.head_lr_scale}]
+    else:
+        params = list(model.heads["estimate1"].parameters())
+    opt = torch.optim.Adam(params, lr=args.lr)
+    if st is not None and "opt" in st:
+        opt.load_state_dict(st["opt"])
+    for g in opt.param_groups:
+        g["lr"] = args.lr * g.get("lr_scale", 1.0)
+    targets = None
+    if stage == "latent":
+        model.pointnet.eval()
+        with torch.no_grad():
+            targets = torch.cat([model.pointnet(torch.stack([train.fixed_cloud(i, cfg["input_points"])
+                                                             for i in range(s, min(s + 32, len(train)))]).to(dev))
+                                 for s in range(0, len(train), 32)])
+        print(f"latent targets: {tuple(targets.shape)}, mean {float(targets.mean()):.4f}, "
+              f"std {float(targets.std()):.4f}", flush=True)
+    frozen = {"estimate": [model.resnet, model.heads["deform1"]]}.get(stage, [])
+    trees = {}
+    gen = torch.Generator().manual_seed(cfg["seed"] * 7919 + step)
+    t_start = time.time()
+    t_ck = time.time()
+    bsz = cfg["batch"]
+    model.train()
+    for m in frozen:
+        m.eval()
+    while True:
+        if args.steps and step >= args.steps:
+            break
+        if args.minutes and time.time() - t_start > args.minutes * 60:
+            break
+        t0 = time.time()
+        ids = torch.randint(0, len(train), (bsz,), generator=gen).tolist()
+        gt = torch.stack([train.cloud(i, cfg["gt_points"], gen) for i in ids]).to(dev)
+        terms = {}
+        if stage == "ae":
+            cl = torch.stack([train.cloud(i, cfg["input_points"], gen) for i in ids]).to(dev)
+            z = model.pointnet(cl)
+        else:
+            views = [(i, int(torch.randint(0, train.n_views(i), (1,), generator=gen))) for i in ids]
+            x = augment(batch_images(train, views, dev), cfg.get("aug", 0.0), gen)
+            if frozen:
+                with torch.no_grad():
+                    z = model.resnet(x)
+            else:
+                z = model.resnet(x)
+        if stage == "latent":
+            loss = F.mse_loss(z, targets[ids])
+            terms["mse"] = float(loss.detach())
+        elif stage == "estimate":
+            with torch.no_grad():
+                v1 = model.heads["deform1"](sphere.expand(bsz, -1, -1), z)
+                smp = sample_surface(v1, faces, cfg["samples"])
+                target = true_distance(smp, train, ids, trees)
+            e = model.heads["estimate1"](smp, z)[..., 0]
+            loss = F.mse_loss(e, target)
+            terms["err"] = float(loss.detach())
+        else:
+            v1 = model.heads["deform1"](sphere.expand(bsz, -1, -1), z)
+            cd = chamfer(v1, gt)
+            loss = cd + cfg["w_edge"] * edge_loss(v1, edges)
+            terms["cd"] = float(cd.detach())
+            if cfg["w_sample"] > 0:
+                smp = sample_surface(v1, faces, cfg["samples"])
+                scd = chamfer(smp, gt)
+                loss = loss + cfg["w_sample"] * scd
+                terms["scd"] = float(scd.detach())
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        dt = time.time() - t0
+        log_row(run, dict(step=step, loss=float(loss.detach()), **terms, lr=args.lr, sec=round(dt, 3)))
+        if step % args.print_every == 0:
+            print(f"step {step} loss {float(loss.detach()):.5f} " + " ".join(f"{k} {v:.5f}" for k, v in terms.items())
+                  + f" {dt:.2f}s/step", flush=True)
+        if step % args.val_every == 0 and stage != "estimate":
+            v = evaluate(model, stage, val, sphere, cfg, dev)
+            for m in frozen:
+                m.eval()
+            with open(os.path.join(run, "val.csv"), "a") as f:
+                f.write(f"{step},{v:.4f}\n")
+            print(f"step {step} val stage-1 CD x1000 {v:.3f}", flush=True)
+        if time.time() - t_ck > args.ckpt_seconds:
+            save_state(run, dict(model=model.state_dict(), opt=opt.state_dict(), step=step))
+            t_ck = time.time()
+    save_state(run, dict(model=model.state_dict(), opt=opt.state_dict(), step=step))
+    print(f"stopped at step {step}", flush=True)
+
+
+def f32_bits(x):
+    return struct.unpack("<I", struct.pack("<f", x))[0]
+
+
+def write_safetensors(path, tensors, metadata):
+    header, blobs, off = {}, [], 0
+    for name, t in tensors.items():
+        a = t.detach().cpu().contiguous()
+        dt = {torch.float32: "F32", torch.int64: "I64", torch.int32: "I32"}[a.dtype]
+        b = a.numpy().tobytes()
+        header[name] = {"dtype": dt, "shape": list(a.shape), "data_offsets": [off, off + len(b)]}
+        blobs.append(b)
+        off += len(b)
+    header["__metadata__"] = metadata
+    h = json.dumps(header).encode()
+    h += b" " * ((8 - len(h) % 8) % 8)
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as f:
+        f.write(struct.pack("<Q", len(h)))
+        f.write(h)
+        for b in blobs:
+            f.write(b)
+    os.replace(tmp, path)
+
+
+def cmd_export(args):
+    run = os.path.expanduser(args.run)
+    cfg = json.load(open(os.path.join(run, "config.json")))
+    st = torch.load(os.path.join(run, "state.pt"), map_location="cpu")
+    widths = [int(w) for w in str(cfg["widths"]).split(",")]
+    model = build_model(cfg)
+    model.load_state_dict(st["model"])
+    fourier = cfg.get("est_fourier", 0)
+    arch = args.arch or ("tmnet-ae" if cfg["stage"] == "ae" else "tmnet-svr")
+    tensors = {}
+    if arch == "tmnet-ae":
+        tensors.update(model.pointnet.canonical())
+    else:
+        tensors.update(model.resnet.canonical())
+    for n, _, _ in HEADS:
+        tensors.update(model.heads[n].canonical(n))
+    if args.estimate2_from_estimate1:
+        # The authors alias estimate2 to estimate1 at the start of subnet 2; with an identity deform2
+        # (zero output layer) the stage-2 estimate is the stage-1 one on the kept faces.
+        for k, v in model.heads["estimate1"].canonical("estimate2").items():
+            tensors[k] = v
+    meta = [["arch", "str", arch], ["encoder", "str", "pointnet" if arch == "tmnet-ae" else "resnet18"],
+            ["input_size", "u32", cfg["input_size"]], ["latent", "u32", cfg["latent"]],
+            ["encoder_width", "u32", 64], ["head_widths", "u32s", widths], ["stages", "u32", args.stages],
+            ["tau", "f32s", [f32_bits(float(t)) for t in args.tau.split(",")]],
+            ["num_samples", "u32", 10000], ["template", "str", "sphere2562"],
+            ["estimator_input", "str", f"xyz+fourier{fourier}" if fourier else "xyz"],
+            ["name", "str", args.name or os.path.basename(run)],
+            ["source", "str", f"train/torch/tmnet_train.py run {os.path.basename(run)} ({cfg['stage']}, step {st['step']})"]]
+    write_safetensors(args.out, tensors, {"tmnet_lite.metadata": json.dumps(meta)})
+    print(f"wrote {args.out}: {len(tensors)} tensors, step {st['step']}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for name in ("ae", "latent", "finetune", "estimate"):
+        p = sub.add_parser(name)
+        p.add_argument("--run", required=True)
+        p.add_argument("--data")
+        p.add_argument("--init", default="", help="run directory whose weights start this one (e.g. the AE "
+                       "run), or safetensors written by `tmnet-weights export MODEL.tmw` (a committed model)")
+        p.add_argument("--latent", type=int, default=512)
+        p.add_argument("--widths", default="512,256,128")
+        p.add_argument("--batch", type=int, default=32)
+        p.add_argument("--input-points", type=int, default=2500)
+        p.add_argument("--gt-points", type=int, default=2562)
+        p.add_argument("--samples", type=int, default=2562)
+        p.add_argument("--w-edge", type=float, default=0.05)
+        p.add_argument("--w-sample", type=float, default=0.0)
+        p.add_argument("--input-size", type=int, default=128)
+        p.add_argument("--max-views", type=int, default=0)
+        p.add_argument("--aug", type=float, default=0.0, help="image jitter strength (0: none; 1: scale +-15 %%, shift +-5 %%, gains)")
+        p.add_argument("--est-fourier", type=int, default=0, help="estimate: Fourier octaves of the estimator input")
+        p.add_argument("--categories", default="")
+        p.add_argument("--seed", type=int, default=6185)
+        p.add_argument("--lr", type=float, default=1e-3)
+        p.add_argument("--head-lr-scale", type=float, default=0.1)
+        p.add_argument("--steps", type=int, default=0, help="stop at this global step (0: no limit)")
+        p.add_argument("--minutes", type=float, default=0, help="stop after this many minutes (0: no limit)")
+        p.add_argument("--threads", type=int, default=2)
+        p.add_argument("--device", default="cpu")
+        p.add_argument("--print-every", type=int, default=10)
+        p.add_argument("--val-every", type=int, default=250)
+        p.add_argument("--ckpt-seconds", type=float, default=300)
+    p = sub.add_parser("export")
+    p.add_argument("--run", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--arch", default="", help="tmnet-ae or tmnet-svr (default: by the run's stage)")
+    p.add_argument("--stages", type=int, default=1)
+    p.add_argument("--tau", default="0.1,0.05")
+    p.add_argument("--name", default="")
+    p.add_argument("--estimate2-from-estimate1", action="store_true",
+                   help="write estimate1's weights as estimate2 too (a run without its own stage-2 estimator)")
+    args = ap.parse_args()
+    if args.cmd == "export":
+        cmd_export(args)
+    else:
+        if args.data is None and not os.path.exists(os.path.join(os.path.expanduser(args.run), "config.json")):
+            ap.error("--data is required for a new run")
+        cmd_train(args)
+
+
+if __name__ == "__main__":
+    main()
