@@ -143,7 +143,7 @@ pub fn normalize_bbox(points: &mut [[f32; 3]]) {
     }
     let c: [f64; 3] = core::array::from_fn(|k| 0.5 * (lo[k] as f64 + hi[k] as f64));
     let d = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum::<f64>().sqrt();
-    if !(d > 0.0) || !d.is_finite() {
+    if !d.is_finite() || d <= 0.0 {
         return;
     }
     for p in points.iter_mut() {
