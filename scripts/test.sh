@@ -27,7 +27,7 @@ step "native tests, with the trainer (--features train)"
 # scripts/test-wasm.sh (they write the mesh the wasm build is compared against).
 SMOKE_REPORT="$ROOT/target/train-smoke.txt"
 rm -f "$SMOKE_REPORT"
-TMNET_SMOKE_REPORT="$SMOKE_REPORT" cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-data -p tmnet-lite-eval \
+TMNET_SMOKE_REPORT="$SMOKE_REPORT" cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-fsio -p tmnet-lite-data -p tmnet-lite-eval \
   -p tmnet-lite-capi -p tmnet-lite-cli -p tmnet-lite-train --features tmnet-lite-cli/train 2>&1 | tail -n 400
 [ -s "$SMOKE_REPORT" ] || { echo "the training smoke test did not run (no $SMOKE_REPORT)"; exit 1; }
 echo "training smoke test: $(cat "$SMOKE_REPORT")"

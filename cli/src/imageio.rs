@@ -17,6 +17,7 @@ use image::imageops::FilterType;
 use image::{DynamicImage, GrayImage, ImageDecoder, ImageReader, Limits, RgbImage, RgbaImage};
 
 use crate::exit::{CliError, CliResult, Code};
+use crate::files;
 
 /// How the input is turned into the model's view.
 #[derive(Debug, Clone)]
@@ -79,12 +80,10 @@ pub struct Framed {
     pub warnings: Vec<String>,
 }
 
+/// Read an image file: a regular file of at most [`files::IMAGE_LIMIT`] bytes (exit 3, or 4 when
+/// it is too large).
 fn read_file(path: &Path) -> CliResult<Vec<u8>> {
-    match std::fs::read(path) {
-        Ok(b) => Ok(b),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(CliError::msg(Code::Input, format!("{}: no such file", path.display()))),
-        Err(e) => Err(CliError::msg(Code::Input, format!("{}: cannot read: {e}", path.display()))),
-    }
+    tmnet_lite_fsio::read_bounded(path, files::IMAGE_LIMIT).map_err(|e| CliError::msg(files::input_code(&e.kind), format!("{}: {}", path.display(), e.kind)))
 }
 
 /// Read and decode an image file, checking the header's pixel count against `max_pixels` first.
@@ -107,6 +106,7 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> CliResult<Loaded> {
     };
     // Header only: no pixel is decoded here.
     let mut header = reader()?;
+    let format = header.format();
     header.no_limits();
     let (w, h) = header.into_dimensions().map_err(|e| image_error(e, "cannot read the image header"))?;
     if w == 0 || h == 0 {
@@ -118,6 +118,11 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> CliResult<Loaded> {
             Code::Limit,
             format!("the image is {w}x{h} = {pixels} pixels, above the limit of {max_pixels} (raise it with --max-pixels, or downscale the image)"),
         ));
+    }
+    // The decoders pad a truncated JPEG (and some truncated streams) with grey instead of failing:
+    // check that the stream is complete before decoding.
+    if let Some(why) = format.and_then(|f| truncated(f, bytes)) {
+        return Err(CliError::msg(Code::Input, format!("the image is truncated: {why}")));
     }
     let mut r = reader()?;
     let mut limits = Limits::default();
@@ -134,6 +139,95 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> CliResult<Loaded> {
     let rgba = img.into_rgba8();
     let has_alpha = has_alpha_channel && rgba.pixels().any(|p| p[3] < 255);
     Ok(Loaded { rgba, has_alpha })
+}
+
+/// Why a JPEG or PNG stream is incomplete (`None`: complete, or a format not checked here; a stream
+/// that is corrupt rather than short is left to the decoder).
+fn truncated(format: image::ImageFormat, b: &[u8]) -> Option<String> {
+    match format {
+        image::ImageFormat::Jpeg => jpeg_truncated(b),
+        image::ImageFormat::Png => png_truncated(b),
+        _ => None,
+    }
+}
+
+/// Walks the JPEG markers from SOI through every segment and entropy-coded scan to EOI (`FFD9`);
+/// data after EOI (camera trailers) is ignored.
+fn jpeg_truncated(b: &[u8]) -> Option<String> {
+    let n = b.len();
+    let short = |what: &str| Some(format!("the {n}-byte JPEG stream ends {what}, before its end-of-image marker (FFD9)"));
+    if !b.starts_with(&[0xFF, 0xD8]) {
+        return None;
+    }
+    let mut i = 2usize;
+    loop {
+        if i >= n {
+            return short("between segments");
+        }
+        if b[i] != 0xFF {
+            return None; // not a marker: corrupt, the decoder says how
+        }
+        while i < n && b[i] == 0xFF {
+            i += 1; // fill bytes
+        }
+        if i >= n {
+            return short("inside a marker");
+        }
+        let marker = b[i];
+        i += 1;
+        match marker {
+            0xD9 => return None,
+            0x01 | 0xD0..=0xD8 => continue, // standalone markers
+            _ => {}
+        }
+        let Some(len) = b.get(i..i + 2).map(|l| u16::from_be_bytes([l[0], l[1]]) as usize) else {
+            return short(&format!("inside the length of segment FF{marker:02X} at offset {}", i - 2));
+        };
+        if len < 2 {
+            return None;
+        }
+        let end = i + len;
+        if end > n {
+            return short(&format!("inside segment FF{marker:02X} at offset {} (it declares {len} bytes)", i - 2));
+        }
+        i = end;
+        if marker == 0xDA {
+            // Entropy-coded data: up to the next marker other than a stuffed FF00 or a restart.
+            loop {
+                match b[i.min(n)..].iter().position(|&x| x == 0xFF) {
+                    None => return short(&format!("inside the scan data that starts at offset {end}")),
+                    Some(k) => i += k,
+                }
+                match b.get(i + 1) {
+                    None => return short(&format!("inside the scan data that starts at offset {end}")),
+                    Some(0x00) | Some(0xD0..=0xD7) => i += 2,
+                    Some(0xFF) => i += 1,
+                    Some(_) => break,
+                }
+            }
+        }
+    }
+}
+
+/// Walks the PNG chunks to IEND; every chunk (length, type, data, CRC) must be inside the file.
+fn png_truncated(b: &[u8]) -> Option<String> {
+    let n = b.len();
+    let mut i = 8usize;
+    loop {
+        let Some(h) = b.get(i..i + 8) else {
+            return Some(format!("the {n}-byte PNG stream ends at offset {i}, before its IEND chunk"));
+        };
+        let len = u32::from_be_bytes([h[0], h[1], h[2], h[3]]) as u64;
+        let kind = String::from_utf8_lossy(&h[4..8]).into_owned();
+        let end = i as u64 + 12 + len;
+        if end > n as u64 {
+            return Some(format!("the {n}-byte PNG stream ends inside its {kind} chunk at offset {i} (it declares {len} bytes of data), before its IEND chunk"));
+        }
+        if &h[4..8] == b"IEND" {
+            return None;
+        }
+        i = end as usize;
+    }
 }
 
 fn image_error(e: image::ImageError, what: &str) -> CliError {
@@ -431,6 +525,29 @@ mod tests {
         let e = decode(&png, 1 << 26).unwrap_err();
         assert_eq!(e.code, Code::Limit, "{e}");
         assert!(e.to_string().contains("30000x30000"));
+    }
+
+    #[test]
+    fn truncated_jpeg_and_png_are_input_errors() {
+        let img = RgbImage::from_fn(64, 48, |x, y| image::Rgb([(x * 4) as u8, (y * 5) as u8, 90]));
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90).encode_image(&img).unwrap();
+        let mut png = Vec::new();
+        img.write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png).unwrap();
+        assert!(decode(&jpeg, u64::MAX).is_ok());
+        assert!(decode(&png, u64::MAX).is_ok());
+        // Trailing bytes after the end marker are not truncation.
+        let mut trailer = jpeg.clone();
+        trailer.extend_from_slice(b"camera trailer");
+        assert!(decode(&trailer, u64::MAX).is_ok());
+        for (name, full) in [("jpeg", &jpeg), ("png", &png)] {
+            for cut in [full.len() / 3, full.len() / 2, full.len() - 1] {
+                let e = decode(&full[..cut], u64::MAX).unwrap_err();
+                assert_eq!(e.code, Code::Input, "{name} cut at {cut}: {e}");
+            }
+            let e = decode(&full[..full.len() / 2], u64::MAX).unwrap_err();
+            assert!(e.to_string().contains("truncated"), "{name}: {e}");
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ mod args;
 mod closed;
 mod cmd;
 mod exit;
+mod files;
 mod glb;
 mod imageio;
 mod model;

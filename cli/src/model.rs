@@ -71,12 +71,24 @@ fn search_default() -> Vec<PathBuf> {
 }
 
 fn read(path: &Path, source: Source) -> CliResult<(Weights<'static>, Source)> {
-    let bytes = std::fs::read(path).map_err(|e| {
-        let what = if e.kind() == std::io::ErrorKind::NotFound { "no such file".to_string() } else { e.to_string() };
-        CliError::msg(Code::Model, format!("model {}: {what}", source.describe()))
-    })?;
+    let bytes = tmnet_lite_fsio::read_bounded(path, crate::files::MODEL_LIMIT)
+        .map_err(|e| CliError::msg(Code::Model, format!("model {}: {}", source.describe(), e.kind)))?;
     let w = Weights::from_vec(bytes).map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
     Ok((w, source))
+}
+
+/// The file [`load`] would read for `flag` (none for the bundled model, or when nothing is found).
+pub fn input_path(flag: Option<&Path>) -> Option<PathBuf> {
+    if let Some(p) = flag {
+        return Some(p.to_path_buf());
+    }
+    if let Some(p) = std::env::var_os("TMNET_MODEL").filter(|v| !v.is_empty()) {
+        return Some(PathBuf::from(p));
+    }
+    if bundled::bytes().is_some() {
+        return None;
+    }
+    search_default().into_iter().find(|p| p.is_file())
 }
 
 /// Resolve and parse the model.

@@ -1,9 +1,7 @@
 //! Mesh files: the format from the extension, the bytes, and atomic writes.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use tmnet_lite::mesh::Mesh;
 
@@ -50,37 +48,11 @@ impl Format {
     }
 }
 
-static COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and synced,
-/// then renamed over `path`. On any error the temporary file is removed and `path` is untouched.
+/// Write `bytes` to `path` atomically ([`tmnet_lite_fsio::write_atomic`]: a temporary file in the
+/// same directory, synced, renamed over `path`; a symlink at `path` is replaced, never written
+/// through). On any error (exit 6) the temporary file is removed and `path` is untouched.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
-    let fail = |what: &str, e: std::io::Error| CliError::msg(Code::Output, format!("{}: {what}: {e}", path.display()));
-    let name = path.file_name().ok_or_else(|| CliError::msg(Code::Output, format!("{}: not a file path", path.display())))?;
-    if path.is_dir() {
-        return Err(CliError::msg(Code::Output, format!("{}: is a directory", path.display())));
-    }
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}-{}",
-        name.to_string_lossy(),
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let result = (|| {
-        let mut f = fs::OpenOptions::new().write(true).create_new(true).open(&tmp).map_err(|e| fail("cannot create a file in this directory", e))?;
-        f.write_all(bytes).map_err(|e| fail("write failed", e))?;
-        f.sync_all().map_err(|e| fail("sync failed", e))?;
-        drop(f);
-        fs::rename(&tmp, path).map_err(|e| fail("cannot move the finished file into place", e))
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
+    tmnet_lite_fsio::write_atomic(path, bytes).map_err(|e| CliError::msg(Code::Output, format!("{}: {}", path.display(), e.kind)))
 }
 
 /// `out.obj` + `stage1` -> `out.stage1.obj`.
@@ -163,19 +135,22 @@ mod tests {
         assert_eq!(plan_outputs(&dup, Path::new("/tmp/o/{stem}.obj"), None).unwrap_err().code, Code::Usage);
     }
 
+    /// The write itself is tested in `tmnet-lite-fsio`; here, its errors are exit 6 with the path first.
     #[test]
-    fn atomic_write_leaves_nothing_on_error() {
+    fn atomic_write_errors_are_output_errors() {
         let dir = std::env::temp_dir().join(format!("tmnet-cli-unit-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
         let blocker = dir.join("file");
         fs::write(&blocker, b"x").unwrap();
-        let e = write_atomic(&blocker.join("out.obj"), b"data").unwrap_err();
+        let bad = blocker.join("out.obj");
+        let e = write_atomic(&bad, b"data").unwrap_err();
         assert_eq!(e.code, Code::Output);
+        assert!(e.to_string().starts_with(&format!("{}: cannot create a file in this directory: ", bad.display())), "{e}");
+        let e = write_atomic(&dir, b"data").unwrap_err();
+        assert_eq!((e.code, e.to_string()), (Code::Output, format!("{}: is a directory", dir.display())));
         let ok = dir.join("ok.obj");
         write_atomic(&ok, b"data").unwrap();
         assert_eq!(fs::read(&ok).unwrap(), b"data");
-        let names: Vec<_> = fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
-        assert_eq!(names.len(), 2, "{names:?}");
         fs::remove_dir_all(&dir).unwrap();
     }
 }

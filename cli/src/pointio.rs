@@ -38,9 +38,9 @@ fn bad(msg: impl std::fmt::Display) -> CliError {
 
 /// Read a point cloud file (at most `max_points` points).
 pub fn load(path: &Path, max_points: usize) -> CliResult<Cloud> {
-    let bytes = std::fs::read(path).map_err(|e| {
-        let code = Code::Input;
-        CliError::msg(code, format!("{}: cannot read the point cloud: {e}", path.display()))
+    let bytes = tmnet_lite_fsio::read_bounded(path, crate::files::POINTS_LIMIT).map_err(|e| {
+        let code = crate::files::input_code(&e.kind);
+        CliError::msg(code, format!("{}: cannot read the point cloud: {}", path.display(), e.kind))
     })?;
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     parse(&bytes, &ext, max_points).map_err(|e| CliError { code: e.code, error: e.error.context(path.display().to_string()) })

@@ -7,7 +7,10 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 use tmnet_lite::{DType, ModelConfig, Weights};
+use tmnet_lite_fsio as fsio;
 use tmnet_lite_weights as tw;
+
+mod files;
 
 #[derive(Parser)]
 #[command(name = "tmnet-weights", version, about = "Convert, inspect, verify and export TMNet checkpoints (PyTorch .pth, safetensors, tmnet-lite .tmw)")]
@@ -182,7 +185,7 @@ type ConversionErr = (f64, String);
 
 fn model_bytes(input: &Path, dtype: Option<DType>, head_l1: Option<DType>, config: Option<&Path>) -> Result<ModelBytes> {
     let input = checkpoint_path(input);
-    let bytes = read(&input)?;
+    let bytes = read(&input, files::CHECKPOINT_LIMIT)?;
     if dtype.is_none() && tw::detect_format(&bytes) == Some(tw::SourceFormat::Compact) {
         return Ok((bytes, None));
     }
@@ -200,7 +203,7 @@ fn model_bytes(input: &Path, dtype: Option<DType>, head_l1: Option<DType>, confi
 
 /// A `[3, S, S]` little-endian float32 C-order array from a .npy file.
 fn read_npy(p: &Path) -> Result<Vec<f32>> {
-    let b = read(p)?;
+    let b = read(p, files::NPY_LIMIT)?;
     anyhow::ensure!(b.len() >= 10 && &b[..6] == b"\x93NUMPY", "{}: not a .npy file", p.display());
     let (hlen, start) = match b[6] {
         1 => (u16::from_le_bytes([b[8], b[9]]) as usize, 10usize),
@@ -217,7 +220,7 @@ fn read_npy(p: &Path) -> Result<Vec<f32>> {
 
 /// Points of an OBJ file: its surface sampled (`n` points, `seed`) when it has faces, else its vertices.
 fn read_target(p: &Path, n: usize, seed: u64) -> Result<Vec<[f32; 3]>> {
-    let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let text = read_text(p, files::MESH_LIMIT)?;
     let (mut v, mut f) = (Vec::new(), Vec::new());
     for (ln, line) in text.lines().enumerate() {
         let mut it = line.split_whitespace();
@@ -251,12 +254,19 @@ fn read_target(p: &Path, n: usize, seed: u64) -> Result<Vec<[f32; 3]>> {
     Ok(pts)
 }
 
-fn read(p: &Path) -> Result<Vec<u8>> {
-    std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))
+/// A user-named file: a regular file of at most `limit` bytes ([`fsio::read_bounded`]).
+fn read(p: &Path, limit: u64) -> Result<Vec<u8>> {
+    Ok(fsio::read_bounded(p, limit)?)
 }
 
+/// [`read`] as UTF-8 text.
+fn read_text(p: &Path, limit: u64) -> Result<String> {
+    String::from_utf8(read(p, limit)?).map_err(|e| anyhow::anyhow!("cannot read {}: not UTF-8 text: {}", p.display(), e.utf8_error()))
+}
+
+/// Atomic: a temporary file in the same directory, synced, renamed over `p` ([`fsio::write_atomic`]).
 fn write(p: &Path, bytes: &[u8]) -> Result<()> {
-    std::fs::write(p, bytes).with_context(|| format!("cannot write {}", p.display()))
+    Ok(fsio::write_atomic(p, bytes)?)
 }
 
 /// A trainer run directory stands for its latest checkpoint.
@@ -285,8 +295,16 @@ fn trainer_run(bpk: &Path, config: Option<&Path>) -> Result<tw::TrainerRun> {
             bpk.display()
         ),
     };
-    let text = std::fs::read_to_string(&cfg).with_context(|| format!("cannot read {}", cfg.display()))?;
-    let state = bpk.parent().map(|d| d.join("state.json")).and_then(|p| std::fs::read_to_string(p).ok());
+    let text = read_text(&cfg, files::JSON_LIMIT)?;
+    // state.json is optional: absent means none; present but unreadable is an error.
+    let state = match bpk.parent().map(|d| d.join("state.json")) {
+        Some(p) => match fsio::read_bounded(&p, files::JSON_LIMIT) {
+            Ok(b) => Some(String::from_utf8(b).map_err(|e| anyhow::anyhow!("cannot read {}: not UTF-8 text: {}", p.display(), e.utf8_error()))?),
+            Err(fsio::ReadError { kind: fsio::ReadErrorKind::NotFound, .. }) => None,
+            Err(e) => return Err(e.into()),
+        },
+        None => None,
+    };
     tw::TrainerRun::from_json(&text, state.as_deref()).with_context(|| format!("reading {}", cfg.display()))
 }
 
@@ -296,7 +314,8 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            // A usage error found after parsing exits like clap's (2); everything else 1.
+            ExitCode::from(if e.downcast_ref::<files::UsageError>().is_some() { 2 } else { 1 })
         }
     }
 }
@@ -305,7 +324,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
     match cli.cmd {
         Cmd::Convert { input, output, dtype, stages, input_size, eps, name, target, force, json, quiet, config, i8_head_l1 } => {
             let input = checkpoint_path(&input);
-            let bytes = read(&input)?;
+            // Before any work: the output must not be the checkpoint or its configuration.
+            let mut reads: Vec<(&str, &Path)> = vec![("input", &input)];
+            if let Some(c) = config.as_deref() {
+                reads.push(("--config file", c));
+            }
+            files::check_not_input(&output, &reads)?;
+            let bytes = read(&input, files::CHECKPOINT_LIMIT)?;
             let sd = tw::read_checkpoint(&bytes).with_context(|| format!("reading {}", input.display()))?;
             let file = input.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
             let stem = input.file_stem().map(|s| s.to_string_lossy().into_owned());
@@ -389,7 +414,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Cmd::Inspect { input, sha256, json } => inspect(&checkpoint_path(&input), sha256, json),
         Cmd::Verify { input, json, config } => {
             let input = checkpoint_path(&input);
-            let bytes = read(&input)?;
+            let bytes = read(&input, files::CHECKPOINT_LIMIT)?;
             let sd = match tw::read_checkpoint(&bytes) {
                 Ok(sd) => sd,
                 Err(e) => {
@@ -453,7 +478,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let tensor;
             let input = match (&image, &npy) {
                 (Some(p), _) => {
-                    let img = image::open(p).with_context(|| format!("cannot decode {}", p.display()))?.into_rgba8();
+                    let b = read(p, files::IMAGE_LIMIT)?;
+                    let img = image::ImageReader::new(std::io::Cursor::new(&b))
+                        .with_guessed_format()
+                        .map_err(anyhow::Error::from)
+                        .and_then(|r| Ok(r.decode()?))
+                        .with_context(|| format!("cannot decode {}", p.display()))?
+                        .into_rgba8();
                     let (w, h) = (img.width() as usize, img.height() as usize);
                     pixels = img.into_raw();
                     tw::CompareInput::Image(tmnet_lite::ImageView::rgba(&pixels, w, h))
@@ -507,7 +538,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Export { input, output } => {
-            let bytes = read(&input)?;
+            files::check_not_input(&output, &[("input", &input)])?;
+            let bytes = read(&input, files::CHECKPOINT_LIMIT)?;
             let w = Weights::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", input.display()))?;
             let st = tw::export_safetensors(&w)?;
             write(&output, &st)?;
@@ -518,7 +550,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 fn inspect(input: &Path, sha: bool, as_json: bool) -> Result<ExitCode> {
-    let bytes = read(input)?;
+    let bytes = read(input, files::CHECKPOINT_LIMIT)?;
     let sd = tw::read_checkpoint(&bytes).with_context(|| format!("reading {}", input.display()))?;
     let layout = tw::detect_layout(&sd);
     let total: usize = sd.tensors.iter().map(|(_, t)| t.data.len()).sum();

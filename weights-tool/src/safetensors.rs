@@ -21,6 +21,15 @@ pub fn looks_safetensors(bytes: &[u8]) -> bool {
     (2..=MAX_HEADER).contains(&n) && bytes[8] == b'{'
 }
 
+/// A data-section offset as a file offset, for messages: `hend + x`, or "beyond 2^64" when that
+/// does not fit in a `u64`.
+fn file_offset(hend: usize, x: u64) -> String {
+    match (hend as u64).checked_add(x) {
+        Some(o) => o.to_string(),
+        None => "(beyond 2^64)".to_string(),
+    }
+}
+
 /// Read a safetensors file.
 pub fn read(bytes: &[u8]) -> Result<StateDict> {
     if bytes.len() < 8 {
@@ -33,7 +42,8 @@ pub fn read(bytes: &[u8]) -> Result<StateDict> {
     if n > (bytes.len() - 8) as u64 {
         ibail!(Truncated, "safetensors header declares {} bytes but the file has only {} after offset 8", n, bytes.len() - 8);
     }
-    let hend = 8 + n as usize;
+    // n <= bytes.len() - 8, so this fits; checked all the same.
+    let hend = usize::try_from(n).ok().and_then(|n| n.checked_add(8)).ok_or_else(|| ierr!(LimitExceeded, "safetensors header length {} does not fit in memory", n))?;
     let header: Json = serde_json::from_slice(&bytes[8..hend]).map_err(|e| ierr!(Format, "safetensors header (offsets 8..{}) is not valid JSON: {}", hend, e))?;
     let Json::Object(map) = header else {
         ibail!(Format, "safetensors header is not a JSON object")
@@ -79,21 +89,24 @@ pub fn read(bytes: &[u8]) -> Result<StateDict> {
             ),
             _ => ibail!(Format, "safetensors entry '{}': data_offsets must be [begin, end]", name),
         };
-        if b > e || e > data.len() as u64 {
+        if b > e {
+            ibail!(Format, "safetensors entry '{}': data_offsets [{}, {}) end before they begin", name, b, e);
+        }
+        if e > data.len() as u64 {
             ibail!(
                 Truncated,
-                "safetensors entry '{}': data [{}, {}) (file offsets {}..{}) lies outside the {}-byte data section",
+                "safetensors entry '{}': data_offsets [{}, {}) (file offsets {}..{}) lie outside the {}-byte data section",
                 name,
                 b,
                 e,
-                hend as u64 + b,
-                hend as u64 + e,
+                file_offset(hend, b),
+                file_offset(hend, e),
                 data.len()
             );
         }
         let need = numel.checked_mul(dtype.size() as u64);
-        if need != Some(e - b) {
-            ibail!(Format, "safetensors entry '{}': {} data bytes for shape {:?} of {} (needs {:?})", name, e - b, shape, dt, need);
+        if need != e.checked_sub(b) {
+            ibail!(Format, "safetensors entry '{}': {} data bytes for shape {:?} of {} (needs {:?})", name, e.saturating_sub(b), shape, dt, need);
         }
         spans.push((b, e, name.clone()));
         // JSON object keys are unique, so no duplicate check is needed.
@@ -134,15 +147,16 @@ pub fn write(tensors: &[(String, Tensor)], metadata: &[(String, String)]) -> Res
         let mut e = Map::new();
         e.insert("dtype".into(), Json::String(t.dtype.safetensors_name().into()));
         e.insert("shape".into(), Json::Array(t.shape.iter().map(|&d| Json::from(d as u64)).collect()));
-        e.insert("data_offsets".into(), Json::Array(vec![Json::from(off as u64), Json::from((off + t.data.len()) as u64)]));
+        let end = off.checked_add(t.data.len()).ok_or_else(|| ierr!(LimitExceeded, "tensor '{}': the data section would exceed the address space", name))?;
+        e.insert("data_offsets".into(), Json::Array(vec![Json::from(off as u64), Json::from(end as u64)]));
         map.insert(name.clone(), Json::Object(e));
-        off += t.data.len();
+        off = end;
     }
     let mut header = serde_json::to_vec(&Json::Object(map)).map_err(|e| ierr!(Format, "cannot encode the safetensors header: {}", e))?;
     while header.len() % 8 != 0 {
         header.push(b' ');
     }
-    let mut out = Vec::with_capacity(8 + header.len() + off);
+    let mut out = Vec::with_capacity(header.len().saturating_add(8).saturating_add(off));
     out.extend_from_slice(&(header.len() as u64).to_le_bytes());
     out.extend_from_slice(&header);
     for (_, t) in tensors {

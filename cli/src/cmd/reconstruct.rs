@@ -142,6 +142,7 @@ fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
             return Err(CliError::msg(Code::Usage, "--save-input with several images needs {stem} or {index} in the file name"));
         }
     }
+    check_no_overwrite(args, inputs, &plan)?;
     let ui = Ui::new(args.quiet, inputs.len());
     let t0 = Instant::now();
     let (engine, model) = crate::cmd::load_engine(&args.engine)?;
@@ -158,6 +159,39 @@ fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
     }
     let opts = crate::cmd::reconstruct_options(&args.pipeline, args.keep_intermediate)?;
     Ok(Ctx { args, engine, opts, model, model_ms, ui, plan, inputs, points })
+}
+
+/// Every file this run may write (`-o` per input, the intermediates of `--keep-intermediate`,
+/// `--save-input`) against every file it reads (images, masks, point clouds, the model): one that
+/// resolves to the same file is a usage error, before anything is read or written.
+fn check_no_overwrite(args: &ReconstructArgs, inputs: &[PathBuf], plan: &[(PathBuf, Format)]) -> CliResult<()> {
+    let kind = if args.points.is_empty() { "input image" } else { "input point cloud" };
+    let mut reads: Vec<(&str, PathBuf)> = inputs.iter().map(|p| (kind, p.clone())).collect();
+    reads.extend(args.image.mask.iter().map(|p| ("--mask file", p.clone())));
+    if let Some(m) = crate::model::input_path(args.engine.model.as_deref()) {
+        reads.push(("model", m));
+    }
+    const STAGES: [&str; 5] = ["stage1", "pruned1", "stage2", "pruned2", "refined"];
+    let mut writes: Vec<(&str, PathBuf)> = Vec::new();
+    for (i, (out, _)) in plan.iter().enumerate() {
+        writes.push(("-o", out.clone()));
+        if args.keep_intermediate {
+            writes.extend(STAGES.iter().map(|s| ("--keep-intermediate", output::sibling(out, s))));
+        }
+        if let (Some(t), false) = (&args.save_input, args.images.is_empty()) {
+            writes.push(("--save-input", expand(t, &inputs[i], i)));
+        }
+    }
+    match tmnet_lite_fsio::first_clash(writes.iter().map(|(_, p)| p), reads.iter().map(|(_, p)| p)) {
+        Some((w, r)) => {
+            let ((flag, w), (what, r)) = (&writes[w], &reads[r]);
+            Err(CliError::msg(
+                Code::Usage,
+                format!("{flag} {} would overwrite the {what} {} (the same file): choose another output path", w.display(), r.display()),
+            ))
+        }
+        None => Ok(()),
+    }
 }
 
 fn process(ctx: &Ctx<'_>) -> Code {
