@@ -597,13 +597,18 @@ def cmd_train(args):
     frozen = {"estimate": [model.resnet, model.heads["deform1"]]}.get(stage, [])
     trees = {}
     gen = torch.Generator().manual_seed(cfg["seed"] * 7919 + step)
+    stop = []
+    import signal
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        # The first signal finishes the step and checkpoints; the loop then ends.
+        signal.signal(sig, lambda *_: stop.append(1))
     t_start = time.time()
     t_ck = time.time()
     bsz = cfg["batch"]
     model.train()
     for m in frozen:
         m.eval()
-    while True:
+    while not stop:
         if args.steps and step >= args.steps:
             break
         if args.minutes and time.time() - t_start > args.minutes * 60:
@@ -706,7 +711,10 @@ def cmd_export(args):
         tensors.update(model.pointnet.canonical())
     else:
         tensors.update(model.resnet.canonical())
-    for n, _, _ in HEADS:
+    heads = [h for h in args.heads.split(",") if h] if args.heads else [n for n, _, _ in HEADS]
+    for n in heads:
+        if n not in model.heads:
+            sys.exit(f"--heads: unknown head '{n}'")
         tensors.update(model.heads[n].canonical(n))
     if args.estimate2_from_estimate1:
         # The authors alias estimate2 to estimate1 at the start of subnet 2; with an identity deform2
@@ -764,6 +772,8 @@ def main():
     p.add_argument("--stages", type=int, default=1)
     p.add_argument("--tau", default="0.1,0.05")
     p.add_argument("--name", default="")
+    p.add_argument("--heads", default="", help="heads to write (default: all five); e.g. `deform1` for a "
+                   "deform-only stage-1 file (no estimate1: the core then prunes nothing)")
     p.add_argument("--estimate2-from-estimate1", action="store_true",
                    help="write estimate1's weights as estimate2 too (a run without its own stage-2 estimator)")
     args = ap.parse_args()
