@@ -41,14 +41,14 @@ pub struct EngineArgs {
     /// models/tmnet-lite-default.tmw in the current directory or above the executable.
     #[arg(short, long, value_name = "FILE")]
     pub model: Option<PathBuf>,
-    /// Kernel threads (0 = all cores).
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    /// Kernel threads, 0..=64 (0 = all cores, at most 16).
+    #[arg(long, value_name = "N", default_value_t = 0, value_parser = parse_threads)]
     pub threads: usize,
     /// Force an instruction set (generic, avx2, avx512, neon, simd128); default: the best available.
     #[arg(long, value_name = "ISA")]
     pub isa: Option<String>,
     /// Arithmetic of the per-point MLP heads: f32, or bf16 (opt-in reduced precision: AMX-BF16
-    /// tiles, else AVX512-BF16; x86-64 only, an error elsewhere).
+    /// tiles, else AVX512-BF16; x86-64 only: a usage error on a CPU without AVX512-BF16).
     #[arg(long, value_name = "P", default_value = "f32", value_parser = ["f32", "bf16"])]
     pub precision: String,
 }
@@ -93,13 +93,15 @@ pub struct ImageArgs {
     #[arg(long)]
     pub no_crop: bool,
     /// Largest image accepted, in pixels (width x height, read from the header before decoding).
+    /// At most the engine's own limit (2^26): a larger value is lowered to it, with a warning.
     #[arg(long, value_name = "N", default_value_t = tmnet_lite::preprocess::MAX_PIXELS as u64)]
     pub max_pixels: u64,
 }
 
 #[derive(Debug, Args)]
 pub struct ReconstructArgs {
-    /// Input images (PNG, JPEG, WebP, GIF, BMP, TIFF, PNM, TGA, QOI, ICO, HDR, DDS, farbfeld).
+    /// Input images (PNG, JPEG, WebP, GIF, BMP, TIFF, PNM, QOI, ICO, HDR, DDS, farbfeld: detected
+    /// from the content; TGA, which has no signature, from the extension .tga).
     #[arg(required_unless_present = "points", value_name = "IMAGE")]
     pub images: Vec<PathBuf>,
     /// Point clouds instead of images, for a point-cloud autoencoder model (encoder `pointnet`):
@@ -127,8 +129,9 @@ pub struct ReconstructArgs {
     /// Oriented samples for --closed.
     #[arg(long, value_name = "N", default_value_t = 100_000, value_parser = clap::value_parser!(u64).range(1000..=10_000_000))]
     pub closed_samples: u64,
-    /// Grid for --closed: 2^D cells per side.
-    #[arg(long, value_name = "D", default_value_t = 7, value_parser = clap::value_parser!(u8).range(3..=10))]
+    /// Grid for --closed: 2^D cells per side, 3..=8 (memory grows about 8x per step: depth 8
+    /// peaks at 0.65 GB, 1.1 GB with 10^7 samples; see docs/security.md).
+    #[arg(long, value_name = "D", default_value_t = 7, value_parser = clap::value_parser!(u8).range(3..=MAX_CLOSED_DEPTH))]
     pub closed_depth: u8,
     /// Save the framed image the model sees (PNG), for checking the crop and the mask.
     /// With several inputs use {stem} / {index}.
@@ -181,6 +184,22 @@ pub struct BenchArgs {
     pub pipeline: PipelineArgs,
     #[command(flatten)]
     pub image_opts: ImageArgs,
+}
+
+/// Most kernel threads `--threads` accepts (the engine's own cap).
+pub const MAX_THREADS: usize = 64;
+
+/// Deepest `--closed-depth` accepted: the grid has `(2^D + 1)^3` nodes of 8 bytes (136 MB at
+/// depth 8) and the solver holds four to five such grids at once, so depth 8 peaks at about
+/// 0.65 GB (measured, docs/security.md) where depth 9 took 4.5 GB and depth 10 asks for 8.6 GB.
+pub const MAX_CLOSED_DEPTH: i64 = 8;
+
+fn parse_threads(s: &str) -> Result<usize, String> {
+    let n: usize = s.parse().map_err(|e| format!("not a thread count: {e}"))?;
+    if n > MAX_THREADS {
+        return Err(format!("{n} is above the maximum of {MAX_THREADS} kernel threads (0 = all cores)"));
+    }
+    Ok(n)
 }
 
 fn parse_seed(s: &str) -> Result<u64, String> {

@@ -155,8 +155,9 @@ impl Grid {
 
 /// The watertight surface of `mesh`.
 pub fn reconstruct(mesh: &Mesh, opts: &ClosedOptions) -> anyhow::Result<(Mesh, ClosedReport)> {
-    if !(3..=10).contains(&opts.depth) {
-        anyhow::bail!("depth {} is out of range 3..=10", opts.depth);
+    let max_depth = crate::args::MAX_CLOSED_DEPTH as usize;
+    if !(3..=max_depth).contains(&opts.depth) {
+        anyhow::bail!("depth {} is out of range 3..={max_depth}", opts.depth);
     }
     let t0 = std::time::Instant::now();
     let (pts, nrm, area) = oriented_samples(mesh, opts.samples, opts.seed)?;
@@ -615,6 +616,15 @@ mod tests {
         let r: Vec<f32> = c.positions.iter().filter(|p| p[2] < 0.5).map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).collect();
         let mean = r.iter().sum::<f32>() / r.len() as f32;
         assert!((mean - 1.0).abs() < 0.05, "mean radius {mean}");
+    }
+
+    #[test]
+    fn depths_beyond_the_cap_are_refused_before_allocating() {
+        let m = sphere(2);
+        for depth in [9, 10, 63] {
+            let e = reconstruct(&m, &ClosedOptions { samples: 1000, depth, seed: 1 }).unwrap_err();
+            assert!(e.to_string().contains("3..=8"), "{e}");
+        }
     }
 
     #[test]

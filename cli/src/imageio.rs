@@ -86,38 +86,83 @@ fn read_file(path: &Path) -> CliResult<Vec<u8>> {
     tmnet_lite_fsio::read_bounded(path, files::IMAGE_LIMIT).map_err(|e| CliError::msg(files::input_code(&e.kind), format!("{}: {}", path.display(), e.kind)))
 }
 
+/// The most pixels an image may have whatever `--max-pixels` says: the engine's own limit
+/// ([`tmnet_lite::preprocess::MAX_PIXELS`], 2^26).
+pub const MAX_PIXELS: u64 = tmnet_lite::preprocess::MAX_PIXELS as u64;
+
+/// `--max-pixels` as applied: at most [`MAX_PIXELS`], and the warning to print when it was lowered.
+pub fn pixel_limit(requested: u64) -> (u64, Option<String>) {
+    if requested > MAX_PIXELS {
+        (MAX_PIXELS, Some(format!("--max-pixels {requested} is above the engine's limit of {MAX_PIXELS} pixels (2^26): using {MAX_PIXELS}")))
+    } else {
+        (requested, None)
+    }
+}
+
+/// The decoder's allocation budget for an image of `pixels` pixels: RGBA16 / f32 output plus
+/// decoder state, generous but bounded (at most 1.3 GiB at [`MAX_PIXELS`]).
+fn alloc_budget(pixels: u64) -> u64 {
+    pixels.min(MAX_PIXELS).saturating_mul(16).saturating_add(256 << 20)
+}
+
 /// Read and decode an image file, checking the header's pixel count against `max_pixels` first.
 pub fn load(path: &Path, max_pixels: u64) -> CliResult<Loaded> {
     let bytes = read_file(path)?;
-    decode(&bytes, max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context(path.display().to_string()) })
+    decode_named(&bytes, max_pixels, Some(path)).map_err(|e| CliError { code: e.code, error: e.error.context(path.display().to_string()) })
 }
 
-/// [`load`] on bytes already in memory.
+/// Whether `path` ends in `.tga` (any case): TGA files have no signature, so that is how they are
+/// recognised when the content matches no other format.
+fn is_tga_name(path: Option<&Path>) -> bool {
+    path.and_then(|p| p.extension()).and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("tga"))
+}
+
+/// [`load`] on bytes already in memory (no file name: TGA is not recognised).
+#[cfg_attr(not(test), allow(dead_code))]
 pub fn decode(bytes: &[u8], max_pixels: u64) -> CliResult<Loaded> {
+    decode_named(bytes, max_pixels, None)
+}
+
+/// [`decode`] of the bytes of the file `name` (whose extension `.tga` selects TGA when the content
+/// is not recognised). `max_pixels` is lowered to [`MAX_PIXELS`] if it is above.
+pub fn decode_named(bytes: &[u8], max_pixels: u64, name: Option<&Path>) -> CliResult<Loaded> {
+    let max_pixels = max_pixels.min(MAX_PIXELS);
     if bytes.is_empty() {
         return Err(CliError::msg(Code::Input, "the file is empty (0 bytes), not an image"));
     }
+    let tga = is_tga_name(name);
     let reader = || -> CliResult<ImageReader<Cursor<&[u8]>>> {
-        let r = ImageReader::new(Cursor::new(bytes)).with_guessed_format().map_err(|e| CliError::msg(Code::Input, e))?;
+        let mut r = ImageReader::new(Cursor::new(bytes)).with_guessed_format().map_err(|e| CliError::msg(Code::Input, e))?;
         if r.format().is_none() {
-            return Err(CliError::msg(Code::Input, "unknown image format (not PNG, JPEG, WebP, GIF, BMP, TIFF, ... )"));
+            if !tga {
+                return Err(CliError::msg(
+                    Code::Input,
+                    "unknown image format (not PNG, JPEG, WebP, GIF, BMP, TIFF, ... ; a TGA file must be named *.tga)",
+                ));
+            }
+            r.set_format(image::ImageFormat::Tga);
         }
         Ok(r)
     };
-    // Header only: no pixel is decoded here.
+    // Header only: no pixel is decoded here, and what the header parser allocates is bounded by
+    // the budget of the largest image accepted.
     let mut header = reader()?;
     let format = header.format();
-    header.no_limits();
+    let mut header_limits = Limits::no_limits();
+    header_limits.max_alloc = Some(alloc_budget(max_pixels));
+    header.limits(header_limits);
     let (w, h) = header.into_dimensions().map_err(|e| image_error(e, "cannot read the image header"))?;
     if w == 0 || h == 0 {
         return Err(CliError::msg(Code::Input, format!("the image is {w}x{h} pixels: width and height must be positive")));
     }
     let pixels = w as u64 * h as u64;
     if pixels > max_pixels {
-        return Err(CliError::msg(
-            Code::Limit,
-            format!("the image is {w}x{h} = {pixels} pixels, above the limit of {max_pixels} (raise it with --max-pixels, or downscale the image)"),
-        ));
+        let hint = if max_pixels == MAX_PIXELS {
+            "the most the engine accepts; downscale the image".to_string()
+        } else {
+            format!("raise it with --max-pixels, up to {MAX_PIXELS}, or downscale the image")
+        };
+        return Err(CliError::msg(Code::Limit, format!("the image is {w}x{h} = {pixels} pixels, above the limit of {max_pixels} ({hint})")));
     }
     // The decoders pad a truncated JPEG (and some truncated streams) with grey instead of failing:
     // check that the stream is complete before decoding.
@@ -128,8 +173,7 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> CliResult<Loaded> {
     let mut limits = Limits::default();
     limits.max_image_width = Some(w);
     limits.max_image_height = Some(h);
-    // RGBA16/F32 output plus decoder state; generous but bounded.
-    limits.max_alloc = Some(pixels.saturating_mul(16).saturating_add(256 << 20));
+    limits.max_alloc = Some(alloc_budget(pixels));
     r.limits(limits);
     let mut decoder = r.into_decoder().map_err(|e| image_error(e, "cannot decode the image"))?;
     let orientation = decoder.orientation().unwrap_or(image::metadata::Orientation::NoTransforms);
@@ -525,6 +569,40 @@ mod tests {
         let e = decode(&png, 1 << 26).unwrap_err();
         assert_eq!(e.code, Code::Limit, "{e}");
         assert!(e.to_string().contains("30000x30000"));
+    }
+
+    #[test]
+    fn the_engines_pixel_limit_holds_whatever_max_pixels_says() {
+        let png = crate::test_png_header(60000, 60000);
+        for limit in [MAX_PIXELS + 1, 1 << 40, u64::MAX] {
+            let e = decode(&png, limit).unwrap_err();
+            assert_eq!(e.code, Code::Limit, "{e}");
+            assert!(e.to_string().contains(&format!("above the limit of {MAX_PIXELS}")), "{e}");
+            let (applied, warning) = pixel_limit(limit);
+            assert_eq!(applied, MAX_PIXELS);
+            assert!(warning.is_some_and(|w| w.contains("--max-pixels")));
+        }
+        assert_eq!(pixel_limit(MAX_PIXELS), (MAX_PIXELS, None));
+        assert_eq!(pixel_limit(1000), (1000, None));
+        assert!(alloc_budget(u64::MAX) <= MAX_PIXELS * 16 + (256 << 20));
+    }
+
+    #[test]
+    fn tga_is_recognised_by_name_only() {
+        let img = RgbaImage::from_fn(20, 10, |x, y| image::Rgba([(x * 10) as u8, (y * 20) as u8, 7, 200]));
+        let mut tga = Vec::new();
+        img.write_to(&mut Cursor::new(&mut tga), image::ImageFormat::Tga).unwrap();
+        let e = decode(&tga, u64::MAX).unwrap_err();
+        assert_eq!(e.code, Code::Input, "{e}");
+        for name in ["a.tga", "B.TGA", "dir.x/c.Tga"] {
+            let d = decode_named(&tga, u64::MAX, Some(Path::new(name))).unwrap();
+            assert_eq!(d.rgba, img, "{name}");
+        }
+        assert!(decode_named(&tga, u64::MAX, Some(Path::new("a.tga.png"))).is_err());
+        // A PNG named .tga is still a PNG.
+        let mut png = Vec::new();
+        img.write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png).unwrap();
+        assert_eq!(decode_named(&png, u64::MAX, Some(Path::new("p.tga"))).unwrap().rgba, img);
     }
 
     #[test]

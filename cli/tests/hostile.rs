@@ -224,3 +224,181 @@ fn truncated_images_are_input_errors() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `--save-input` is written with the meshes, after the reconstruction succeeded: a run that fails
+/// afterwards (here: the mesh cannot be written) leaves neither the framed image nor any
+/// intermediate (issue 27, item 5).
+#[test]
+fn save_input_is_not_left_behind_when_the_run_fails() {
+    let d = scratch("save-input");
+    let m = model().display().to_string();
+    let img = example("chair.png");
+    let framed = d.join("framed.png");
+    // -o inside a regular file, and inside a folder that does not exist: exit 6.
+    std::fs::write(d.join("blocker"), b"not a folder").unwrap();
+    for out in [d.join("blocker").join("o.obj"), d.join("missing").join("o.obj")] {
+        expect(&["reconstruct", s(&img), "-o", s(&out), "--save-input", s(&framed), "--model", &m], 6, &[s(&out)]);
+        assert!(!framed.exists(), "--save-input left behind for -o {}", out.display());
+    }
+    // The main output is a folder (a template names it, so it is not taken as an output folder):
+    // the intermediates and the framed image are written first, then removed again.
+    let target = d.join("chair.obj");
+    std::fs::create_dir(&target).unwrap();
+    let template = d.join("{stem}.obj");
+    expect(&["reconstruct", s(&img), "-o", s(&template), "--keep-intermediate", "--save-input", s(&framed), "--model", &m], 6, &["chair.obj"]);
+    assert_eq!(dir_names(&d), ["blocker", "chair.obj"], "nothing left but what was there");
+    assert!(dir_names(&target).is_empty());
+    // The same run with a writable output writes the framed image too.
+    let ok = d.join("ok.obj");
+    let o = run_bounded(&["reconstruct", s(&img), "-o", s(&ok), "--save-input", s(&framed), "--model", &m]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(ok.is_file() && framed.is_file());
+    assert_eq!(image::open(&framed).unwrap().width() as usize, INPUT);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// TGA has no signature: a file named `.tga` (any case) is decoded as TGA when its content matches
+/// no other format; the same bytes under another name are an unknown format (issue 27, item 7).
+#[test]
+fn tga_is_recognised_by_its_extension() {
+    let d = scratch("tga");
+    let m = model().display().to_string();
+    let rgba = image::open(example("chair.png")).unwrap().to_rgba8();
+    let tga = d.join("chair.tga");
+    rgba.save_with_format(&tga, image::ImageFormat::Tga).unwrap();
+    let upper = d.join("CHAIR.TGA");
+    std::fs::copy(&tga, &upper).unwrap();
+    let other = d.join("chair.img");
+    std::fs::copy(&tga, &other).unwrap();
+    let (from_png, from_tga, from_upper) = (d.join("png.obj"), d.join("tga.obj"), d.join("upper.obj"));
+    for (input, out) in [(example("chair.png"), &from_png), (tga.clone(), &from_tga), (upper.clone(), &from_upper)] {
+        let o = run_bounded(&["reconstruct", s(&input), "-o", s(out), "--model", &m]);
+        assert!(o.status.success(), "{}: {}", input.display(), stderr(&o));
+    }
+    let png_mesh = std::fs::read(&from_png).unwrap();
+    assert!(std::fs::read(&from_tga).unwrap() == png_mesh, "the TGA gives the PNG's mesh");
+    assert!(std::fs::read(&from_upper).unwrap() == png_mesh);
+    // As a mask too.
+    let o = run_bounded(&["reconstruct", s(&example("chair.png")), "--mask", s(&tga), "-o", s(&d.join("masked.obj")), "--model", &m]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    expect(&["reconstruct", s(&other), "-o", s(&d.join("x.obj")), "--model", &m], 3, &["chair.img", "unknown image format", ".tga"]);
+    // Garbage named .tga: an input error, not a crash.
+    let junk = d.join("junk.tga");
+    std::fs::write(&junk, b"\x00\x00\x63this is not a TGA file at all").unwrap();
+    let o = run_bounded(&["reconstruct", s(&junk), "-o", s(&d.join("x.obj")), "--model", &m]);
+    assert!(matches!(o.status.code(), Some(3) | Some(4)), "{:?}: {}", o.status, stderr(&o));
+    assert!(!d.join("x.obj").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `--precision bf16` on a CPU without AVX512-BF16 is a usage error (exit 2) naming the missing
+/// instruction sets, checked before the model is read (issue 27, item 7: it was exit 5).
+#[test]
+fn bf16_without_avx512_bf16_is_a_usage_error() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512bf16") {
+        eprintln!("this CPU has AVX512-BF16: skipped");
+        return;
+    }
+    let d = scratch("bf16");
+    let out = d.join("o.obj");
+    let m = model().display().to_string();
+    let img = example("chair.png");
+    let e = expect(&["reconstruct", s(&img), "-o", s(&out), "--precision", "bf16", "--model", &m], 2, &["--precision bf16", "AVX512-BF16", "lacks"]);
+    #[cfg(target_arch = "x86_64")]
+    assert!(e.contains("avx512bf16"), "names the missing instruction set: {e}");
+    let _ = e;
+    expect(&["bench", "-n", "1", "--warmup", "0", "--precision", "bf16", "--model", &m], 2, &["AVX512-BF16"]);
+    // Before the model: a missing model does not change the answer.
+    expect(&["reconstruct", s(&img), "-o", s(&out), "--precision", "bf16", "--model", s(&d.join("none.tmw"))], 2, &["AVX512-BF16"]);
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `--threads` above 64 (the engine's maximum) is a usage error, not a silent clamp (issue 27,
+/// item 7); 64 itself is accepted and used.
+#[test]
+fn threads_above_the_maximum_are_usage_errors() {
+    let d = scratch("threads");
+    let cloud = d.join("c.xyz");
+    std::fs::write(&cloud, xyz()).unwrap();
+    let out = d.join("o.obj");
+    let pm = points_model().display().to_string();
+    for n in ["65", "10000", "18446744073709551615"] {
+        expect(&["reconstruct", "--points", s(&cloud), "-o", s(&out), "--threads", n, "--model", &pm], 2, &["--threads", "64"]);
+    }
+    expect(&["bench", "-n", "1", "--threads", "65", "--model", s(model())], 2, &["--threads", "64"]);
+    assert!(!out.exists());
+    let o = run_bounded(&["reconstruct", "--points", s(&cloud), "-o", s(&out), "--threads", "64", "--json", "--model", &pm]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(j["threads"], 64);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `--closed-depth` stops at 8 (about 0.65 GB peak; depth 9 needed 4.5 GB, depth 10 8.6 GB):
+/// deeper is a usage error before anything runs (issue 27, item 3).
+#[test]
+fn closed_depth_is_capped_where_the_grid_fits() {
+    let d = scratch("depth");
+    let out = d.join("o.obj");
+    let m = model().display().to_string();
+    let t0 = Instant::now();
+    for depth in ["9", "10", "255"] {
+        expect(&["reconstruct", s(&example("chair.png")), "-o", s(&out), "--closed", "--closed-depth", depth, "--model", &m], 2, &["--closed-depth", "3..=8"]);
+    }
+    assert!(t0.elapsed() < Duration::from_secs(20), "refused at once: {:?}", t0.elapsed());
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A 100-byte PNG whose header declares 60000 x 60000 pixels is refused from its header (exit 4)
+/// whatever `--max-pixels` says: values above the engine's 2^26 are lowered to it with a warning,
+/// so the decoder never allocates for it (issue 27, item 3; it asked for 14 GB before).
+#[test]
+fn huge_png_headers_are_refused_whatever_max_pixels_says() {
+    let d = scratch("huge");
+    let png = d.join("huge.png");
+    std::fs::write(&png, png_header(60000, 60000)).unwrap();
+    let out = d.join("o.obj");
+    let m = model().display().to_string();
+    let t0 = Instant::now();
+    expect(&["reconstruct", s(&png), "-o", s(&out), "--model", &m], 4, &["60000x60000", "above the limit of 67108864"]);
+    for raised in ["4000000000", "18446744073709551615"] {
+        let e = expect(&["reconstruct", s(&png), "-o", s(&out), "--max-pixels", raised, "--model", &m], 4, &["60000x60000", "above the limit of 67108864"]);
+        assert!(e.contains("warning: --max-pixels") && e.contains("engine's limit"), "{e}");
+        // As a mask, and in bench.
+        expect(&["reconstruct", s(&example("chair.png")), "--mask", s(&png), "-o", s(&out), "--max-pixels", raised, "--model", &m], 4, &["60000x60000"]);
+        expect(&["bench", "--image", s(&png), "--max-pixels", raised, "--model", &m], 4, &["60000x60000"]);
+    }
+    // --quiet drops the warning, not the error.
+    let e = expect(&["reconstruct", s(&png), "-o", s(&out), "--max-pixels", "4000000000", "-q", "--model", &m], 4, &["60000x60000"]);
+    assert!(!e.contains("warning"), "{e}");
+    // A lower --max-pixels still applies.
+    expect(&["reconstruct", s(&example("chair.png")), "-o", s(&out), "--max-pixels", "1000", "--model", &m], 4, &["above the limit of 1000", "--max-pixels"]);
+    assert!(t0.elapsed() < Duration::from_secs(60), "refused from the header: {:?}", t0.elapsed());
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// docs/security.md: `input_size` is checked (32..=1024) for image models only; a point-cloud
+/// model's is not used and not checked, and the shipped point-cloud model loads (issue 27, item 7).
+#[test]
+fn point_cloud_models_do_not_use_input_size() {
+    use tmnet_lite::format::MetaValue;
+    for (arch, encoder) in [("tmnet-svr", "resnet18"), ("tmnet-ae", "pointnet")] {
+        for size in [0u32, 31, 1025, u32::MAX] {
+            let mut meta = config().to_metadata();
+            meta.set("arch", MetaValue::Str(arch.into()));
+            meta.set("encoder", MetaValue::Str(encoder.into()));
+            meta.set("input_size", MetaValue::U32(size));
+            let r = tmnet_lite::ModelConfig::from_metadata(&meta);
+            assert_eq!(r.is_ok(), arch == "tmnet-ae", "{arch} input_size {size}: {r:?}");
+        }
+    }
+    let ae = repo_root().join("models/tmnet-lite-ae.tmw");
+    if ae.is_file() {
+        let o = run_bounded(&["inspect", s(&ae)]);
+        assert!(o.status.success() && stdout(&o).contains("loadable:  yes"), "{}{}", stdout(&o), stderr(&o));
+    }
+}

@@ -34,13 +34,17 @@ pub fn run(a: &BenchArgs) -> CliResult<Code> {
     let (engine, model) = crate::cmd::load_engine(&a.engine)?;
     let opts = crate::cmd::reconstruct_options(&a.pipeline, false)?;
     let cfg = engine.config();
+    let (max_pixels, lowered) = imageio::pixel_limit(a.image_opts.max_pixels);
+    if let Some(w) = lowered {
+        eprintln!("warning: {w}");
+    }
     let (loaded, image_name) = match &a.image {
-        Some(p) => (imageio::load(p, a.image_opts.max_pixels)?, p.display().to_string()),
+        Some(p) => (imageio::load(p, max_pixels)?, p.display().to_string()),
         None => (synthetic(), "synthetic".to_string()),
     };
     let fo = FramingOptions { fill: a.image_opts.fill, crop: !a.image_opts.no_crop, background: cfg.background, size: cfg.input_size as u32 };
     let mask = a.image_opts.mask.first().map(|p| p.as_path());
-    let framed = imageio::frame(&loaded, mask, &fo, a.image_opts.max_pixels)?;
+    let framed = imageio::frame(&loaded, mask, &fo, max_pixels)?;
     let n = framed.rgb.width() as usize;
     let view = ImageView::rgb(framed.rgb.as_raw(), n, n);
     for _ in 0..a.warmup {

@@ -31,10 +31,13 @@ pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
             Some(isa)
         }
     };
+    let precision = if a.precision == "bf16" { tmnet_lite::Precision::Bf16 } else { tmnet_lite::Precision::F32 };
+    if precision == tmnet_lite::Precision::Bf16 {
+        check_bf16(isa)?;
+    }
     let (weights, source) = model::load(a.model.as_deref())?;
     let (major, minor) = weights.version();
     let checksum = format!("{:016x}", weights.checksum());
-    let precision = if a.precision == "bf16" { tmnet_lite::Precision::Bf16 } else { tmnet_lite::Precision::F32 };
     let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None, precision })
         .map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
     let cfg = engine.config();
@@ -58,6 +61,52 @@ pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
         stages: cfg.stages,
     };
     Ok((engine, m))
+}
+
+/// `--precision bf16` on a machine (or with an `--isa` / `TMNET_ISA`) that cannot run it: a usage
+/// error (exit 2) naming what is missing, before the model is read. The engine would refuse it too
+/// (`InvalidOptions`), but that error would be reported as the model's (exit 5).
+fn check_bf16(isa: Option<Isa>) -> CliResult<()> {
+    if !tmnet_lite::simd::bf16_available() {
+        return Err(CliError::msg(
+            Code::Usage,
+            format!(
+                "--precision bf16 needs an x86-64 CPU with AVX512-BF16 (and AVX-512F/BW/VL); this machine lacks {}: use --precision f32",
+                missing_bf16_features()
+            ),
+        ));
+    }
+    let chosen = isa.unwrap_or_else(tmnet_lite::simd::detect);
+    if chosen != Isa::Avx512 {
+        let how = if isa.is_some() { "--isa" } else { "TMNET_ISA" };
+        return Err(CliError::msg(Code::Usage, format!("--precision bf16 runs only with the avx512 instruction set, but {how} chose '{}'", chosen.name())));
+    }
+    Ok(())
+}
+
+/// The instruction sets the bf16 heads need that this CPU does not report.
+fn missing_bf16_features() -> String {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let have = [
+            ("avx512bf16", std::arch::is_x86_feature_detected!("avx512bf16")),
+            ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
+            ("avx512bw", std::arch::is_x86_feature_detected!("avx512bw")),
+            ("avx512vl", std::arch::is_x86_feature_detected!("avx512vl")),
+            ("avx2", std::arch::is_x86_feature_detected!("avx2")),
+            ("fma", std::arch::is_x86_feature_detected!("fma")),
+        ];
+        let missing: Vec<&str> = have.iter().filter(|(_, ok)| !ok).map(|(n, _)| *n).collect();
+        if missing.is_empty() {
+            "the instruction sets it needs".to_string()
+        } else {
+            missing.join(", ")
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        format!("x86-64 (this is {})", std::env::consts::ARCH)
+    }
 }
 
 /// The engine options from the flags.

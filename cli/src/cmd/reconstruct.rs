@@ -109,6 +109,8 @@ struct Ctx<'a> {
     /// The inputs: images, or point clouds with `--points`.
     inputs: &'a [PathBuf],
     points: bool,
+    /// `--max-pixels`, at most the engine's limit.
+    max_pixels: u64,
 }
 
 /// Run the command; returns the exit code (the first failing input's, or 0). With `--json`, an
@@ -144,6 +146,10 @@ fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
     }
     check_no_overwrite(args, inputs, &plan)?;
     let ui = Ui::new(args.quiet, inputs.len());
+    let (max_pixels, lowered) = imageio::pixel_limit(args.image.max_pixels);
+    if let Some(w) = lowered {
+        ui.warn(&w);
+    }
     let t0 = Instant::now();
     let (engine, model) = crate::cmd::load_engine(&args.engine)?;
     let model_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -158,7 +164,7 @@ fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
         _ => {}
     }
     let opts = crate::cmd::reconstruct_options(&args.pipeline, args.keep_intermediate)?;
-    Ok(Ctx { args, engine, opts, model, model_ms, ui, plan, inputs, points })
+    Ok(Ctx { args, engine, opts, model, model_ms, ui, plan, inputs, points, max_pixels })
 }
 
 /// Every file this run may write (`-o` per input, the intermediates of `--keep-intermediate`,
@@ -247,13 +253,24 @@ fn expand(template: &Path, input: &Path, index: usize) -> PathBuf {
 
 fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Path, fmt: Format) -> CliResult<Report> {
     let t_start = Instant::now();
-    let (rec, image, points, warnings, t_decoded, t_framed) = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
+    let acquired = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
     let t_rec = Instant::now();
     // (A pipeline whose pruning removes every face is an error of the core, never an empty mesh.)
-    finish(ctx, input, out, fmt, rec, image, points, warnings, [t_start, t_decoded, t_framed, t_rec])
+    finish(ctx, input, out, fmt, acquired, t_start, t_rec)
 }
 
-type Acquired = (Reconstruction, Option<ImageJson>, Option<PointsJson>, Vec<String>, Instant, Instant);
+/// One input, reconstructed; nothing written yet.
+struct Acquired {
+    rec: Reconstruction,
+    image: Option<ImageJson>,
+    points: Option<PointsJson>,
+    warnings: Vec<String>,
+    /// `--save-input`: the file and its PNG bytes, written by [`finish`] with the meshes (so that a
+    /// run that fails leaves none of them).
+    save_input: Option<(PathBuf, Vec<u8>)>,
+    t_decoded: Instant,
+    t_framed: Instant,
+}
 
 fn from_points(ctx: &Ctx<'_>, input: &Path) -> CliResult<Acquired> {
     let cloud = pointio::load(input, ctx.args.max_points)?;
@@ -267,29 +284,30 @@ fn from_points(ctx: &Ctx<'_>, input: &Path) -> CliResult<Acquired> {
     }
     let rec = ctx.engine.reconstruct_points(&cloud.points, &ctx.opts).map_err(|e| from_core(e, input.display()))?;
     let pj = PointsJson { count: cloud.points.len(), format: cloud.format.name(), bounds };
-    Ok((rec, None, Some(pj), Vec::new(), t_decoded, t_decoded))
+    Ok(Acquired { rec, image: None, points: Some(pj), warnings: Vec::new(), save_input: None, t_decoded, t_framed: t_decoded })
 }
 
 fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>) -> CliResult<Acquired> {
     let a = ctx.args;
     let cfg = ctx.engine.config();
-    let loaded = imageio::load(input, a.image.max_pixels)?;
+    let loaded = imageio::load(input, ctx.max_pixels)?;
     let t_decoded = Instant::now();
     let fo = FramingOptions { fill: a.image.fill, crop: !a.image.no_crop, background: cfg.background, size: cfg.input_size as u32 };
-    let framed = imageio::frame(&loaded, mask, &fo, a.image.max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?;
+    let framed = imageio::frame(&loaded, mask, &fo, ctx.max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?;
     for w in &framed.warnings {
         ctx.ui.warn(&format!("{}: {w}", input.display()));
     }
-    let saved_input = match &a.save_input {
+    // Encoded now, written with the meshes once everything else has succeeded.
+    let save_input = match &a.save_input {
         Some(t) => {
             let p = expand(t, input, index);
             let mut png = Vec::new();
             framed.rgb.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).map_err(|e| CliError::msg(Code::Failure, e))?;
-            output::write_atomic(&p, &png)?;
-            Some(p.display().to_string())
+            Some((p, png))
         }
         None => None,
     };
+    let saved_input = save_input.as_ref().map(|(p, _)| p.display().to_string());
     let t_framed = Instant::now();
     let n = framed.rgb.width() as usize;
     let view = ImageView::rgb(framed.rgb.as_raw(), n, n);
@@ -304,21 +322,11 @@ fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>) ->
         model_input: n as u32,
         saved_input,
     };
-    Ok((rec, Some(image), None, framed.warnings.clone(), t_decoded, t_framed))
+    Ok(Acquired { rec, image: Some(image), points: None, warnings: framed.warnings, save_input, t_decoded, t_framed })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn finish(
-    ctx: &Ctx<'_>,
-    input: &Path,
-    out: &Path,
-    fmt: Format,
-    rec: Reconstruction,
-    image: Option<ImageJson>,
-    points: Option<PointsJson>,
-    warnings: Vec<String>,
-    [t_start, t_decoded, t_framed, t_rec]: [Instant; 4],
-) -> CliResult<Report> {
+fn finish(ctx: &Ctx<'_>, input: &Path, out: &Path, fmt: Format, acquired: Acquired, t_start: Instant, t_rec: Instant) -> CliResult<Report> {
+    let Acquired { rec, image, points, warnings, save_input, t_decoded, t_framed } = acquired;
     let a = ctx.args;
     let (final_mesh, closed): (Mesh, Option<ClosedJson>) = if a.closed {
         closed_mesh(&rec.mesh, a, ctx.opts.seed).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?
@@ -327,7 +335,7 @@ fn finish(
     };
     let t_closed = Instant::now();
 
-    // Intermediates first; removed again if the main output cannot be written.
+    // Intermediates and --save-input first; removed again if the main output cannot be written.
     let mut written: Vec<PathBuf> = Vec::new();
     let mut intermediate = Vec::new();
     let write_all = |written: &mut Vec<PathBuf>, intermediate: &mut Vec<StageJson>| -> CliResult<()> {
@@ -342,6 +350,10 @@ fn finish(
                 faces: s.mesh.faces.len(),
                 boundary_loops: s.mesh.boundary_loop_count(),
             });
+        }
+        if let Some((p, png)) = &save_input {
+            output::write_atomic(p, png)?;
+            written.push(p.clone());
         }
         output::write_atomic(out, &fmt.encode(&final_mesh)?)
     };
