@@ -535,9 +535,41 @@ fn default_model_topology_modification_beats_its_baseline() {
     }
 }
 
+/// The shipped TMNet-AE (`models/tmnet-lite-ae.tmw`) reconstructs unseen procedural shapes (seed 8,
+/// not the training set's 2019) from 2500 of their GT points: F-score at 2 % of the diagonal,
+/// literature protocol (`--protocol bbox`), deform only, class mean at least 0.65 and every
+/// category at least 0.5 (issue #22; `docs/results.md` has the test split). Measured (`ae1`, step
+/// 1865): 0.722 (plane 0.843, bench 0.798, chair 0.566, table 0.682); the previous AE (burn
+/// trainer, `ae2`) gave 0.184 and fails.
+#[cfg(all(feature = "data", feature = "eval"))]
+#[test]
+fn ae_model_reconstructs_unseen_shapes() {
+    let Some(m) = shipped_file("tmnet-lite-ae.tmw") else { return };
+    let d = tempdir("ae-unseen");
+    let ds = d.join("ds");
+    let o = run(&["data", "build", "--out", ds.to_str().unwrap(), "--procedural-per-category", "12", "--views", "1", "--categories", "chair,table,bench,plane", "--seed", "8", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["eval", ds.to_str().unwrap(), "--model", m.to_str().unwrap(), "--split", "train", "--protocol", "bbox", "--json", "-q", "--columns", "baseline"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let base = &j["columns"][0];
+    assert_eq!(base["class_mean"]["fscore_thresholds"][1].as_f64(), Some(0.02));
+    let f = base["class_mean"]["fscore"][1].as_f64().unwrap();
+    assert!(f >= 0.65, "class-mean F-score at 2 %: {f}");
+    for c in base["categories"].as_array().unwrap() {
+        let fc = c["fscore"][1].as_f64().unwrap();
+        assert!(fc >= 0.5, "{}: F-score at 2 % {fc}", c["category"]);
+    }
+}
+
 /// `models/tmnet-lite-default.tmw`, or `None` (and a note on stderr) in a checkout without it.
 fn shipped_model() -> Option<std::path::PathBuf> {
-    let m = repo_root().join("models/tmnet-lite-default.tmw");
+    shipped_file("tmnet-lite-default.tmw")
+}
+
+/// `models/NAME`, or `None` (and a note on stderr) in a checkout without it.
+fn shipped_file(name: &str) -> Option<std::path::PathBuf> {
+    let m = repo_root().join("models").join(name);
     if m.is_file() {
         Some(m)
     } else {
