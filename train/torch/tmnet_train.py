@@ -276,7 +276,16 @@ class TmNet(nn.Module):
 # ------------------------------------------------------------------------------------------------
 
 def nn_indices(a, b):
-    """Nearest-neighbour indices both ways for a [B,N,3], b [B,M,3] (no gradient; k-d trees)."""
+    """Nearest-neighbour indices both ways for a [B,N,3], b [B,M,3] (no gradient): k-d trees on the
+    CPU, one dense distance matrix per item on a GPU (no host round trip)."""
+    if a.is_cuda:
+        with torch.no_grad():
+            ia = torch.empty(a.shape[:2], dtype=torch.long, device=a.device)
+            ib = torch.empty(b.shape[:2], dtype=torch.long, device=a.device)
+            for i in range(a.shape[0]):
+                d = torch.cdist(a[i], b[i])
+                ia[i], ib[i] = d.argmin(dim=1), d.argmin(dim=0)
+        return ia, ib
     from scipy.spatial import cKDTree
     an = a.detach().cpu().numpy()
     bn = b.detach().cpu().numpy()
