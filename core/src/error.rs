@@ -22,6 +22,9 @@ pub enum ErrorKind {
     Config,
     /// The input image is unusable (zero size, buffer length does not match, too many pixels).
     InvalidImage,
+    /// A mask given with an image is unusable (not one value per pixel, non-finite values, no object
+    /// pixel), or an image's own alpha mask is empty.
+    InvalidMask,
     /// An option is out of range (threshold, sample count, stage count...).
     InvalidOptions,
     /// The input point cloud is unusable (empty, non-finite coordinates, too many points).
@@ -43,6 +46,7 @@ impl ErrorKind {
             ErrorKind::ShapeMismatch => "shape-mismatch",
             ErrorKind::Config => "config",
             ErrorKind::InvalidImage => "invalid-image",
+            ErrorKind::InvalidMask => "invalid-mask",
             ErrorKind::InvalidOptions => "invalid-options",
             ErrorKind::InvalidPoints => "invalid-points",
             ErrorKind::DegenerateMesh => "degenerate-mesh",
