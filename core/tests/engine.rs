@@ -172,3 +172,73 @@ fn every_isa_gives_the_same_mesh_within_tolerance() {
     }
 }
 
+
+/// A random point-cloud (TMNet-AE) model: PointNet 3-64-128-1024 -> fc -> latent, deform1 only.
+/// Returns the file and the PointNet's tensors ([conv1, conv2, conv3, fc] as (weight, bias)).
+fn ae_model(latent: usize) -> (Vec<u8>, Vec<(Vec<f32>, Vec<f32>)>) {
+    let mut cfg = ModelConfig::authors_svr();
+    cfg.encoder = tmnet_lite::config::EncoderKind::PointNet;
+    cfg.latent = latent;
+    cfg.head_widths = vec![24, 12, 8];
+    cfg.stages = 1;
+    let mut w = WeightsWriter::new();
+    w.meta_all(&cfg.to_metadata());
+    let mut rng = Lcg(11);
+    let mut layers = Vec::new();
+    for (name, o, i) in [("pointnet.conv1", 64, 3), ("pointnet.conv2", 128, 64), ("pointnet.conv3", 1024, 128), ("pointnet.fc", latent, 1024)] {
+        let wt: Vec<f32> = (0..o * i).map(|_| rng.next() * (2.0 / i as f32).sqrt()).collect();
+        let b: Vec<f32> = (0..o).map(|_| rng.next() * 0.1).collect();
+        w.f32(&format!("{name}.weight"), &[o, i], &wt, DType::F32).unwrap();
+        w.f32(&format!("{name}.bias"), &[o], &b, DType::F32).unwrap();
+        layers.push((wt, b));
+    }
+    let dims = [3 + latent, 24, 12, 8, 3];
+    for l in 0..4 {
+        let wt: Vec<f32> = (0..dims[l + 1] * dims[l]).map(|_| rng.next() / (dims[l] as f32).sqrt()).collect();
+        w.f32(&names::head_weight("deform1", l + 1), &[dims[l + 1], dims[l]], &wt, DType::F32).unwrap();
+        w.f32(&names::head_bias("deform1", l + 1), &[dims[l + 1]], &vec![0.0; dims[l + 1]], DType::F32).unwrap();
+    }
+    (w.to_bytes(), layers)
+}
+
+/// The PointNet encoder, plainly: per point 3 -> 64 -> 128 -> 1024 (ReLU, ReLU, none), max over
+/// points, fc with ReLU; in f64.
+fn pointnet_reference(layers: &[(Vec<f32>, Vec<f32>)], points: &[[f32; 3]]) -> Vec<f32> {
+    let dense = |(w, b): &(Vec<f32>, Vec<f32>), x: &[f64], relu: bool| -> Vec<f64> {
+        let i = x.len();
+        b.iter().enumerate().map(|(o, &bo)| {
+            let v = bo as f64 + (0..i).map(|k| w[o * i + k] as f64 * x[k]).sum::<f64>();
+            if relu { v.max(0.0) } else { v }
+        }).collect()
+    };
+    let mut feat = vec![f64::NEG_INFINITY; 1024];
+    for p in points {
+        let x: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        let h = dense(&layers[2], &dense(&layers[1], &dense(&layers[0], &x, true), true), false);
+        for (f, v) in feat.iter_mut().zip(h) {
+            *f = f.max(v);
+        }
+    }
+    dense(&layers[3], &feat, true).into_iter().map(|v| v as f32).collect()
+}
+
+/// `encode_points` against the plain reference for clouds below, at and across the encoder's
+/// 4096-point chunks (a tail of 1 and of 4095), and any thread count gives the same latent bits.
+#[test]
+fn point_encoder_matches_reference_across_chunks() {
+    let (bytes, layers) = ae_model(16);
+    let e = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { threads: 1, ..EngineOptions::default() }).unwrap();
+    let e2 = Engine::new(Weights::from_bytes(&bytes).unwrap(), EngineOptions { threads: 2, ..EngineOptions::default() }).unwrap();
+    let mut rng = Lcg(5);
+    for n in [1usize, 37, 4097, 8191] {
+        // The most extreme point sits at the end, so a chunk that drops its tail changes the max.
+        let mut pts: Vec<[f32; 3]> = (0..n).map(|_| [rng.next() * 0.5, rng.next() * 0.5, rng.next() * 0.5]).collect();
+        pts[n - 1] = [0.9, -0.95, 0.97];
+        let z = e.encode_points(&pts).unwrap();
+        let r = pointnet_reference(&layers, &pts);
+        for (a, b) in z.iter().zip(&r) {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "n {n}: {a} vs {b}");
+        }
+        assert_eq!(z, e2.encode_points(&pts).unwrap(), "n {n}: 1 vs 2 threads");
+    }
+}

@@ -13,6 +13,9 @@ use crate::kernels::{self, Act, Ctx, Epilogue, Scratch};
 /// Most points an input cloud may have.
 pub const MAX_POINTS: usize = 1 << 20;
 
+/// Points per pass through the per-point layers.
+const CHUNK: usize = 4096;
+
 /// The point encoder.
 #[derive(Debug)]
 pub struct PointNet {
@@ -48,22 +51,34 @@ impl PointNet {
         if points.iter().any(|p| p.iter().any(|v| !v.is_finite())) {
             bail!(InvalidPoints, "point cloud has a non-finite coordinate");
         }
-        let mut x = vec![0f32; 3 * n];
-        for (j, p) in points.iter().enumerate() {
-            x[j] = p[0];
-            x[n + j] = p[1];
-            x[2 * n + j] = p[2];
+        // Points go through the per-point layers in chunks of `CHUNK` with a running max, so the
+        // working set is `CHUNK x 1024` floats (16 MiB) for any cloud size, not `n x 1024` (4 GiB at
+        // `MAX_POINTS`). Every output column depends on its own point only, and max is exact, so
+        // chunking changes nothing but the peak (`core/tests/engine.rs`,
+        // `point_encoder_matches_reference_across_chunks`).
+        let mut feat = vec![f32::NEG_INFINITY; 1024];
+        let c = n.min(CHUNK);
+        let mut x = vec![0f32; 3 * c];
+        let mut h1 = vec![0f32; 64 * c];
+        let mut h2 = vec![0f32; 128 * c];
+        let mut h3 = vec![0f32; 1024 * c];
+        for part in points.chunks(CHUNK) {
+            let nc = part.len();
+            for (j, p) in part.iter().enumerate() {
+                x[j] = p[0];
+                x[nc + j] = p[1];
+                x[2 * nc + j] = p[2];
+            }
+            let layers: [(&mut [f32], usize, usize, Act); 3] = [(&mut h1[..64 * nc], 64, 3, Act::Relu), (&mut h2[..128 * nc], 128, 64, Act::Relu), (&mut h3[..1024 * nc], 1024, 128, Act::None)];
+            let mut input: &[f32] = &x[..3 * nc];
+            for ((y, m, k, act), (w, b)) in layers.into_iter().zip(&self.convs) {
+                kernels::gemm(ctx, s, m, nc, k, st.get(w), k, input, nc, y, nc, Epilogue { bias: Some(st.get(b)), residual: None, act });
+                input = y;
+            }
+            for (f, row) in feat.iter_mut().zip(input.chunks_exact(nc)) {
+                *f = row.iter().copied().fold(*f, f32::max);
+            }
         }
-        let mut k = 3;
-        for (i, (w, b)) in self.convs.iter().enumerate() {
-            let m = w.shape()[0];
-            let mut y = vec![0f32; m * n];
-            let act = if i < 2 { Act::Relu } else { Act::None };
-            kernels::gemm(ctx, s, m, n, k, st.get(w), k, &x, n, &mut y, n, Epilogue { bias: Some(st.get(b)), residual: None, act });
-            x = y;
-            k = m;
-        }
-        let feat: Vec<f32> = x.chunks_exact(n).map(|row| row.iter().copied().fold(f32::NEG_INFINITY, f32::max)).collect();
         let mut z = st.get(&self.fc.1).to_vec();
         kernels::gemv(ctx, self.latent, 1024, st.get(&self.fc.0), 1024, &feat, &mut z, true);
         for v in &mut z {
