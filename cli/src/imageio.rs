@@ -496,6 +496,9 @@ pub fn frame(img: &Loaded, mask_file: Option<&Path>, opts: &FramingOptions, max_
 }
 
 #[cfg(test)]
+mod golden;
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
