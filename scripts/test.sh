@@ -39,9 +39,10 @@ step "core without std: thumbv7em-none-eabihf and wasm32"
 cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf
 cargo build -p tmnet-lite --no-default-features --target wasm32-unknown-unknown
 RUSTFLAGS="-C target-feature=+simd128" cargo build -p tmnet-lite --no-default-features --target wasm32-unknown-unknown --target-dir target/simd128
-if [ -d tests/ensure-no-std ]; then
-  cargo build --manifest-path tests/ensure-no-std/Cargo.toml --target thumbv7em-none-eabihf --release
-fi
+# A bare-metal binary (panic handler, bump allocator, `_start`) that parses a model, builds an
+# Engine, frames an image and reconstructs: linking it proves the whole engine builds without std.
+cargo build --manifest-path tests/ensure-no-std/Cargo.toml --target thumbv7em-none-eabihf --release \
+  --target-dir "${CARGO_TARGET_DIR:-$ROOT/target}/ensure-no-std"
 
 for s in scripts/test-c.sh scripts/test-wasm.sh scripts/test-browser.sh; do
   step "$s"
