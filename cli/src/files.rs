@@ -11,8 +11,10 @@ use crate::exit::Code;
 pub const MODEL_LIMIT: u64 = 1 << 30;
 /// Largest image or mask file read: 256 MiB.
 pub const IMAGE_LIMIT: u64 = 256 << 20;
-/// Largest point-cloud file read (`--points`): 1 GiB.
-pub const POINTS_LIMIT: u64 = 1 << 30;
+/// Largest point-cloud file read (`--points`): 256 MiB. The file is held in memory while it is
+/// parsed, so this bounds the peak (`docs/security.md`, "Peak memory by input kind"); 10^6 points
+/// with normals and colours as text take about 80 MB.
+pub const POINTS_LIMIT: u64 = 256 << 20;
 
 /// The exit code of an input (image, mask, point cloud) that could not be read: 4 (limit) when it
 /// is too large, else 3 (input).

@@ -147,8 +147,8 @@ fn directories_and_oversized_files_are_refused_before_reading() {
     expect(&["reconstruct", s(&bi), "-o", s(&out), "--model", &m], 4, &["big.png", "above the limit", "256 MiB"]);
     let bm = big("big.tmw", (1 << 30) + 1);
     expect(&["reconstruct", s(&example("chair.png")), "-o", s(&out), "--model", s(&bm)], 5, &["big.tmw", "above the limit", "1 GiB"]);
-    let bp = big("big.xyz", (1 << 30) + 1);
-    expect(&["reconstruct", "--points", s(&bp), "-o", s(&out), "--model", s(points_model())], 4, &["big.xyz", "above the limit"]);
+    let bp = big("big.xyz", (256 << 20) + 1);
+    expect(&["reconstruct", "--points", s(&bp), "-o", s(&out), "--model", s(points_model())], 4, &["big.xyz", "above the limit", "256 MiB"]);
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&d);
 }
