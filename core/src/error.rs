@@ -33,6 +33,9 @@ pub enum ErrorKind {
     DegenerateMesh,
     /// A limit on untrusted input was exceeded (tensor count, tensor size, pixels).
     LimitExceeded,
+    /// A segmentation prompt is unusable: the box lies outside the image, has zero area, a negative
+    /// size or a non-finite coordinate, or the stroke buffer has the wrong length or an unknown value.
+    InvalidPrompt,
 }
 
 impl ErrorKind {
@@ -51,6 +54,7 @@ impl ErrorKind {
             ErrorKind::InvalidPoints => "invalid-points",
             ErrorKind::DegenerateMesh => "degenerate-mesh",
             ErrorKind::LimitExceeded => "limit-exceeded",
+            ErrorKind::InvalidPrompt => "invalid-prompt",
         }
     }
 }

@@ -6,8 +6,28 @@
 //!
 //! The crate is `#![no_std]` + `alloc` when built without the default `std` feature.
 //!
-//! Layers (low to high): [`simd`] -> [`kernels`] -> [`nn`] -> [`pipeline`]; [`format`], [`mesh`] and
-//! [`topology`] do not depend on the SIMD layer.
+//! Modules, lowest first, and the modules of this crate each one uses (`grep 'crate::'` outside
+//! comments and tests):
+//!
+//! | module | uses |
+//! |---|---|
+//! | [`error`] | nothing |
+//! | [`simd`] | nothing: ISA detection and vector types |
+//! | [`kernels`] | `simd` |
+//! | [`format`] | `error` |
+//! | [`config`] | `error`, `format` |
+//! | [`preprocess`] | `config`, `error` |
+//! | [`framing`] | `config`, `error`, `preprocess` |
+//! | [`mesh`], [`topology`] | `config` (topology), `error`, and each other: a mesh's boundary loops are topology's, topology works on the mesh's edge keys |
+//! | [`nn`] | `config`, `error`, `format`, `kernels`, `simd` |
+//! | [`pipeline`] | `config`, `engine`, `error`, `kernels`, `mesh`, `simd`, `topology` |
+//! | [`engine`] | `config`, `error`, `format`, `kernels`, `mesh`, `nn`, `pipeline`, `preprocess`, `simd` |
+//!
+//! [`format`], [`preprocess`], [`framing`], [`mesh`] and [`topology`] do not depend on the SIMD
+//! layer. [`pipeline`] and [`engine`] depend on each other: `pipeline::run` takes the [`Engine`]
+//! and calls its heads. Every front end (the CLI, the wasm bindings, the C API) calls
+//! [`framing::frame`] and then [`Engine::reconstruct`] on the framed pixels, so one photo gives one
+//! mesh everywhere.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_debug_implementations)]
 
@@ -23,6 +43,7 @@ pub mod mesh;
 pub mod nn;
 pub mod pipeline;
 pub mod preprocess;
+pub mod segment;
 pub mod simd;
 pub mod topology;
 
