@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Builds and runs every test suite: native, no_std, wasm (Node), browser (headless Chromium), C.
+# Builds and runs every test suite: native, no_std, wasm (Node), browser (headless Chromium), C, and
+# the front-end parity check (CLI, C API and wasm give the same mesh bytes).
 # Installs what it needs on a fresh Debian machine (rustup targets, wasm-bindgen-cli pinned to
 # Cargo.lock, Debian and npm packages). Usage: bash scripts/test.sh [--quick]
 set -euo pipefail
@@ -25,9 +26,11 @@ step "native tests, with the trainer (--features train)"
 # built-in procedural data through `tmnet-lite train`, killed and resumed, exported, an example
 # image reconstructed with the export). The wasm package's native tests run in
 # scripts/test-wasm.sh (they write the mesh the wasm build is compared against).
+# The CLI's parity test (cli/tests/parity.rs) writes its OBJ for scripts/test-parity.sh.
 SMOKE_REPORT="$ROOT/target/train-smoke.txt"
-rm -f "$SMOKE_REPORT"
-TMNET_SMOKE_REPORT="$SMOKE_REPORT" cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-fsio -p tmnet-lite-data -p tmnet-lite-eval \
+PARITY_DIR="${CARGO_TARGET_DIR:-$ROOT/target}/parity"
+rm -f "$SMOKE_REPORT" "$PARITY_DIR/cli.obj"
+TMNET_PARITY_DIR="$PARITY_DIR" TMNET_SMOKE_REPORT="$SMOKE_REPORT" cargo test -p tmnet-lite -p tmnet-lite-tests -p tmnet-lite-weights -p tmnet-lite-fsio -p tmnet-lite-data -p tmnet-lite-eval \
   -p tmnet-lite-capi -p tmnet-lite-cli -p tmnet-lite-train --features tmnet-lite-cli/train 2>&1 | tail -n 400
 [ -s "$SMOKE_REPORT" ] || { echo "the training smoke test did not run (no $SMOKE_REPORT)"; exit 1; }
 echo "training smoke test: $(cat "$SMOKE_REPORT")"
@@ -44,7 +47,9 @@ RUSTFLAGS="-C target-feature=+simd128" cargo build -p tmnet-lite --no-default-fe
 cargo build --manifest-path tests/ensure-no-std/Cargo.toml --target thumbv7em-none-eabihf --release \
   --target-dir "${CARGO_TARGET_DIR:-$ROOT/target}/ensure-no-std"
 
-for s in scripts/test-c.sh scripts/test-wasm.sh scripts/test-browser.sh; do
+# test-parity.sh last: it compares the CLI's, the C API's and the wasm build's meshes, reusing what
+# the other suites built.
+for s in scripts/test-c.sh scripts/test-wasm.sh scripts/test-browser.sh scripts/test-parity.sh; do
   step "$s"
   QUICK=$QUICK bash "$s"
 done

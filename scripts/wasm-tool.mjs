@@ -17,6 +17,11 @@
 //       reconstructs the same synthetic image with each: the meshes must be bit-identical.
 //       Exit 0 when the candidate is good.
 //
+//   node scripts/wasm-tool.mjs parity PKG_DIR MODEL.tmw IMAGE.pam OUT.obj
+//       Reconstructs a PAM image (P7, RGB_ALPHA or RGB) with a built package on the generic
+//       kernels (the default framing, default options) and writes the OBJ bytes: the wasm part of
+//       scripts/test-parity.sh, which compares them with the CLI's and the C API's.
+//
 //   node scripts/wasm-tool.mjs probe simd|relaxed
 //       Exit 0 when this Node validates the feature's probe module (web/features.js). For
 //       relaxed, scripts/lib-wasm.sh tries it with and without --experimental-wasm-relaxed-simd.
@@ -218,18 +223,45 @@ async function compareNative(dir, meshPath) {
   return `${path.basename(path.resolve(dir))} (${m.buildFlavour()} build, ${isa}) vs native (${meta.isa}): ${idx.length / 3} faces and ${pos.length / 3} vertices, faces identical, max vertex difference ${d.toExponential(2)}`;
 }
 
+/** A PAM (P7) file's pixels: { width, height, depth, data }. */
+function readPam(b) {
+  const end = b.indexOf("ENDHDR\n");
+  if (b.subarray(0, 3).toString("latin1") !== "P7\n" || end < 0) throw new Error("not a PAM (P7) file");
+  const head = Object.fromEntries(b.subarray(3, end).toString("latin1").trim().split("\n").map((l) => l.split(" ")));
+  const [width, height, depth] = [head.WIDTH, head.HEIGHT, head.DEPTH].map(Number);
+  if (head.MAXVAL !== "255" || !(depth === 3 || depth === 4)) throw new Error("PAM: MAXVAL 255 and depth 3 or 4 only");
+  const data = new Uint8Array(b.subarray(end + 7, end + 7 + width * height * depth));
+  if (data.length !== width * height * depth) throw new Error("PAM: truncated pixels");
+  return { width, height, depth, data };
+}
+
+async function parity(dir, modelPath, pamPath, outPath) {
+  const m = await load(dir);
+  const img = readPam(readFileSync(pamPath));
+  const r = m.Reconstructor.withOptions(new Uint8Array(readFileSync(modelPath)), { isa: "generic" });
+  const res = img.depth === 4 ? r.reconstruct(img.data, img.width, img.height, {}) : r.reconstructRgb(img.data, img.width, img.height, {});
+  const obj = res.toObj();
+  const fr = res.framing();
+  const msg = `${m.buildFlavour()} build, ${res.isa}: ${res.faceCount} faces, ${res.vertexCount} vertices, silhouette ${fr.maskSource}, ${obj.length} OBJ bytes`;
+  res.free();
+  r.free();
+  writeFileSync(outPath, obj);
+  return msg;
+}
+
 const [cmd, ...rest] = process.argv.slice(2);
 try {
   if (cmd === "fix-table-exports") fixTableExports(rest[0]);
   else if (cmd === "check") console.log(`check: ${await check(rest[0], rest[1], rest[2])}`);
   else if (cmd === "compare-native") console.log(`compare-native: ${await compareNative(rest[0], rest[1])}`);
+  else if (cmd === "parity" && rest.length === 4) console.log(`parity: ${await parity(...rest)}`);
   else if (cmd === "probe" && (rest[0] === "simd" || rest[0] === "relaxed")) {
     const ok = rest[0] === "simd" ? simdSupported() : relaxedSimdSupported();
     console.log(`probe ${rest[0]}: ${ok ? "supported" : "not supported"} (node ${process.version}${process.execArgv.length ? ` ${process.execArgv.join(" ")}` : ""})`);
     process.exit(ok ? 0 : 1);
   } else if (cmd === "write-probe" && (rest[0] === "simd" || rest[0] === "relaxed") && rest[1]) {
     writeFileSync(rest[1], rest[0] === "simd" ? SIMD_PROBE : RELAXED_SIMD_PROBE);
-  } else throw new Error("usage: wasm-tool.mjs fix-table-exports FILE | check REF_DIR CAND_DIR [MODEL] | compare-native PKG_DIR NATIVE_MESH | probe simd|relaxed | write-probe simd|relaxed FILE");
+  } else throw new Error("usage: wasm-tool.mjs fix-table-exports FILE | check REF_DIR CAND_DIR [MODEL] | compare-native PKG_DIR NATIVE_MESH | parity PKG_DIR MODEL PAM OUT.obj | probe simd|relaxed | write-probe simd|relaxed FILE");
 } catch (e) {
   console.error(`wasm-tool ${cmd}: ${e.message}`);
   process.exit(1);

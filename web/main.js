@@ -172,7 +172,10 @@ async function run(bytes, name) {
     app.lastResult = res;
     showResult(res);
     const wall = performance.now() - app.busySince;
-    setState("done", `${name}: ${res.stats.faces} faces, ${res.stats.vertices} vertices in ${fmtMs(res.timings.totalMs)} (${fmtMs(wall)} with decoding and transfer).`);
+    // The core frames the image as the CLI and the C API do; say where the silhouette came from.
+    const fr = res.framing;
+    const framing = fr ? ` Silhouette: ${fr.maskSource}.${fr.warnings.map((w) => ` Warning: ${w.message}.`).join("")}` : "";
+    setState("done", `${name}: ${res.stats.faces} faces, ${res.stats.vertices} vertices in ${fmtMs(res.timings.totalMs)} (${fmtMs(wall)} with decoding and transfer).${framing}`);
     return res;
   } catch (e) {
     return null; // already shown by onWorkerMessage

@@ -9,7 +9,8 @@
 // (worker -> page):
 //   { type: "status", phase, message, loaded?, total? }         progress
 //   { type: "ready", info }                                     after init
-//   { type: "result", id, mesh, timings, stats, image }         typed arrays are transferred
+//   { type: "result", id, mesh, timings, stats, image, framing }  typed arrays are transferred;
+//       framing: how the core framed the image (maskSource, crop, bbox, warnings), as the CLI does
 //   { type: "export", id, format, bytes }
 //   { type: "error", id?, phase, message, kind? }              a TmnetError carries the core's kind
 
@@ -161,6 +162,7 @@ async function reconstruct({ id, bytes, name, options }) {
       stats: result.stats(),
       isa: result.isa,
       image: { width: img.width, height: img.height, decoder: img.decoder, decodeMs },
+      framing: result.framing(),
     },
     transfer,
   );

@@ -1,11 +1,13 @@
-//! The OBJ the Rust engine itself makes for a model and a PAM image, to compare with the C
-//! example's output byte for byte:
+//! The OBJ the Rust engine itself makes for a model and a PAM image (framed with the core's default
+//! framing, as `tmnet_engine_reconstruct` frames it), to compare with the C example's output byte
+//! for byte:
 //! `cargo run -p tmnet-lite-capi --example reference_obj -- MODEL.tmw IMAGE.pam OUT.obj [SEED [SAMPLES [THREADS [ISA]]]]`
 //! (0 or "-" = default).
 
 #[path = "../tests/support/mod.rs"]
 mod support;
 
+use tmnet_lite::framing::{self, FramingOptions};
 use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, PixelFormat, ReconstructOptions, Weights};
 
 fn run(args: &[String]) -> Result<String, String> {
@@ -49,7 +51,8 @@ fn run(args: &[String]) -> Result<String, String> {
     if num(1)? != 0 {
         opts.num_samples = Some(num(1)? as usize);
     }
-    let rec = engine.reconstruct(&view, &opts).map_err(|e| e.to_string())?;
+    let framed = framing::frame(&view, None, &FramingOptions::for_model(engine.config())).map_err(|e| e.to_string())?;
+    let rec = engine.reconstruct(&framed.view(), &opts).map_err(|e| e.to_string())?;
     std::fs::write(out, tmnet_lite::mesh::obj::write(&rec.mesh)).map_err(|e| format!("{out}: {e}"))?;
     Ok(format!(
         "wrote {out}: {} vertices, {} faces, isa {}",

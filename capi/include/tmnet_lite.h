@@ -114,6 +114,11 @@ typedef enum tmnet_result {
      */
     TMNET_RESULT_LIMIT_EXCEEDED = 110,
     /**
+     * The framing's mask is unusable: a mask of the wrong length, or no object pixel in it (a
+     * given mask that is all background, a fully transparent image).
+     */
+    TMNET_RESULT_INVALID_MASK = 111,
+    /**
      * An engine error of a kind this version of the C API does not know yet.
      */
     TMNET_RESULT_OTHER = 199,
@@ -202,6 +207,36 @@ typedef struct tmnet_reconstruct_options {
      */
     uint64_t seed;
 } tmnet_reconstruct_options;
+
+/**
+ * How an image is framed before it is reconstructed (the same framing as the CLI and the wasm
+ * bindings: one photo gives one mesh in every front end). Initialise with
+ * `tmnet_framing_options_default`, then change fields.
+ */
+typedef struct tmnet_framing_options {
+    /**
+     * `sizeof(tmnet_framing_options)`, set by `tmnet_framing_options_default`; any other value is
+     * `TMNET_RESULT_INVALID_ARGUMENT`.
+     */
+    size_t struct_size;
+    /**
+     * Non-zero (the default): frame the image. The silhouette comes from the mask given, else from
+     * the alpha channel when a pixel is not opaque, else from an estimate of the border colour; the
+     * object is cropped and centred so that its larger side covers `fill` of the frame and
+     * composited onto the model's background. 0: the image goes to the engine as it is (resized
+     * to the model's input); no mask may be given.
+     */
+    uint32_t frame;
+    /**
+     * Non-zero (the default): crop and centre on the object. 0: the whole image, padded to a square.
+     */
+    uint32_t crop;
+    /**
+     * The object's larger side as a fraction of the frame, above 0.05 and at most 1; 0 (the
+     * default) takes 0.7.
+     */
+    float fill;
+} tmnet_framing_options;
 
 /**
  * Pixel layout of a `tmnet_image` (one of the `TMNET_PIXEL_FORMAT_*` values).
@@ -312,6 +347,11 @@ typedef struct tmnet_stats {
 } tmnet_stats;
 
 /**
+ * Where the silhouette of a framed image came from (one of the `TMNET_MASK_SOURCE_*` values).
+ */
+typedef uint32_t tmnet_mask_source;
+
+/**
  * A mesh file format (one of the `TMNET_MESH_FORMAT_*` values).
  */
 typedef uint32_t tmnet_mesh_format;
@@ -340,6 +380,32 @@ typedef uint32_t tmnet_mesh_format;
  * Stanford PLY, ASCII, with the same elements as `TMNET_MESH_FORMAT_PLY`.
  */
 #define TMNET_MESH_FORMAT_PLY_ASCII 2
+
+/**
+ * The image was not framed (`tmnet_framing_options.frame = 0`).
+ */
+#define TMNET_MASK_SOURCE_UNFRAMED 0
+
+/**
+ * The mask given to `tmnet_engine_reconstruct_framed`.
+ */
+#define TMNET_MASK_SOURCE_GIVEN 1
+
+/**
+ * The image's alpha channel (some pixel is not opaque).
+ */
+#define TMNET_MASK_SOURCE_ALPHA 2
+
+/**
+ * Estimated from the colour of the image border (no mask, an opaque image): unreliable on
+ * cluttered photos; give a mask or an image with transparency for a reliable result.
+ */
+#define TMNET_MASK_SOURCE_BORDER_ESTIMATE 3
+
+/**
+ * The border estimate found no object, or almost only object: the whole image was used.
+ */
+#define TMNET_MASK_SOURCE_WHOLE_IMAGE 4
 
 #ifdef __cplusplus
 extern "C" {
@@ -375,6 +441,17 @@ enum tmnet_result tmnet_engine_options_default(struct tmnet_engine_options *out_
  * `out_options` must be NULL or valid for one write.
  */
 enum tmnet_result tmnet_reconstruct_options_default(struct tmnet_reconstruct_options *out_options);
+
+/**
+ * Fill `*out_options` with the defaults (and its `struct_size`): frame on, crop on, fill 0 (0.7).
+ *
+ * Thread safety: may be called from any thread.
+ *
+ * # Safety
+ *
+ * `out_options` must be NULL or valid for one write.
+ */
+enum tmnet_result tmnet_framing_options_default(struct tmnet_framing_options *out_options);
 
 /**
  * Load a model from the `len` bytes of a weights file (`.tmw`) at `data` and write a new engine
@@ -469,14 +546,18 @@ enum tmnet_result tmnet_engine_stages(const struct tmnet_engine *engine,
                                       uint32_t *out_stages);
 
 /**
- * Reconstruct a mesh from `image` and write a new mesh handle to `*out_mesh` (release it with
- * `tmnet_mesh_free`). `options` may be NULL (defaults). The image is resized to the model's input
- * exactly as the authors' Pillow pipeline does; transparent pixels take the model's background.
+ * Reconstruct a mesh from `image`, framed with the default framing (see
+ * `tmnet_engine_reconstruct_framed`: the silhouette from the alpha channel when a pixel is not
+ * opaque, else from the border colour; crop, centre, composite onto the model's background), and
+ * write a new mesh handle to `*out_mesh` (release it with `tmnet_mesh_free`). `options` may be
+ * NULL (defaults). The same as `tmnet_engine_reconstruct_framed(engine, image, NULL, 0, NULL,
+ * options, out_mesh)`.
  *
  * Errors: `NULL_ARGUMENT` (`image`, `image->data`, `out_mesh`), `INVALID_HANDLE`,
  * `INVALID_ARGUMENT` (options not initialised, unknown `image->format`), `INVALID_IMAGE`
- * (zero size, short buffer, stride smaller than a row), `LIMIT_EXCEEDED` (more than 2^26 pixels),
- * `INVALID_OPTIONS` (stages, tau, num_samples, min_samples_per_face out of range).
+ * (zero size, short buffer, stride smaller than a row), `INVALID_MASK` (a fully transparent
+ * image), `LIMIT_EXCEEDED` (more than 2^26 pixels), `INVALID_OPTIONS` (stages, tau, num_samples,
+ * min_samples_per_face out of range).
  *
  * Thread safety: may be called from any number of threads at once on the same engine.
  *
@@ -490,6 +571,40 @@ enum tmnet_result tmnet_engine_reconstruct(const struct tmnet_engine *engine,
                                            const struct tmnet_image *image,
                                            const struct tmnet_reconstruct_options *options,
                                            struct tmnet_mesh **out_mesh);
+
+/**
+ * Frame `image` and reconstruct a mesh from it; write a new mesh handle to `*out_mesh` (release
+ * it with `tmnet_mesh_free`).
+ *
+ * Framing (the core's, shared with the CLI and the wasm bindings): the object's silhouette is
+ * `mask` when it is not NULL (`mask_len` = `width * height` bytes, one per pixel, row-major and
+ * packed whatever the image's stride; 255 = object, 0 = background, values between blend; a pixel
+ * belongs to the object's bounding box from 128), else the alpha channel when some pixel is not
+ * opaque, else an estimate from the colour of the image border (`tmnet_mesh_mask_source` then
+ * says `TMNET_MASK_SOURCE_BORDER_ESTIMATE`: unreliable on cluttered photos). The object is cropped
+ * and centred so that its larger side covers `framing->fill` of the frame, composited onto the
+ * model's background and resized to the model's input. `framing` may be NULL (defaults);
+ * `framing->frame = 0` hands the image to the engine as it is (`mask` must then be NULL).
+ * `options` may be NULL (defaults).
+ *
+ * Errors: as `tmnet_engine_reconstruct`, plus `INVALID_MASK` (`mask_len` is not `width * height`,
+ * no pixel of the mask is object) and `INVALID_OPTIONS` (`fill` out of range, a mask with
+ * `frame = 0`).
+ *
+ * Thread safety: may be called from any number of threads at once on the same engine.
+ *
+ * # Safety
+ *
+ * As `tmnet_engine_reconstruct`; `mask` must be NULL or valid for reads of `mask_len` bytes,
+ * `framing` NULL or a valid framing options struct.
+ */
+enum tmnet_result tmnet_engine_reconstruct_framed(const struct tmnet_engine *engine,
+                                                  const struct tmnet_image *image,
+                                                  const uint8_t *mask,
+                                                  size_t mask_len,
+                                                  const struct tmnet_framing_options *framing,
+                                                  const struct tmnet_reconstruct_options *options,
+                                                  struct tmnet_mesh **out_mesh);
 
 /**
  * Release a mesh. NULL is a no-op (`TMNET_RESULT_OK`). A pointer that is not a live mesh (freed
@@ -634,6 +749,19 @@ enum tmnet_result tmnet_mesh_stats(const struct tmnet_mesh *mesh,
  */
 enum tmnet_result tmnet_mesh_isa_name(const struct tmnet_mesh *mesh,
                                       const char **out_name);
+
+/**
+ * Write where the framing's silhouette came from (a `TMNET_MASK_SOURCE_*` value) to
+ * `*out_source`.
+ *
+ * Thread safety: may be called from any thread, concurrently with any other call.
+ *
+ * # Safety
+ *
+ * `out_source` must be NULL or valid for one write.
+ */
+enum tmnet_result tmnet_mesh_mask_source(const struct tmnet_mesh *mesh,
+                                         tmnet_mask_source *out_source);
 
 /**
  * Write the size in bytes of the mesh encoded as `format` to `*out_size` (the `dst_len`

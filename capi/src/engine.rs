@@ -3,6 +3,7 @@
 use std::ffi::CStr;
 use std::os::raw::c_char;
 
+use tmnet_lite::framing::{self, FramingOptions, MaskView};
 use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, PixelFormat, ReconstructOptions, Weights};
 
 use crate::ffi::{self, invalid, Failure, FfiResult};
@@ -99,6 +100,28 @@ pub struct tmnet_image {
     pub format: tmnet_pixel_format,
 }
 
+/// How an image is framed before it is reconstructed (the same framing as the CLI and the wasm
+/// bindings: one photo gives one mesh in every front end). Initialise with
+/// `tmnet_framing_options_default`, then change fields.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tmnet_framing_options {
+    /// `sizeof(tmnet_framing_options)`, set by `tmnet_framing_options_default`; any other value is
+    /// `TMNET_RESULT_INVALID_ARGUMENT`.
+    pub struct_size: usize,
+    /// Non-zero (the default): frame the image. The silhouette comes from the mask given, else from
+    /// the alpha channel when a pixel is not opaque, else from an estimate of the border colour; the
+    /// object is cropped and centred so that its larger side covers `fill` of the frame and
+    /// composited onto the model's background. 0: the image goes to the engine as it is (resized
+    /// to the model's input); no mask may be given.
+    pub frame: u32,
+    /// Non-zero (the default): crop and centre on the object. 0: the whole image, padded to a square.
+    pub crop: u32,
+    /// The object's larger side as a fraction of the frame, above 0.05 and at most 1; 0 (the
+    /// default) takes 0.7.
+    pub fill: f32,
+}
+
 impl Default for tmnet_engine_options {
     fn default() -> Self {
         tmnet_engine_options {
@@ -141,6 +164,17 @@ pub unsafe extern "C" fn tmnet_engine_options_default(out_options: *mut tmnet_en
     })
 }
 
+impl Default for tmnet_framing_options {
+    fn default() -> Self {
+        tmnet_framing_options {
+            struct_size: std::mem::size_of::<Self>(),
+            frame: 1,
+            crop: 1,
+            fill: 0.0,
+        }
+    }
+}
+
 /// Fill `*out_options` with the defaults (and its `struct_size`).
 ///
 /// Thread safety: may be called from any thread.
@@ -154,6 +188,23 @@ pub unsafe extern "C" fn tmnet_reconstruct_options_default(out_options: *mut tmn
         let out = ffi::out_ptr(out_options, "out_options")?;
         // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
         unsafe { out.write(tmnet_reconstruct_options::default()) };
+        Ok(())
+    })
+}
+
+/// Fill `*out_options` with the defaults (and its `struct_size`): frame on, crop on, fill 0 (0.7).
+///
+/// Thread safety: may be called from any thread.
+///
+/// # Safety
+///
+/// `out_options` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_framing_options_default(out_options: *mut tmnet_framing_options) -> tmnet_result {
+    ffi::guard("tmnet_framing_options_default", || {
+        let out = ffi::out_ptr(out_options, "out_options")?;
+        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
+        unsafe { out.write(tmnet_framing_options::default()) };
         Ok(())
     })
 }
@@ -386,14 +437,42 @@ unsafe fn reconstruct_options(p: *const tmnet_reconstruct_options, engine: &Engi
     })
 }
 
-/// Reconstruct a mesh from `image` and write a new mesh handle to `*out_mesh` (release it with
-/// `tmnet_mesh_free`). `options` may be NULL (defaults). The image is resized to the model's input
-/// exactly as the authors' Pillow pipeline does; transparent pixels take the model's background.
+/// Read optional framing options (NULL = defaults) for `engine`'s model; `None`: do not frame.
+///
+/// # Safety
+///
+/// `p` must be NULL or point to a readable `tmnet_framing_options`.
+unsafe fn framing_options(p: *const tmnet_framing_options, engine: &Engine<'_>) -> FfiResult<Option<FramingOptions>> {
+    let o = if p.is_null() {
+        tmnet_framing_options::default()
+    } else {
+        // Safety: forwarded contract.
+        *unsafe { ffi::in_ref(p, "framing")? }
+    };
+    ffi::check_struct_size(o.struct_size, std::mem::size_of::<tmnet_framing_options>(), "tmnet_framing_options")?;
+    if o.frame == 0 {
+        return Ok(None);
+    }
+    let mut f = FramingOptions::for_model(engine.config());
+    f.crop = o.crop != 0;
+    if o.fill != 0.0 {
+        f.fill = o.fill;
+    }
+    Ok(Some(f))
+}
+
+/// Reconstruct a mesh from `image`, framed with the default framing (see
+/// `tmnet_engine_reconstruct_framed`: the silhouette from the alpha channel when a pixel is not
+/// opaque, else from the border colour; crop, centre, composite onto the model's background), and
+/// write a new mesh handle to `*out_mesh` (release it with `tmnet_mesh_free`). `options` may be
+/// NULL (defaults). The same as `tmnet_engine_reconstruct_framed(engine, image, NULL, 0, NULL,
+/// options, out_mesh)`.
 ///
 /// Errors: `NULL_ARGUMENT` (`image`, `image->data`, `out_mesh`), `INVALID_HANDLE`,
 /// `INVALID_ARGUMENT` (options not initialised, unknown `image->format`), `INVALID_IMAGE`
-/// (zero size, short buffer, stride smaller than a row), `LIMIT_EXCEEDED` (more than 2^26 pixels),
-/// `INVALID_OPTIONS` (stages, tau, num_samples, min_samples_per_face out of range).
+/// (zero size, short buffer, stride smaller than a row), `INVALID_MASK` (a fully transparent
+/// image), `LIMIT_EXCEEDED` (more than 2^26 pixels), `INVALID_OPTIONS` (stages, tau, num_samples,
+/// min_samples_per_face out of range).
 ///
 /// Thread safety: may be called from any number of threads at once on the same engine.
 ///
@@ -410,44 +489,122 @@ pub unsafe extern "C" fn tmnet_engine_reconstruct(
     out_mesh: *mut *mut tmnet_mesh,
 ) -> tmnet_result {
     ffi::guard("tmnet_engine_reconstruct", || {
-        let e = handle::acquire(engine, "engine")?;
-        // Safety: `image` is NULL or a readable tmnet_image (the caller's contract).
-        let img = unsafe { ffi::in_ref(image, "image")? };
-        let out = ffi::out_ptr(out_mesh, "out_mesh")?;
-        // Safety: `options` is NULL or a valid options struct (the caller's contract).
-        let opts = unsafe { reconstruct_options(options, &e.engine)? };
-        // Safety: `image->data` is NULL or valid for `data_len` bytes (the caller's contract).
-        let data = unsafe { ffi::in_slice(img.data, img.data_len, "image->data")? };
-        let format = match img.format {
-            TMNET_PIXEL_FORMAT_RGBA8 => PixelFormat::Rgba8,
-            TMNET_PIXEL_FORMAT_RGB8 => PixelFormat::Rgb8,
-            other => {
-                return Err(invalid(format!(
-                    "image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"
-                )))
-            }
-        };
-        let (width, height) = (img.width as usize, img.height as usize);
-        let stride = if img.stride == 0 {
-            width
-                .checked_mul(format.channels())
-                .ok_or_else(|| invalid("image width overflows the row size"))?
-        } else {
-            img.stride
-        };
-        let view = ImageView {
-            data,
-            width,
-            height,
-            stride,
-            format,
-        };
-        let rec = e.engine.reconstruct(&view, &opts)?;
-        let h = handle::publish(tmnet_mesh::new(rec));
-        // Safety: checked non-NULL and aligned; writable by the caller's contract.
-        unsafe { out.write(h) };
-        Ok(())
+        // Safety: forwarded contract; no mask, default framing.
+        unsafe { reconstruct(engine, image, std::ptr::null(), 0, std::ptr::null(), options, out_mesh) }
     })
+}
+
+/// Frame `image` and reconstruct a mesh from it; write a new mesh handle to `*out_mesh` (release
+/// it with `tmnet_mesh_free`).
+///
+/// Framing (the core's, shared with the CLI and the wasm bindings): the object's silhouette is
+/// `mask` when it is not NULL (`mask_len` = `width * height` bytes, one per pixel, row-major and
+/// packed whatever the image's stride; 255 = object, 0 = background, values between blend; a pixel
+/// belongs to the object's bounding box from 128), else the alpha channel when some pixel is not
+/// opaque, else an estimate from the colour of the image border (`tmnet_mesh_mask_source` then
+/// says `TMNET_MASK_SOURCE_BORDER_ESTIMATE`: unreliable on cluttered photos). The object is cropped
+/// and centred so that its larger side covers `framing->fill` of the frame, composited onto the
+/// model's background and resized to the model's input. `framing` may be NULL (defaults);
+/// `framing->frame = 0` hands the image to the engine as it is (`mask` must then be NULL).
+/// `options` may be NULL (defaults).
+///
+/// Errors: as `tmnet_engine_reconstruct`, plus `INVALID_MASK` (`mask_len` is not `width * height`,
+/// no pixel of the mask is object) and `INVALID_OPTIONS` (`fill` out of range, a mask with
+/// `frame = 0`).
+///
+/// Thread safety: may be called from any number of threads at once on the same engine.
+///
+/// # Safety
+///
+/// As `tmnet_engine_reconstruct`; `mask` must be NULL or valid for reads of `mask_len` bytes,
+/// `framing` NULL or a valid framing options struct.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_reconstruct_framed(
+    engine: *const tmnet_engine,
+    image: *const tmnet_image,
+    mask: *const u8,
+    mask_len: usize,
+    framing: *const tmnet_framing_options,
+    options: *const tmnet_reconstruct_options,
+    out_mesh: *mut *mut tmnet_mesh,
+) -> tmnet_result {
+    ffi::guard("tmnet_engine_reconstruct_framed", || {
+        // Safety: forwarded contract.
+        unsafe { reconstruct(engine, image, mask, mask_len, framing, options, out_mesh) }
+    })
+}
+
+/// The body of both reconstruct functions.
+///
+/// # Safety
+///
+/// The contract of `tmnet_engine_reconstruct_framed`.
+unsafe fn reconstruct(
+    engine: *const tmnet_engine,
+    image: *const tmnet_image,
+    mask: *const u8,
+    mask_len: usize,
+    framing: *const tmnet_framing_options,
+    options: *const tmnet_reconstruct_options,
+    out_mesh: *mut *mut tmnet_mesh,
+) -> FfiResult {
+    let e = handle::acquire(engine, "engine")?;
+    // Safety: `image` is NULL or a readable tmnet_image (the caller's contract).
+    let img = unsafe { ffi::in_ref(image, "image")? };
+    let out = ffi::out_ptr(out_mesh, "out_mesh")?;
+    // Safety: `options` is NULL or a valid options struct (the caller's contract).
+    let opts = unsafe { reconstruct_options(options, &e.engine)? };
+    // Safety: `framing` is NULL or a valid framing options struct (the caller's contract).
+    let fo = unsafe { framing_options(framing, &e.engine)? };
+    let mask = if mask.is_null() {
+        None
+    } else {
+        // Safety: not NULL; valid for `mask_len` bytes (the caller's contract).
+        Some(unsafe { ffi::in_slice(mask, mask_len, "mask")? })
+    };
+    // Safety: `image->data` is NULL or valid for `data_len` bytes (the caller's contract).
+    let data = unsafe { ffi::in_slice(img.data, img.data_len, "image->data")? };
+    let format = match img.format {
+        TMNET_PIXEL_FORMAT_RGBA8 => PixelFormat::Rgba8,
+        TMNET_PIXEL_FORMAT_RGB8 => PixelFormat::Rgb8,
+        other => {
+            return Err(invalid(format!(
+                "image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"
+            )))
+        }
+    };
+    let (width, height) = (img.width as usize, img.height as usize);
+    let stride = if img.stride == 0 {
+        width
+            .checked_mul(format.channels())
+            .ok_or_else(|| invalid("image width overflows the row size"))?
+    } else {
+        img.stride
+    };
+    let view = ImageView {
+        data,
+        width,
+        height,
+        stride,
+        format,
+    };
+    let (rec, source) = match fo {
+        Some(fo) => {
+            let f = framing::frame(&view, mask.map(MaskView::U8), &fo)?;
+            (e.engine.reconstruct(&f.view(), &opts)?, Some(f.mask_source))
+        }
+        None if mask.is_some() => {
+            return Err(Failure::new(
+                tmnet_result::InvalidOptions,
+                "a mask was given with framing->frame = 0: the mask needs framing",
+            ))
+        }
+        None => (e.engine.reconstruct(&view, &opts)?, None),
+    };
+    let h = handle::publish(tmnet_mesh::new(rec, source));
+    // Safety: checked non-NULL and aligned; writable by the caller's contract.
+    unsafe { out.write(h) };
+    Ok(())
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@ use std::os::raw::c_char;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use tmnet_lite::framing::MaskSource;
 use tmnet_lite::mesh::{obj, ply};
 use tmnet_lite::{Mesh, Reconstruction};
 
@@ -20,11 +21,13 @@ use crate::result::tmnet_result;
 /// A mesh is immutable: any number of threads may read one mesh at the same time.
 pub struct tmnet_mesh {
     rec: Reconstruction,
+    /// Where the framing's silhouette came from; `None` when the image was not framed.
+    mask_source: Option<MaskSource>,
 }
 
 impl tmnet_mesh {
-    pub(crate) fn new(rec: Reconstruction) -> Self {
-        tmnet_mesh { rec }
+    pub(crate) fn new(rec: Reconstruction, mask_source: Option<MaskSource>) -> Self {
+        tmnet_mesh { rec, mask_source }
     }
 }
 
@@ -41,6 +44,20 @@ pub const TMNET_MESH_FORMAT_OBJ: tmnet_mesh_format = 0;
 pub const TMNET_MESH_FORMAT_PLY: tmnet_mesh_format = 1;
 /// Stanford PLY, ASCII, with the same elements as `TMNET_MESH_FORMAT_PLY`.
 pub const TMNET_MESH_FORMAT_PLY_ASCII: tmnet_mesh_format = 2;
+
+/// Where the silhouette of a framed image came from (one of the `TMNET_MASK_SOURCE_*` values).
+pub type tmnet_mask_source = u32;
+/// The image was not framed (`tmnet_framing_options.frame = 0`).
+pub const TMNET_MASK_SOURCE_UNFRAMED: tmnet_mask_source = 0;
+/// The mask given to `tmnet_engine_reconstruct_framed`.
+pub const TMNET_MASK_SOURCE_GIVEN: tmnet_mask_source = 1;
+/// The image's alpha channel (some pixel is not opaque).
+pub const TMNET_MASK_SOURCE_ALPHA: tmnet_mask_source = 2;
+/// Estimated from the colour of the image border (no mask, an opaque image): unreliable on
+/// cluttered photos; give a mask or an image with transparency for a reliable result.
+pub const TMNET_MASK_SOURCE_BORDER_ESTIMATE: tmnet_mask_source = 3;
+/// The border estimate found no object, or almost only object: the whole image was used.
+pub const TMNET_MASK_SOURCE_WHOLE_IMAGE: tmnet_mask_source = 4;
 
 /// Milliseconds spent in each step of a reconstruction (zeros for steps that did not run).
 #[repr(C)]
@@ -348,6 +365,32 @@ pub unsafe extern "C" fn tmnet_mesh_isa_name(mesh: *const tmnet_mesh, out_name: 
         let out = ffi::out_ptr(out_name, "out_name")?;
         // Safety: checked non-NULL and aligned; writable by the caller's contract.
         unsafe { out.write(isa_cname(m.rec.isa).as_ptr()) };
+        Ok(())
+    })
+}
+
+/// Write where the framing's silhouette came from (a `TMNET_MASK_SOURCE_*` value) to
+/// `*out_source`.
+///
+/// Thread safety: may be called from any thread, concurrently with any other call.
+///
+/// # Safety
+///
+/// `out_source` must be NULL or valid for one write.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_mesh_mask_source(mesh: *const tmnet_mesh, out_source: *mut tmnet_mask_source) -> tmnet_result {
+    ffi::guard("tmnet_mesh_mask_source", || {
+        let m = handle::acquire(mesh, "mesh")?;
+        let out = ffi::out_ptr(out_source, "out_source")?;
+        let v = match m.mask_source {
+            None => TMNET_MASK_SOURCE_UNFRAMED,
+            Some(MaskSource::Given) => TMNET_MASK_SOURCE_GIVEN,
+            Some(MaskSource::Alpha) => TMNET_MASK_SOURCE_ALPHA,
+            Some(MaskSource::BorderEstimate) => TMNET_MASK_SOURCE_BORDER_ESTIMATE,
+            Some(MaskSource::None) => TMNET_MASK_SOURCE_WHOLE_IMAGE,
+        };
+        // Safety: checked non-NULL and aligned; writable by the caller's contract.
+        unsafe { out.write(v) };
         Ok(())
     })
 }

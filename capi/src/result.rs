@@ -55,6 +55,9 @@ pub enum tmnet_result {
     DegenerateMesh = 109,
     /// A limit on untrusted input was exceeded (image pixels, tensor count or size).
     LimitExceeded = 110,
+    /// The framing's mask is unusable: a mask of the wrong length, or no object pixel in it (a
+    /// given mask that is all background, a fully transparent image).
+    InvalidMask = 111,
     /// An engine error of a kind this version of the C API does not know yet.
     Other = 199,
 }
@@ -62,7 +65,7 @@ pub enum tmnet_result {
 impl tmnet_result {
     /// Every code, in numeric order. (A function, not an associated const, so that cbindgen does
     /// not export it.)
-    pub fn all() -> [tmnet_result; 19] {
+    pub fn all() -> [tmnet_result; 20] {
         [
             tmnet_result::Ok,
             tmnet_result::NullArgument,
@@ -82,6 +85,7 @@ impl tmnet_result {
             tmnet_result::InvalidPoints,
             tmnet_result::DegenerateMesh,
             tmnet_result::LimitExceeded,
+            tmnet_result::InvalidMask,
             tmnet_result::Other,
         ]
     }
@@ -101,6 +105,7 @@ impl tmnet_result {
             K::InvalidPoints => tmnet_result::InvalidPoints,
             K::DegenerateMesh => tmnet_result::DegenerateMesh,
             K::LimitExceeded => tmnet_result::LimitExceeded,
+            K::InvalidMask => tmnet_result::InvalidMask,
             _ => tmnet_result::Other,
         }
     }
@@ -131,6 +136,7 @@ impl tmnet_result {
             tmnet_result::InvalidPoints => c"the input point cloud is invalid",
             tmnet_result::DegenerateMesh => c"the mesh is degenerate",
             tmnet_result::LimitExceeded => c"a limit on untrusted input was exceeded",
+            tmnet_result::InvalidMask => c"the framing mask is invalid or empty",
             tmnet_result::Other => c"engine error",
         }
     }

@@ -8,6 +8,7 @@ use std::os::raw::c_char;
 use std::ptr;
 
 use tmnet_lite::format::MetaValue;
+use tmnet_lite::framing::{self, Framed, FramingOptions, MaskView};
 use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, ReconstructOptions, Weights, WeightsWriter};
 use tmnet_lite_capi::*;
 
@@ -27,6 +28,11 @@ fn image(w: usize, h: usize) -> Vec<u8> {
         }
     }
     px
+}
+
+/// The image as `tmnet_engine_reconstruct` hands it to the engine: framed with the defaults.
+fn framed(engine: &Engine<'_>, px: &[u8], w: usize, h: usize) -> Framed {
+    framing::frame(&ImageView::rgba(px, w, h), None, &FramingOptions::for_model(engine.config())).unwrap()
 }
 
 fn last_error() -> String {
@@ -147,7 +153,7 @@ fn the_mesh_is_the_engines() {
         tau: Some([0.1, 0.04]),
         ..Default::default()
     };
-    let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &opts).unwrap();
+    let rec = engine.reconstruct(&framed(&engine, &px, w, h).view(), &opts).unwrap();
     assert!(
         rec.stats.pruned1 > 0 && rec.stats.pruned2 > 0 && rec.stats.refined_vertices > 0,
         "the test model prunes and refines: {:?}",
@@ -224,6 +230,113 @@ fn the_mesh_is_the_engines() {
     }
 }
 
+fn framing_options() -> tmnet_framing_options {
+    let mut o = std::mem::MaybeUninit::<tmnet_framing_options>::uninit();
+    // Safety: a valid output; the call fills it completely.
+    assert_eq!(unsafe { tmnet_framing_options_default(o.as_mut_ptr()) }, tmnet_result::Ok);
+    // Safety: initialised by the call above.
+    unsafe { o.assume_init() }
+}
+
+/// `tmnet_engine_reconstruct_framed`: OBJ bytes and the mask source, or the code.
+fn reconstruct_framed(
+    e: *const tmnet_engine,
+    img: &tmnet_image,
+    mask: Option<&[u8]>,
+    fo: Option<&tmnet_framing_options>,
+) -> Result<(Vec<u8>, tmnet_mask_source), tmnet_result> {
+    let mut ro = reconstruct_options();
+    ro.num_samples = 500;
+    let mut m = ptr::null_mut();
+    // Safety: valid image, mask, options and output.
+    let r = unsafe {
+        tmnet_engine_reconstruct_framed(
+            e,
+            img,
+            mask.map_or(ptr::null(), |m| m.as_ptr()),
+            mask.map_or(0, |m| m.len()),
+            fo.map_or(ptr::null(), |o| o as *const _),
+            &ro,
+            &mut m,
+        )
+    };
+    if r != tmnet_result::Ok {
+        assert!(m.is_null(), "output written on failure");
+        return Err(r);
+    }
+    // Safety: `m` is a live mesh; the outputs are valid locals or buffers of the given length.
+    unsafe {
+        let (mut size, mut written, mut source) = (0, 0, 99);
+        assert_eq!(tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_OBJ, &mut size), tmnet_result::Ok);
+        let mut buf = vec![0u8; size];
+        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_OBJ, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_mask_source(m, &mut source), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
+        Ok((buf, source))
+    }
+}
+
+#[test]
+fn framing_is_the_cores() {
+    let (w, h) = (60, 44);
+    let px = image(w, h);
+    let img = c_image(&px, w, h);
+    let e = new_engine(model(), Some(&engine_options(1, None))).unwrap();
+    let engine = Engine::new(Weights::from_bytes(model()).unwrap(), EngineOptions { threads: 1, clock: None, ..Default::default() }).unwrap();
+    let opts = ReconstructOptions { num_samples: Some(500), ..Default::default() };
+    let obj = |view: &ImageView<'_>| tmnet_lite::mesh::obj::write(&engine.reconstruct(view, &opts).unwrap().mesh);
+    let defaults = FramingOptions::for_model(engine.config());
+
+    // NULL framing options = the defaults = the alpha channel's silhouette.
+    let (a, source) = reconstruct_framed(e, &img, None, None).unwrap();
+    assert_eq!((a.clone(), source), (obj(&framed(&engine, &px, w, h).view()), TMNET_MASK_SOURCE_ALPHA));
+    assert_eq!(reconstruct_framed(e, &img, None, Some(&framing_options())).unwrap().0, a);
+    // A mask (the left half of the image), crop off, another fill.
+    let mask: Vec<u8> = (0..w * h).map(|i| if i % w < w / 2 { 255 } else { 0 }).collect();
+    let mut fo = framing_options();
+    fo.fill = 0.5;
+    fo.crop = 0;
+    let (b, source) = reconstruct_framed(e, &img, Some(&mask), Some(&fo)).unwrap();
+    let f = framing::frame(&ImageView::rgba(&px, w, h), Some(MaskView::U8(&mask)), &FramingOptions { fill: 0.5, crop: false, ..defaults }).unwrap();
+    assert_eq!((b, source), (obj(&f.view()), TMNET_MASK_SOURCE_GIVEN));
+    // frame = 0: the image as it is.
+    let mut raw = framing_options();
+    raw.frame = 0;
+    let (c, source) = reconstruct_framed(e, &img, None, Some(&raw)).unwrap();
+    assert_eq!((c, source), (obj(&ImageView::rgba(&px, w, h)), TMNET_MASK_SOURCE_UNFRAMED));
+    // An opaque image: the border estimate.
+    let opaque: Vec<u8> = px.chunks(4).flat_map(|p| if p[3] == 255 { [p[0], p[1], p[2], 255] } else { [250, 250, 250, 255] }).collect();
+    assert_eq!(reconstruct_framed(e, &c_image(&opaque, w, h), None, None).unwrap().1, TMNET_MASK_SOURCE_BORDER_ESTIMATE);
+
+    // Errors, each with its code and a message naming the function.
+    let empty = vec![0u8; w * h];
+    let transparent = vec![0u8; w * h * 4];
+    let mut bad_fill = framing_options();
+    bad_fill.fill = 1.5;
+    let mut bad_size = framing_options();
+    bad_size.struct_size = 3;
+    for (what, im, mask, fo, code) in [
+        ("short mask", &img, Some(&mask[1..]), None, tmnet_result::InvalidMask),
+        ("empty mask", &img, Some(&empty[..]), None, tmnet_result::InvalidMask),
+        ("mask without framing", &img, Some(&mask[..]), Some(&raw), tmnet_result::InvalidOptions),
+        ("fill 1.5", &img, None, Some(&bad_fill), tmnet_result::InvalidOptions),
+        ("uninitialised framing options", &img, None, Some(&bad_size), tmnet_result::InvalidArgument),
+        ("transparent image", &c_image(&transparent, w, h), None, None, tmnet_result::InvalidMask),
+    ] {
+        assert_eq!(reconstruct_framed(e, im, mask, fo).unwrap_err(), code, "{what}");
+        assert!(last_error().starts_with("tmnet_engine_reconstruct_framed: "), "{what}: {}", last_error());
+    }
+    assert_eq!(reconstruct(e, &c_image(&transparent, w, h), None).unwrap_err(), tmnet_result::InvalidMask);
+    assert!(last_error().starts_with("tmnet_engine_reconstruct: "), "{}", last_error());
+    let mut source = 0;
+    // Safety: NULL outputs and a freed-or-foreign handle are refused without being dereferenced.
+    unsafe {
+        assert_eq!(tmnet_mesh_mask_source(ptr::null(), &mut source), tmnet_result::NullArgument);
+        assert_eq!(tmnet_framing_options_default(ptr::null_mut()), tmnet_result::NullArgument);
+        assert_eq!(tmnet_engine_free(e), tmnet_result::Ok);
+    }
+}
+
 #[test]
 fn options_map_to_the_engine() {
     let (w, h) = (40, 40);
@@ -286,7 +399,7 @@ fn options_map_to_the_engine() {
             ..opts.clone()
         };
         let m = reconstruct(e, &c_image(&px, w, h), Some(&ro)).unwrap();
-        let rec = engine.reconstruct(&ImageView::rgba(&px, w, h), &opts).unwrap();
+        let rec = engine.reconstruct(&framed(&engine, &px, w, h).view(), &opts).unwrap();
         let (mut nf, mut nv) = (0, 0);
         // Safety: live mesh, valid outputs.
         unsafe {
@@ -299,7 +412,7 @@ fn options_map_to_the_engine() {
     // NULL options = the defaults.
     let m = reconstruct(e, &c_image(&px, w, h), None).unwrap();
     let rec = engine
-        .reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default())
+        .reconstruct(&framed(&engine, &px, w, h).view(), &ReconstructOptions::default())
         .unwrap();
     let mut nf = 0;
     // Safety: live handles, valid output.
@@ -400,6 +513,7 @@ fn result_codes_are_stable() {
         (tmnet_result::InvalidPoints, 108),
         (tmnet_result::DegenerateMesh, 109),
         (tmnet_result::LimitExceeded, 110),
+        (tmnet_result::InvalidMask, 111),
         (tmnet_result::Other, 199),
     ];
     assert_eq!(expected.len(), tmnet_result::all().len());

@@ -69,7 +69,7 @@ pub fn core_code(e: &tmnet_lite::Error) -> Code {
     use tmnet_lite::ErrorKind as K;
     match e.kind() {
         K::Format | K::UnsupportedVersion | K::Checksum | K::MissingTensor | K::ShapeMismatch | K::Config => Code::Model,
-        K::InvalidImage => Code::Input,
+        K::InvalidImage | K::InvalidMask => Code::Input,
         K::LimitExceeded => Code::Limit,
         K::InvalidOptions => Code::Usage,
         _ => Code::Failure,

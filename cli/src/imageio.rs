@@ -1,60 +1,29 @@
-//! Reading input images and framing them the way the model was trained.
+//! Reading input images and mask files: files -> pixels. Framing itself (mask choice, crop,
+//! centre, composite, resampling) is the core's [`tmnet_lite::framing`], shared with the wasm
+//! bindings and the C API, so one photo gives one mesh in every front end.
 //!
 //! 1. The header is read first and the pixel count checked against the limit *before* any pixel is
 //!    decoded (a 30000x30000 header costs a few bytes of I/O, not 3.6 GB).
 //! 2. The image is decoded with allocation limits, and its EXIF orientation applied.
-//! 3. The object's silhouette (the *mask*) comes from, in order: `--mask FILE`, the image's alpha
-//!    channel when it has a non-opaque one, or an estimate of the background colour from the image
-//!    border (with a warning).
-//! 4. The object is cropped and centred so that the larger side of its bounding box covers `fill`
-//!    of the frame (training renders: object centred, 60-80 % of the frame), then composited onto
-//!    the model's background colour outside the mask, at the model's input size.
+//! 3. A `--mask FILE` is decoded to one grey level per pixel (its alpha channel when it has
+//!    transparency, luma otherwise) and fitted to the image with the core's
+//!    [`framing::resize_mask`].
+//! 4. [`frame`] hands the pixels and the mask to [`framing::frame`] and words its warnings for the
+//!    command line.
 
 use std::io::Cursor;
 use std::path::Path;
 
-use image::imageops::FilterType;
-use image::{DynamicImage, GrayImage, ImageDecoder, ImageReader, Limits, RgbImage, RgbaImage};
+use image::{DynamicImage, ImageDecoder, ImageReader, Limits, RgbImage, RgbaImage};
+use tmnet_lite::framing::{self, FramingWarning, MaskSource, MaskView};
+use tmnet_lite::ImageView;
 
-use crate::exit::{CliError, CliResult, Code};
+use crate::exit::{from_core, CliError, CliResult, Code};
 use crate::files;
 
-/// How the input is turned into the model's view.
-#[derive(Debug, Clone)]
-pub struct FramingOptions {
-    /// Larger silhouette extent as a fraction of the frame.
-    pub fill: f32,
-    /// Skip cropping: keep the whole image (padded to a square).
-    pub crop: bool,
-    /// Background colour of the model.
-    pub background: [u8; 3],
-    /// Output side (the model's input size).
-    pub size: u32,
-}
-
-/// Where the mask came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MaskSource {
-    /// `--mask FILE`.
-    File,
-    /// The image's alpha channel.
-    Alpha,
-    /// Estimated from the border colour.
-    BorderEstimate,
-    /// No usable mask: the whole image is the object.
-    None,
-}
-
-impl MaskSource {
-    pub fn name(self) -> &'static str {
-        match self {
-            MaskSource::File => "file",
-            MaskSource::Alpha => "alpha",
-            MaskSource::BorderEstimate => "border-estimate",
-            MaskSource::None => "none",
-        }
-    }
-}
+/// How the input is turned into the model's view: the core's options (`--fill`, `--no-crop`, the
+/// model's background and input size).
+pub use tmnet_lite::framing::FramingOptions;
 
 /// A decoded, oriented image.
 #[derive(Debug)]
@@ -64,7 +33,7 @@ pub struct Loaded {
     pub has_alpha: bool,
 }
 
-/// The model's view of one input.
+/// The model's view of one input: the core's [`framing::Framed`] as the CLI reports it.
 #[derive(Debug)]
 pub struct Framed {
     /// `size x size` RGB, composited onto the background.
@@ -78,6 +47,17 @@ pub struct Framed {
     pub source_size: [u32; 2],
     /// Human-readable warnings (also printed).
     pub warnings: Vec<String>,
+}
+
+impl Framed {
+    /// The `image.mask` name of `--json`: `file` for `--mask FILE`, otherwise the core's
+    /// (`alpha`, `border-estimate`, `none`).
+    pub fn mask_name(&self) -> &'static str {
+        match self.mask_source {
+            MaskSource::Given => "file",
+            s => s.as_str(),
+        }
+    }
 }
 
 /// Read an image file: a regular file of at most [`files::IMAGE_LIMIT`] bytes (exit 3, or 4 when
@@ -282,217 +262,52 @@ fn image_error(e: image::ImageError, what: &str) -> CliError {
     CliError::msg(code, format!("{what}: {e}"))
 }
 
-/// Read a mask file: grey levels (white = object), any format, resized to `w x h` if needed.
-pub fn load_mask(path: &Path, w: u32, h: u32, max_pixels: u64, warnings: &mut Vec<String>) -> CliResult<Vec<f32>> {
+/// Read a mask file: one grey level per pixel of the `w x h` image (white = object). A mask with
+/// transparency gives its alpha channel, any other its luma; a mask of another size is resized
+/// with the core's triangle filter (a warning when the aspect ratio differs).
+pub fn load_mask(path: &Path, w: u32, h: u32, max_pixels: u64, warnings: &mut Vec<String>) -> CliResult<Vec<u8>> {
     let m = load(path, max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context("mask") })?;
     let (mw, mh) = m.rgba.dimensions();
-    // A mask with transparency: alpha is the mask; otherwise luma.
-    let grey: GrayImage = if m.has_alpha {
-        GrayImage::from_fn(mw, mh, |x, y| image::Luma([m.rgba.get_pixel(x, y)[3]]))
-    } else {
-        DynamicImage::ImageRgba8(m.rgba).into_luma8()
-    };
-    let grey = if (mw, mh) != (w, h) {
-        let ra = mw as f32 / mh as f32;
-        let rb = w as f32 / h as f32;
-        if (ra / rb - 1.0).abs() > 0.02 {
-            warnings.push(format!(
-                "mask {} is {mw}x{mh} but the image is {w}x{h} (different aspect ratio); stretching it to fit",
-                path.display()
-            ));
-        }
-        image::imageops::resize(&grey, w, h, FilterType::Triangle)
-    } else {
-        grey
-    };
-    Ok(grey.pixels().map(|p| p[0] as f32 / 255.0).collect())
+    let grey: Vec<u8> = if m.has_alpha { m.rgba.pixels().map(|p| p[3]).collect() } else { DynamicImage::ImageRgba8(m.rgba).into_luma8().into_raw() };
+    if (mw, mh) == (w, h) {
+        return Ok(grey);
+    }
+    let ra = mw as f32 / mh as f32;
+    let rb = w as f32 / h as f32;
+    if (ra / rb - 1.0).abs() > 0.02 {
+        warnings.push(format!("mask {} is {mw}x{mh} but the image is {w}x{h} (different aspect ratio); stretching it to fit", path.display()));
+    }
+    framing::resize_mask(&grey, mw, mh, w, h).map_err(|e| from_core(e, format!("mask {}", path.display())))
 }
 
-/// Estimate the background from the border: the per-channel median colour of a thin frame of pixels,
-/// and a distance threshold from the spread of the border's colours. Returns the soft mask (0/1), the
-/// colour and the threshold.
-pub fn border_mask(img: &RgbaImage) -> (Vec<f32>, [u8; 3], f32) {
-    let (w, h) = img.dimensions();
-    let band = (w.min(h) / 50).max(1);
-    let mut border: Vec<[u8; 3]> = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            if x < band || y < band || x >= w - band.min(w) || y >= h - band.min(h) {
-                let p = img.get_pixel(x, y);
-                border.push([p[0], p[1], p[2]]);
-            }
-        }
-    }
-    let mut bg = [0u8; 3];
-    for (c, slot) in bg.iter_mut().enumerate() {
-        let mut v: Vec<u8> = border.iter().map(|p| p[c]).collect();
-        v.sort_unstable();
-        *slot = v[v.len() / 2];
-    }
-    let dist = |p: &[u8]| -> f32 {
-        let d: f32 = (0..3).map(|c| (p[c] as f32 - bg[c] as f32).powi(2)).sum();
-        d.sqrt()
-    };
-    let mut bd: Vec<f32> = border.iter().map(|p| dist(p)).collect();
-    bd.sort_by(|a, b| a.total_cmp(b));
-    let p90 = bd[(bd.len() * 9 / 10).min(bd.len() - 1)];
-    let threshold = (p90 * 1.5 + 12.0).clamp(24.0, 120.0);
-    let mut fg: Vec<bool> = img.pixels().map(|p| dist(&p.0) > threshold).collect();
-    clean_mask(&mut fg, w as usize, h as usize);
-    (fg.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect(), bg, threshold)
-}
-
-/// Label 4-connected components of `value` pixels; returns (labels, sizes, touches-border).
-fn components(m: &[bool], w: usize, h: usize, value: bool) -> (Vec<u32>, Vec<usize>, Vec<bool>) {
-    const NONE: u32 = u32::MAX;
-    let mut label = vec![NONE; m.len()];
-    let mut sizes = Vec::new();
-    let mut border = Vec::new();
-    let mut stack = Vec::new();
-    for start in 0..m.len() {
-        if m[start] != value || label[start] != NONE {
-            continue;
-        }
-        let id = sizes.len() as u32;
-        let (mut n, mut touches) = (0usize, false);
-        label[start] = id;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            n += 1;
-            let (x, y) = (i % w, i / w);
-            if x == 0 || y == 0 || x == w - 1 || y == h - 1 {
-                touches = true;
-            }
-            let mut visit = |j: usize| {
-                if m[j] == value && label[j] == NONE {
-                    label[j] = id;
-                    stack.push(j);
-                }
-            };
-            if x > 0 {
-                visit(i - 1);
-            }
-            if x + 1 < w {
-                visit(i + 1);
-            }
-            if y > 0 {
-                visit(i - w);
-            }
-            if y + 1 < h {
-                visit(i + w);
-            }
-        }
-        sizes.push(n);
-        border.push(touches);
-    }
-    (label, sizes, border)
-}
-
-/// Drop foreground specks (< 0.5 % of the largest component) and fill small enclosed holes
-/// (< 0.5 % of the foreground). Large holes stay: they are the topology the model should see.
-fn clean_mask(fg: &mut [bool], w: usize, h: usize) {
-    let (label, sizes, _) = components(fg, w, h, true);
-    let Some(&largest) = sizes.iter().max() else { return };
-    let keep: Vec<bool> = sizes.iter().map(|&s| s * 200 >= largest).collect();
-    for (p, &l) in fg.iter_mut().zip(&label) {
-        if *p && !keep[l as usize] {
-            *p = false;
-        }
-    }
-    let area = fg.iter().filter(|&&b| b).count();
-    let (label, sizes, border) = components(fg, w, h, false);
-    for (p, &l) in fg.iter_mut().zip(&label) {
-        if !*p && !border[l as usize] && sizes[l as usize] * 200 < area {
-            *p = true;
-        }
+/// The command-line wording of a framing warning (the border estimate names `--mask FILE`).
+fn warning_text(w: &FramingWarning) -> String {
+    match w {
+        FramingWarning::BorderEstimate { background: b, threshold } => format!(
+            "the image has no alpha channel and no --mask was given: estimating the background from the image border \
+             (colour #{:02x}{:02x}{:02x}, threshold {threshold:.0}); the silhouette may be wrong on cluttered photos; pass --mask FILE \
+             or an image with transparency for a reliable result",
+            b[0], b[1], b[2]
+        ),
+        other => other.to_string(),
     }
 }
 
-/// Bounding box (x0, y0, x1, y1 exclusive) of mask values >= 0.5.
-fn bbox(mask: &[f32], w: u32, h: u32) -> Option<[u32; 4]> {
-    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0u32, 0u32);
-    for y in 0..h {
-        for x in 0..w {
-            if mask[(y * w + x) as usize] >= 0.5 {
-                x0 = x0.min(x);
-                y0 = y0.min(y);
-                x1 = x1.max(x + 1);
-                y1 = y1.max(y + 1);
-            }
-        }
-    }
-    (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
-}
-
-/// Frame `img` for the model: choose the mask, crop and centre, composite, resize to `opts.size`.
+/// Frame `img` for the model with the core's [`framing::frame`]: the mask from `mask_file`, else
+/// the image's non-opaque alpha, else the border estimate; crop and centre, composite, resize to
+/// `opts.size`. An empty mask is an input error (exit 3).
 pub fn frame(img: &Loaded, mask_file: Option<&Path>, opts: &FramingOptions, max_pixels: u64) -> CliResult<Framed> {
     let (w, h) = img.rgba.dimensions();
     let mut warnings = Vec::new();
-    let (mut mask, mut source) = if let Some(p) = mask_file {
-        (load_mask(p, w, h, max_pixels, &mut warnings)?, MaskSource::File)
-    } else if img.has_alpha {
-        (img.rgba.pixels().map(|p| p[3] as f32 / 255.0).collect(), MaskSource::Alpha)
-    } else {
-        let (m, bg, t) = border_mask(&img.rgba);
-        warnings.push(format!(
-            "the image has no alpha channel and no --mask was given: estimating the background from the image border \
-             (colour #{:02x}{:02x}{:02x}, threshold {t:.0}); the silhouette may be wrong on cluttered photos; pass --mask FILE \
-             or an image with transparency for a reliable result",
-            bg[0], bg[1], bg[2]
-        ));
-        (m, MaskSource::BorderEstimate)
-    };
-    let mut bb = bbox(&mask, w, h);
-    let covered = mask.iter().filter(|&&m| m >= 0.5).count() as f64 / (w as f64 * h as f64);
-    if source == MaskSource::BorderEstimate && (bb.is_none() || covered > 0.95) {
-        warnings.push(if bb.is_none() {
-            "no object found against the estimated background; using the whole image".to_string()
-        } else {
-            "the estimated object covers almost the whole image; using the whole image unmasked".to_string()
-        });
-        mask = vec![1.0; (w * h) as usize];
-        source = MaskSource::None;
-        bb = None;
-    } else if bb.is_none() {
-        return Err(CliError::msg(
-            Code::Input,
-            format!("the {} mask is empty: no pixel belongs to the object", source.name()),
-        ));
-    }
-    // The square crop (source pixels).
-    let (cx, cy, side) = match (opts.crop, bb) {
-        (true, Some([x0, y0, x1, y1])) => {
-            let ext = (x1 - x0).max(y1 - y0) as f32;
-            ((x0 + x1) as f32 / 2.0, (y0 + y1) as f32 / 2.0, (ext / opts.fill).max(1.0))
-        }
-        _ => (w as f32 / 2.0, h as f32 / 2.0, w.max(h) as f32),
-    };
-    let (sx, sy) = (cx - side / 2.0, cy - side / 2.0);
-    // Part of the crop inside the image.
-    let ix0 = sx.floor().max(0.0) as u32;
-    let iy0 = sy.floor().max(0.0) as u32;
-    let ix1 = ((sx + side).ceil().max(0.0) as u32).min(w);
-    let iy1 = ((sy + side).ceil().max(0.0) as u32).min(h);
-    let bg = opts.background;
-    let mut part = RgbImage::new((ix1 - ix0).max(1), (iy1 - iy0).max(1));
-    for y in iy0..iy1 {
-        for x in ix0..ix1 {
-            let p = img.rgba.get_pixel(x, y);
-            let m = mask[(y * w + x) as usize].clamp(0.0, 1.0);
-            let px = [0, 1, 2].map(|c| (p[c] as f32 * m + bg[c] as f32 * (1.0 - m)).round().clamp(0.0, 255.0) as u8);
-            part.put_pixel(x - ix0, y - iy0, image::Rgb(px));
-        }
-    }
-    let n = opts.size;
-    let scale = n as f32 / side;
-    let pw = (((ix1 - ix0) as f32 * scale).round() as u32).clamp(1, n);
-    let ph = (((iy1 - iy0) as f32 * scale).round() as u32).clamp(1, n);
-    let part = image::imageops::resize(&part, pw, ph, FilterType::Triangle);
-    let mut out = RgbImage::from_pixel(n, n, image::Rgb(bg));
-    let ox = (((ix0 as f32 - sx) * scale).round() as i64).clamp(0, (n - pw) as i64);
-    let oy = (((iy0 as f32 - sy) * scale).round() as i64).clamp(0, (n - ph) as i64);
-    image::imageops::replace(&mut out, &part, ox, oy);
-    Ok(Framed { rgb: out, mask_source: source, crop: [sx, sy, side], bbox: bb, source_size: [w, h], warnings })
+    let mask = mask_file.map(|p| load_mask(p, w, h, max_pixels, &mut warnings)).transpose()?;
+    let view = ImageView::rgba(img.rgba.as_raw(), w as usize, h as usize);
+    let f = framing::frame(&view, mask.as_deref().map(MaskView::U8), opts).map_err(|e| match mask_file {
+        Some(p) => from_core(e, format!("mask {}", p.display())),
+        None => from_core(e, "framing"),
+    })?;
+    warnings.extend(f.warnings.iter().map(warning_text));
+    let rgb = RgbImage::from_raw(f.size, f.size, f.rgb).expect("the core frames size x size RGB8 pixels");
+    Ok(Framed { rgb, mask_source: f.mask_source, crop: f.crop, bbox: f.bbox, source_size: f.source_size, warnings })
 }
 
 #[cfg(test)]
@@ -502,67 +317,38 @@ mod golden;
 mod tests {
     use super::*;
 
-    fn disc(w: u32, h: u32, cx: f32, cy: f32, r: f32, alpha: bool) -> RgbaImage {
-        RgbaImage::from_fn(w, h, |x, y| {
-            let inside = (x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2) < r * r;
-            match (inside, alpha) {
-                (true, _) => image::Rgba([200, 40, 40, 255]),
-                (false, true) => image::Rgba([0, 0, 0, 0]),
-                (false, false) => image::Rgba([250, 250, 250, 255]),
-            }
-        })
-    }
-
-    fn opts() -> FramingOptions {
-        FramingOptions { fill: 0.7, crop: true, background: [255, 255, 255], size: 64 }
-    }
-
-    fn extent(img: &RgbImage) -> (u32, u32, u32, u32) {
-        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
-        for (x, y, p) in img.enumerate_pixels() {
-            if p[1] < 128 {
-                x0 = x0.min(x);
-                y0 = y0.min(y);
-                x1 = x1.max(x + 1);
-                y1 = y1.max(y + 1);
-            }
-        }
-        (x0, y0, x1, y1)
-    }
-
+    /// The framing is the core's (tested there and by `golden`); the CLI adds its wording, the
+    /// `file` mask name and exit 3 for an empty mask file.
     #[test]
-    fn off_centre_object_is_centred_at_the_fill_fraction() {
-        for alpha in [true, false] {
-            let img = disc(300, 200, 60.0, 150.0, 30.0, alpha);
-            let loaded = Loaded { has_alpha: alpha, rgba: img };
-            let f = frame(&loaded, None, &opts(), u64::MAX).unwrap();
-            assert_eq!(f.mask_source, if alpha { MaskSource::Alpha } else { MaskSource::BorderEstimate });
-            assert_eq!(f.warnings.is_empty(), alpha);
-            let (x0, y0, x1, y1) = extent(&f.rgb);
-            let ext = (x1 - x0).max(y1 - y0) as f32 / 64.0;
-            assert!((ext - 0.7).abs() < 0.05, "extent {ext}");
-            let c = ((x0 + x1) as f32 / 2.0, (y0 + y1) as f32 / 2.0);
-            assert!((c.0 - 32.0).abs() <= 1.5 && (c.1 - 32.0).abs() <= 1.5, "centre {c:?}");
-            // Outside the object: the model's background.
-            assert_eq!(f.rgb.get_pixel(0, 0).0, [255, 255, 255]);
-        }
-    }
-
-    #[test]
-    fn holes_stay_and_specks_go() {
-        let mut m = vec![false; 100 * 100];
-        for y in 20..80 {
-            for x in 20..80 {
-                let hole = (40..60).contains(&x) && (40..60).contains(&y);
-                m[y * 100 + x] = !hole;
-            }
-        }
-        m[5 * 100 + 5] = true; // speck
-        m[25 * 100 + 25] = false; // pin hole
-        clean_mask(&mut m, 100, 100);
-        assert!(!m[505]);
-        assert!(m[25 * 100 + 25]);
-        assert!(!m[50 * 100 + 50], "the large hole is kept");
+    fn the_cli_words_the_core_framing() {
+        let disc = |alpha: bool| {
+            RgbaImage::from_fn(120, 80, |x, y| {
+                let inside = (x as f32 - 40.0).powi(2) + (y as f32 - 50.0).powi(2) < 400.0;
+                match (inside, alpha) {
+                    (true, _) => image::Rgba([200, 40, 40, 255]),
+                    (false, true) => image::Rgba([0, 0, 0, 0]),
+                    (false, false) => image::Rgba([250, 250, 250, 255]),
+                }
+            })
+        };
+        let opts = FramingOptions { fill: 0.7, crop: true, background: [255, 255, 255], size: 64 };
+        let opaque = Loaded { rgba: disc(false), has_alpha: false };
+        let f = frame(&opaque, None, &opts, u64::MAX).unwrap();
+        assert_eq!((f.mask_name(), f.warnings.len()), ("border-estimate", 1));
+        assert!(f.warnings[0].contains("--mask FILE"), "{:?}", f.warnings);
+        let alpha = Loaded { rgba: disc(true), has_alpha: true };
+        assert_eq!(frame(&alpha, None, &opts, u64::MAX).unwrap().mask_name(), "alpha");
+        let dir = std::env::temp_dir().join(format!("tmnet-imageio-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (full, empty) = (dir.join("full.png"), dir.join("empty.png"));
+        image::GrayImage::from_pixel(60, 40, image::Luma([255])).save(&full).unwrap();
+        image::GrayImage::from_pixel(120, 80, image::Luma([0])).save(&empty).unwrap();
+        let f = frame(&opaque, Some(&full), &opts, u64::MAX).unwrap();
+        assert_eq!((f.mask_name(), f.bbox, f.warnings.is_empty()), ("file", Some([0, 0, 120, 80]), true));
+        let e = frame(&opaque, Some(&empty), &opts, u64::MAX).unwrap_err();
+        assert_eq!(e.code, Code::Input, "{e}");
+        assert!(e.to_string().contains("empty.png") && e.to_string().contains("empty"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

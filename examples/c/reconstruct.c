@@ -7,6 +7,10 @@
  * so this example needs no image decoder. Convert a PNG with e.g.
  *   cargo run -p tmnet-lite-capi --example png_to_pam -- in.png in.pam
  *
+ * The image is framed by the library (tmnet_engine_reconstruct_framed) as the CLI and the browser
+ * frame it: the silhouette from --mask, else from the alpha channel, else from the border colour;
+ * the object is cropped, centred and composited onto the model's background.
+ *
  * Options:
  *   --ply PATH        also write binary PLY (through tmnet_mesh_write_buffer)
  *   --stages N        stages to run (default: all the model has)
@@ -17,6 +21,11 @@
  *   --threads N       kernel threads (default: all cores)
  *   --isa NAME        generic | avx2 | avx512 | neon (default: best available)
  *   --from-memory     load the model through tmnet_engine_new_from_memory instead of the path
+ *   --mask PATH       the object's silhouette: a grey PAM (P7, DEPTH 1) or PGM (P5), white = object,
+ *                     of the image's size
+ *   --fill X          the object's larger side as a fraction of the frame (default 0.7)
+ *   --no-crop         keep the whole image (padded to a square) instead of cropping to the object
+ *   --no-frame        hand the image to the engine as it is (no mask, crop or composite)
  *
  * Prints "key value" lines (vertices, faces, isa, timings) on stdout. Exit status 0 on success.
  * Build: see Makefile in this directory, or docs/c-api.md.
@@ -91,7 +100,7 @@ static unsigned char *read_file(const char *path, size_t *out_len) {
     return buf;
 }
 
-/* Next header token of a P6 file (skips blanks and # comments); 0 on success. */
+/* Next header token of a P5 / P6 file (skips blanks and # comments); 0 on success. */
 static int ppm_token(const unsigned char *b, size_t len, size_t *pos, unsigned long *out) {
     while (*pos < len && (b[*pos] == ' ' || b[*pos] == '\n' || b[*pos] == '\r' || b[*pos] == '\t' || b[*pos] == '#')) {
         if (b[*pos] == '#')
@@ -110,16 +119,17 @@ static int ppm_token(const unsigned char *b, size_t len, size_t *pos, unsigned l
     return 0;
 }
 
-static int read_image(const char *path, image_t *img) {
+/* Read an RGB(A) image (grey = 0) or a grey mask (grey = 1). */
+static int read_image(const char *path, image_t *img, int grey) {
     size_t len = 0, pos = 0;
     unsigned char *b = read_file(path, &len);
     if (b == NULL) return -1;
     unsigned long w = 0, h = 0, depth = 0, maxval = 0;
-    if (len > 3 && b[0] == 'P' && b[1] == '6') {
+    if (len > 3 && b[0] == 'P' && (b[1] == '6' || (grey && b[1] == '5'))) {
         pos = 2;
         if (ppm_token(b, len, &pos, &w) || ppm_token(b, len, &pos, &h) || ppm_token(b, len, &pos, &maxval)) goto bad;
         pos++; /* the single blank after MAXVAL */
-        depth = 3;
+        depth = b[1] == '6' ? 3 : 1;
     } else if (len > 3 && b[0] == 'P' && b[1] == '7' && b[2] == '\n') {
         pos = 3;
         for (;;) {
@@ -140,7 +150,8 @@ static int read_image(const char *path, image_t *img) {
     } else {
         goto bad;
     }
-    if (w == 0 || h == 0 || (depth != 3 && depth != 4) || maxval != 255) goto bad;
+    if (w == 0 || h == 0 || maxval != 255) goto bad;
+    if (grey ? depth != 1 : depth != 3 && depth != 4) goto bad;
     size_t need = (size_t)w * h * depth;
     if (len - pos < need) goto bad;
     memmove(b, b + pos, need);
@@ -151,7 +162,8 @@ static int read_image(const char *path, image_t *img) {
     img->channels = (uint32_t)depth;
     return 0;
 bad:
-    fprintf(stderr, "%s: not a PAM (P7, depth 3 or 4) or PPM (P6) file with MAXVAL 255\n", path);
+    fprintf(stderr, grey ? "%s: not a grey PAM (P7, depth 1) or PGM (P5) file with MAXVAL 255\n"
+                         : "%s: not a PAM (P7, depth 3 or 4) or PPM (P6) file with MAXVAL 255\n", path);
     free(b);
     return -1;
 }
@@ -162,25 +174,30 @@ int main(int argc, char **argv) {
     if (argc < 4) {
         fprintf(stderr, "usage: %s MODEL.tmw IMAGE.pam OUT.obj [--ply PATH] [--stages N] [--no-prune]\n"
                         "       [--tau1 X] [--tau2 X] [--samples N] [--seed N] [--threads N] [--isa NAME]\n"
-                        "       [--from-memory]\n", argv[0]);
+                        "       [--from-memory] [--mask PATH] [--fill X] [--no-crop] [--no-frame]\n", argv[0]);
         return 2;
     }
     const char *model_path = argv[1], *image_path = argv[2], *obj_path = argv[3], *ply_path = NULL;
+    const char *mask_path = NULL;
     int from_memory = 0, status = 1;
     tmnet_engine *engine = NULL;
     tmnet_mesh *mesh = NULL;
-    image_t img = {0};
+    image_t img = {0}, mask = {0};
     unsigned char *model = NULL, *ply = NULL;
     uint32_t *indices = NULL;
 
     tmnet_engine_options eopts;
     tmnet_reconstruct_options ropts;
+    tmnet_framing_options fopts;
     CHECK(tmnet_engine_options_default(&eopts));
     CHECK(tmnet_reconstruct_options_default(&ropts));
+    CHECK(tmnet_framing_options_default(&fopts));
     for (int i = 4; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (strcmp(a, "--no-prune") == 0) { ropts.prune = 0; continue; }
         if (strcmp(a, "--from-memory") == 0) { from_memory = 1; continue; }
+        if (strcmp(a, "--no-crop") == 0) { fopts.crop = 0; continue; }
+        if (strcmp(a, "--no-frame") == 0) { fopts.frame = 0; continue; }
         if (v == NULL) { fprintf(stderr, "%s needs a value\n", a); return 2; }
         i++;
         if (strcmp(a, "--ply") == 0) ply_path = v;
@@ -191,6 +208,8 @@ int main(int argc, char **argv) {
         else if (strcmp(a, "--seed") == 0) ropts.seed = strtoull(v, NULL, 0);
         else if (strcmp(a, "--threads") == 0) eopts.threads = (uint32_t)strtoul(v, NULL, 10);
         else if (strcmp(a, "--isa") == 0) eopts.isa = v;
+        else if (strcmp(a, "--mask") == 0) mask_path = v;
+        else if (strcmp(a, "--fill") == 0) fopts.fill = strtof(v, NULL);
         else { fprintf(stderr, "unknown option %s\n", a); return 2; }
     }
 
@@ -212,8 +231,9 @@ int main(int argc, char **argv) {
         CHECK(tmnet_engine_new_from_path(model_path, &eopts, &engine));
     }
 
-    /* 2. Reconstruct. */
-    if (read_image(image_path, &img) != 0) goto done;
+    /* 2. Frame and reconstruct. */
+    if (read_image(image_path, &img, 0) != 0) goto done;
+    if (mask_path != NULL && read_image(mask_path, &mask, 1) != 0) goto done;
     tmnet_image image = {
         .data = img.data,
         .data_len = img.len,
@@ -222,9 +242,11 @@ int main(int argc, char **argv) {
         .stride = 0, /* tightly packed */
         .format = img.channels == 4 ? TMNET_PIXEL_FORMAT_RGBA8 : TMNET_PIXEL_FORMAT_RGB8,
     };
-    CHECK(tmnet_engine_reconstruct(engine, &image, &ropts, &mesh));
+    CHECK(tmnet_engine_reconstruct_framed(engine, &image, mask.data, mask.len, &fopts, &ropts, &mesh));
     free(img.data);
     img.data = NULL;
+    free(mask.data);
+    mask.data = NULL;
     /* The mesh does not depend on the engine: release the engine early. */
     CHECK(tmnet_engine_free(engine));
     engine = NULL;
@@ -252,10 +274,14 @@ int main(int argc, char **argv) {
     tmnet_timings t;
     tmnet_stats s;
     const char *isa = NULL;
+    tmnet_mask_source source = 0;
+    CHECK(tmnet_mesh_mask_source(mesh, &source));
+    if (source == TMNET_MASK_SOURCE_BORDER_ESTIMATE)
+        fprintf(stderr, "warning: no mask and an opaque image: the silhouette was estimated from the image border\n");
     CHECK(tmnet_mesh_timings(mesh, &t));
     CHECK(tmnet_mesh_stats(mesh, &s));
     CHECK(tmnet_mesh_isa_name(mesh, &isa));
-    printf("vertices %zu\nfaces %zu\n", nv, nf);
+    printf("vertices %zu\nfaces %zu\nmask_source %u\n", nv, nf, (unsigned)source);
     printf("bbox %.4f %.4f %.4f %.4f %.4f %.4f\n", lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]);
     printf("isa %s\nstages %zu\npruned1 %zu\npruned2 %zu\nrefined_vertices %zu\n", isa, s.stages, s.pruned1,
            s.pruned2, s.refined_vertices);
@@ -289,6 +315,7 @@ done:
     free(ply);
     free(indices);
     free(img.data);
+    free(mask.data);
     free(model);
     tmnet_mesh_free(mesh);     /* NULL is a no-op */
     tmnet_engine_free(engine); /* NULL is a no-op */

@@ -221,12 +221,20 @@ mod native {
         o
     }
 
-    /// (faces, vertices) the native engine gives for `file` with default options.
+    /// (faces, vertices) the native engine gives for `file` with default options, framed by the
+    /// core as the bindings frame it.
     fn expected(engine: &Engine<'_>, file: &Path) -> Res<(usize, usize)> {
         let (px, w, h) = decode_png(file)?;
+        let err = |e: tmnet_lite::Error| format!("{}: {e}", file.display());
+        let framed = tmnet_lite::framing::frame(
+            &ImageView::rgba(&px, w, h),
+            None,
+            &tmnet_lite::framing::FramingOptions::for_model(engine.config()),
+        )
+        .map_err(err)?;
         let rec = engine
-            .reconstruct(&ImageView::rgba(&px, w, h), &ReconstructOptions::default())
-            .map_err(|e| format!("{}: {e}", file.display()))?;
+            .reconstruct(&framed.view(), &ReconstructOptions::default())
+            .map_err(err)?;
         Ok((rec.mesh.face_count(), rec.mesh.vertex_count()))
     }
 

@@ -3,8 +3,11 @@
 //! JavaScript bindings of the [`tmnet_lite`] engine, for `wasm32-unknown-unknown` through
 //! wasm-bindgen (`--target web`). This crate holds **no math**: every function converts JS values
 //! to core types, calls the core, and converts the result (or the core's [`tmnet_lite::Error`])
-//! back. Bad input never traps: it raises a JavaScript `Error` whose `name` is `"TmnetError"`,
-//! whose `message` is the core's message and whose `kind` is the core's
+//! back. Images are framed by the core's [`tmnet_lite::framing`] before they are reconstructed
+//! (the silhouette from a mask, the alpha channel or the border; crop, centre, composite), exactly
+//! as the CLI and the C API frame them, so one photo gives one mesh in every front end. Bad input
+//! never traps: it raises a JavaScript `Error` whose `name` is `"TmnetError"`, whose `message` is
+//! the core's message and whose `kind` is the core's
 //! [`ErrorKind::as_str`](tmnet_lite::ErrorKind::as_str) (`"format"`, `"invalid-image"`, ...).
 //!
 //! ```js
@@ -15,6 +18,7 @@
 //! mesh.positions();  // Float32Array, xyz per vertex of the final (compacted) mesh
 //! mesh.indices();    // Uint32Array, three per triangle
 //! mesh.toObj();      // Uint8Array, OBJ text
+//! mesh.framing();    // { maskSource: "alpha", crop, bbox, warnings: [...] }
 //! ```
 //!
 //! Three builds are shipped (see `docs/wasm.md`): `relaxed` (`-C
@@ -24,10 +28,11 @@
 //! [`build_flavour`] and [`is_simd_build`] say which one is running.
 #![deny(missing_docs)]
 
-use js_sys::{Array, Float32Array, Object, Reflect, Uint32Array, Uint8Array};
+use js_sys::{Array, Float32Array, Object, Reflect, Uint32Array, Uint8Array, Uint8ClampedArray};
 use wasm_bindgen::prelude::*;
 
-use tmnet_lite::config::{EncoderKind, TemplateKind};
+use tmnet_lite::config::{EncoderKind, ModelConfig, TemplateKind};
+use tmnet_lite::framing::{self, Framed, FramingOptions, MaskView};
 use tmnet_lite::topology::boundary;
 use tmnet_lite::{
     Engine, EngineOptions, Error, ErrorKind, ImageView, Isa, ReconstructOptions, Reconstruction,
@@ -198,13 +203,17 @@ fn to_f32(v: &JsValue, key: &str) -> Result<f32, JsValue> {
     })
 }
 
-const RECONSTRUCT_KEYS: [&str; 6] = [
+const RECONSTRUCT_KEYS: [&str; 10] = [
     "seed",
     "stages",
     "prune",
     "tau",
     "numSamples",
     "minSamplesPerFace",
+    "frame",
+    "fill",
+    "crop",
+    "mask",
 ];
 
 /// JS reconstruct options -> [`ReconstructOptions`]. Range checks of the values are the core's.
@@ -243,6 +252,60 @@ fn reconstruct_options(o: &JsValue) -> Result<ReconstructOptions, JsValue> {
     }
     if let Some(v) = field(o, "minSamplesPerFace") {
         r.min_samples_per_face = to_uint(&v, "minSamplesPerFace", u32::MAX as u64)? as usize;
+    }
+    Ok(r)
+}
+
+/// A caller's mask, copied into wasm memory.
+enum Mask {
+    U8(Vec<u8>),
+    F32(Vec<f32>),
+}
+
+/// How the image is framed: the core's options, the mask, or no framing at all.
+struct FramingRequest {
+    frame: bool,
+    opts: FramingOptions,
+    mask: Option<Mask>,
+}
+
+/// JS framing options (`frame`, `fill`, `crop`, `mask` of the reconstruct options) ->
+/// [`FramingOptions`] for this model (the CLI's defaults: fill 0.7, crop on). Range checks are the
+/// core's.
+fn framing_request(o: &JsValue, cfg: &ModelConfig) -> Result<FramingRequest, JsValue> {
+    let mut r = FramingRequest {
+        frame: true,
+        opts: FramingOptions::for_model(cfg),
+        mask: None,
+    };
+    if let Some(v) = field(o, "frame") {
+        r.frame = to_bool(&v, "frame")?;
+    }
+    if let Some(v) = field(o, "fill") {
+        r.opts.fill = to_f32(&v, "fill")?;
+    }
+    if let Some(v) = field(o, "crop") {
+        r.opts.crop = to_bool(&v, "crop")?;
+    }
+    if let Some(v) = field(o, "mask") {
+        r.mask = Some(if let Some(a) = v.dyn_ref::<Uint8Array>() {
+            Mask::U8(a.to_vec())
+        } else if let Some(a) = v.dyn_ref::<Uint8ClampedArray>() {
+            Mask::U8(a.to_vec())
+        } else if let Some(a) = v.dyn_ref::<Float32Array>() {
+            Mask::F32(a.to_vec())
+        } else {
+            return Err(invalid(
+                ErrorKind::InvalidOptions,
+                "option 'mask' must be a Uint8Array, Uint8ClampedArray or Float32Array (one value per pixel)".into(),
+            ));
+        });
+    }
+    if !r.frame && (r.mask.is_some() || field(o, "fill").is_some() || field(o, "crop").is_some()) {
+        return Err(invalid(
+            ErrorKind::InvalidOptions,
+            "options 'mask', 'fill' and 'crop' need framing: drop 'frame: false'".into(),
+        ));
     }
     Ok(r)
 }
@@ -368,7 +431,17 @@ impl Reconstructor {
     }
 
     /// Reconstruct a mesh from `width x height` straight-alpha RGBA8 pixels (`ImageData.data`).
-    /// `options`: `{ seed, stages, prune, tau: [t1, t2], numSamples, minSamplesPerFace }`, all optional.
+    ///
+    /// The image is framed first by the core (`tmnet_lite::framing`, as the CLI and the C API do):
+    /// the silhouette from `mask`, else from the alpha channel when a pixel is not opaque, else
+    /// estimated from the border colour (a warning in `MeshResult.framing()`); the object is
+    /// cropped and centred to cover `fill` of the frame and composited onto the model's background.
+    ///
+    /// `options`: `{ seed, stages, prune, tau: [t1, t2], numSamples, minSamplesPerFace }` for the
+    /// reconstruction and `{ fill (default 0.7), crop (default true), mask, frame (default true) }`
+    /// for the framing, all optional. `mask`: one value per pixel, row-major (`Uint8Array` or
+    /// `Uint8ClampedArray`, 255 = object; or `Float32Array`, 1 = object). `frame: false` hands the
+    /// image to the engine as it is (resized to the model's input).
     pub fn reconstruct(
         &self,
         rgba: &[u8],
@@ -376,16 +449,14 @@ impl Reconstructor {
         height: u32,
         options: JsValue,
     ) -> Result<MeshResult, JsValue> {
-        let opts = reconstruct_options(&options)?;
-        let image = ImageView::rgba(rgba, width as usize, height as usize);
-        let rec = self.engine.reconstruct(&image, &opts).map_err(js_error)?;
-        Ok(MeshResult {
-            rec,
-            template_faces: self.engine.template().1.to_vec(),
-        })
+        self.run(
+            &ImageView::rgba(rgba, width as usize, height as usize),
+            &options,
+        )
     }
 
-    /// As [`Reconstructor::reconstruct`] for packed RGB8 pixels.
+    /// As [`Reconstructor::reconstruct`] for packed RGB8 pixels (no alpha: the silhouette comes
+    /// from `mask` or the border estimate).
     #[wasm_bindgen(js_name = reconstructRgb)]
     pub fn reconstruct_rgb(
         &self,
@@ -394,11 +465,40 @@ impl Reconstructor {
         height: u32,
         options: JsValue,
     ) -> Result<MeshResult, JsValue> {
-        let opts = reconstruct_options(&options)?;
-        let image = ImageView::rgb(rgb, width as usize, height as usize);
-        let rec = self.engine.reconstruct(&image, &opts).map_err(js_error)?;
+        self.run(
+            &ImageView::rgb(rgb, width as usize, height as usize),
+            &options,
+        )
+    }
+}
+
+impl Reconstructor {
+    fn run(&self, image: &ImageView<'_>, options: &JsValue) -> Result<MeshResult, JsValue> {
+        let opts = reconstruct_options(options)?;
+        let req = framing_request(options, self.engine.config())?;
+        let (rec, framed) = if req.frame {
+            let mask = match &req.mask {
+                Some(Mask::U8(m)) => Some(MaskView::U8(m)),
+                Some(Mask::F32(m)) => Some(MaskView::F32(m)),
+                None => None,
+            };
+            let mut f = framing::frame(image, mask, &req.opts).map_err(js_error)?;
+            let rec = self
+                .engine
+                .reconstruct(&f.view(), &opts)
+                .map_err(js_error)?;
+            // The pixels are not kept: only how they were framed.
+            f.rgb = Vec::new();
+            (rec, Some(f))
+        } else {
+            (
+                self.engine.reconstruct(image, &opts).map_err(js_error)?,
+                None,
+            )
+        };
         Ok(MeshResult {
             rec,
+            framed,
             template_faces: self.engine.template().1.to_vec(),
         })
     }
@@ -414,6 +514,8 @@ impl Reconstructor {
 #[derive(Debug)]
 pub struct MeshResult {
     rec: Reconstruction,
+    /// How the image was framed (without its pixels); `None` with `frame: false`.
+    framed: Option<Framed>,
     template_faces: Vec<[u32; 3]>,
 }
 
@@ -519,6 +621,42 @@ impl MeshResult {
         o
     }
 
+    /// How the image was framed, or `null` (`frame: false`): `{ maskSource: "given" | "alpha" |
+    /// "border-estimate" | "none", crop: [x, y, side], bbox: [x0, y0, x1, y1] | null, sourceWidth,
+    /// sourceHeight, size, warnings: [{ kind, message }] }` (source pixels; the core's names).
+    pub fn framing(&self) -> JsValue {
+        let Some(f) = &self.framed else {
+            return JsValue::NULL;
+        };
+        let o = Object::new();
+        set(&o, "maskSource", f.mask_source.as_str());
+        set(
+            &o,
+            "crop",
+            f.crop.iter().map(|&v| JsValue::from(v)).collect::<Array>(),
+        );
+        match f.bbox {
+            Some(b) => set(
+                &o,
+                "bbox",
+                b.iter().map(|&v| JsValue::from(v)).collect::<Array>(),
+            ),
+            None => set(&o, "bbox", JsValue::NULL),
+        }
+        set(&o, "sourceWidth", f.source_size[0]);
+        set(&o, "sourceHeight", f.source_size[1]);
+        set(&o, "size", f.size);
+        let warnings = Array::new();
+        for w in &f.warnings {
+            let wo = Object::new();
+            set(&wo, "kind", w.as_str());
+            set(&wo, "message", w.to_string());
+            warnings.push(&wo);
+        }
+        set(&o, "warnings", warnings);
+        o.into()
+    }
+
     /// The instruction set that ran.
     #[wasm_bindgen(getter)]
     pub fn isa(&self) -> String {
@@ -548,5 +686,11 @@ impl MeshResult {
     /// The core's result (for Rust callers and tests).
     pub fn reconstruction(&self) -> &Reconstruction {
         &self.rec
+    }
+
+    /// How the image was framed (its `rgb` is empty: the pixels are not kept); `None` with
+    /// `frame: false`.
+    pub fn framed(&self) -> Option<&Framed> {
+        self.framed.as_ref()
     }
 }

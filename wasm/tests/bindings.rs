@@ -10,6 +10,7 @@ use wasm_bindgen::prelude::*;
 use wasm_bindgen_test::wasm_bindgen_test;
 
 use common::MeshFile;
+use tmnet_lite::framing::{self, FramingOptions, MaskView};
 use tmnet_lite::Weights;
 use tmnet_lite_wasm::{
     build_flavour, is_relaxed_simd_build, is_simd_build, version, MeshResult, Reconstructor,
@@ -208,15 +209,107 @@ fn bindings_equal_the_core_called_directly() {
     )
     .unwrap();
     let img = common::test_image(common::IMAGE);
+    let view = tmnet_lite::ImageView::rgba(&img, 96, 96);
     let opts = tmnet_lite::ReconstructOptions {
         seed: common::SEED,
         ..Default::default()
     };
-    let direct = engine
-        .reconstruct(&tmnet_lite::ImageView::rgba(&img, 96, 96), &opts)
-        .unwrap();
+    // Framed by the core, as the CLI and the C API frame it.
+    let framed = framing::frame(&view, None, &FramingOptions::for_model(engine.config())).unwrap();
+    let direct = engine.reconstruct(&framed.view(), &opts).unwrap();
     assert_eq!(m.reconstruction().mesh, direct.mesh);
     assert_eq!(m.reconstruction().face_stage, direct.face_stage);
+    let f = m.framed().expect("framed by default");
+    assert_eq!((f.mask_source, f.crop, f.bbox), (framed.mask_source, framed.crop, framed.bbox));
+    // `frame: false`: the image as it is.
+    let raw = r
+        .reconstruct(
+            &img,
+            96,
+            96,
+            options(&[
+                ("seed", js_sys::BigInt::from(common::SEED).into()),
+                ("frame", false.into()),
+            ]),
+        )
+        .unwrap();
+    assert_eq!(raw.reconstruction().mesh, engine.reconstruct(&view, &opts).unwrap().mesh);
+    assert!(raw.framing().is_null() && raw.framed().is_none());
+}
+
+#[wasm_bindgen_test]
+fn framing_options_through_the_bindings() {
+    let r = reconstructor();
+    let img = common::test_image(common::IMAGE);
+    let n = common::IMAGE;
+    let engine = tmnet_lite::Engine::new(
+        Weights::from_vec(common::model_bytes()).unwrap(),
+        Default::default(),
+    )
+    .unwrap();
+    // A mask (the left half), fill and crop: the same mesh as the core's framing with them.
+    let mask: Vec<u8> = (0..n * n).map(|i| if i % n < n / 2 { 255 } else { 0 }).collect();
+    let o = options(&[
+        ("seed", js_sys::BigInt::from(common::SEED).into()),
+        ("mask", Uint8Array::from(&mask[..]).into()),
+        ("fill", 0.5.into()),
+        ("crop", false.into()),
+    ]);
+    let m = r.reconstruct(&img, n as u32, n as u32, o).unwrap();
+    let fo = FramingOptions {
+        fill: 0.5,
+        crop: false,
+        ..FramingOptions::for_model(engine.config())
+    };
+    let framed = framing::frame(
+        &tmnet_lite::ImageView::rgba(&img, n, n),
+        Some(MaskView::U8(&mask)),
+        &fo,
+    )
+    .unwrap();
+    let opts = tmnet_lite::ReconstructOptions {
+        seed: common::SEED,
+        ..Default::default()
+    };
+    assert_eq!(m.reconstruction().mesh, engine.reconstruct(&framed.view(), &opts).unwrap().mesh);
+    let info = m.framing();
+    assert_eq!(Reflect::get(&info, &js("maskSource")).unwrap().as_string().as_deref(), Some("given"));
+    // A Float32Array mask equals the same Uint8Array mask.
+    let m32: Vec<f32> = mask.iter().map(|&v| v as f32 / 255.0).collect();
+    let o32 = options(&[
+        ("seed", js_sys::BigInt::from(common::SEED).into()),
+        ("mask", js_sys::Float32Array::from(&m32[..]).into()),
+        ("fill", 0.5.into()),
+        ("crop", false.into()),
+    ]);
+    assert_eq!(r.reconstruct(&img, n as u32, n as u32, o32).unwrap().reconstruction().mesh, m.reconstruction().mesh);
+    // An opaque RGB image: the border estimate, with a warning.
+    let rgb: Vec<u8> = img
+        .chunks_exact(4)
+        .flat_map(|p| if p[3] == 255 { [p[0], p[1], p[2]] } else { [250, 250, 250] })
+        .collect();
+    let info = r.reconstruct_rgb(&rgb, n as u32, n as u32, JsValue::UNDEFINED).unwrap().framing();
+    assert_eq!(Reflect::get(&info, &js("maskSource")).unwrap().as_string().as_deref(), Some("border-estimate"));
+    let warnings: js_sys::Array = Reflect::get(&info, &js("warnings")).unwrap().dyn_into().unwrap();
+    assert_eq!(Reflect::get(&warnings.get(0), &js("kind")).unwrap().as_string().as_deref(), Some("border-estimate"));
+
+    // Errors: the core's kinds.
+    let bad = |o: JsValue| r.reconstruct(&img, n as u32, n as u32, o).unwrap_err();
+    assert_js_error(bad(options(&[("mask", Uint8Array::from(&mask[1..]).into())])), "invalid-mask", "one per pixel");
+    assert_js_error(bad(options(&[("mask", Uint8Array::new_with_length((n * n) as u32).into())])), "invalid-mask", "empty");
+    assert_js_error(bad(options(&[("mask", js("all"))])), "invalid-options", "option 'mask' must be");
+    assert_js_error(bad(options(&[("fill", 1.5.into())])), "invalid-options", "fill");
+    assert_js_error(bad(options(&[("crop", 1.into())])), "invalid-options", "crop");
+    assert_js_error(
+        bad(options(&[("frame", false.into()), ("mask", Uint8Array::from(&mask[..]).into())])),
+        "invalid-options",
+        "need framing",
+    );
+    assert_js_error(
+        r.reconstruct(&[0; 16 * 16 * 4], 16, 16, JsValue::UNDEFINED).unwrap_err(),
+        "invalid-mask",
+        "alpha mask is empty",
+    );
 }
 
 #[wasm_bindgen_test]

@@ -1,11 +1,13 @@
-//! Native half of the native-vs-wasm comparison: reconstructs the test image with the test model on
-//! the host's best ISA and writes the mesh where `tests/web.rs` (run on wasm32 under Node) reads it.
+//! Native half of the native-vs-wasm comparison: frames the test image with the core's framing (as
+//! the bindings do by default) and reconstructs it with the test model on the host's best ISA, and
+//! writes the mesh where `tests/bindings.rs` (run on wasm32 under Node) reads it.
 //! Run it before the wasm tests (`scripts/test-wasm.sh` does).
 #![cfg(not(target_arch = "wasm32"))]
 
 mod common;
 
 use common::MeshFile;
+use tmnet_lite::framing::{self, FramingOptions};
 use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, ReconstructOptions, Weights};
 
 fn reconstruct(isa: Option<Isa>) -> (MeshFile, tmnet_lite::Reconstruction) {
@@ -27,9 +29,13 @@ fn reconstruct(isa: Option<Isa>) -> (MeshFile, tmnet_lite::Reconstruction) {
         seed: common::SEED,
         ..Default::default()
     };
-    let rec = engine
-        .reconstruct(&ImageView::rgba(&img, common::IMAGE, common::IMAGE), &opts)
-        .unwrap();
+    let framed = framing::frame(
+        &ImageView::rgba(&img, common::IMAGE, common::IMAGE),
+        None,
+        &FramingOptions::for_model(engine.config()),
+    )
+    .unwrap();
+    let rec = engine.reconstruct(&framed.view(), &opts).unwrap();
     let f = MeshFile {
         model_checksum: checksum,
         positions: rec.mesh.positions.clone(),

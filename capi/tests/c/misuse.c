@@ -299,6 +299,36 @@ int main(int argc, char **argv) {
         o.min_samples_per_face = 5000;
         EXPECT(TMNET_RESULT_INVALID_OPTIONS, tmnet_engine_reconstruct(e, &good, &o, &m));
     }
+    {
+        /* Framing: bad masks and framing options. */
+        tmnet_framing_options f;
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_framing_options_default(NULL));
+        EXPECT(TMNET_RESULT_OK, tmnet_framing_options_default(&f));
+        unsigned char *mask = calloc((size_t)W * H, 1);
+        EXPECT(TMNET_RESULT_INVALID_MASK, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H, &f, &ro, &m));
+        mask[(H / 2) * W + W / 2] = 255;
+        EXPECT(TMNET_RESULT_INVALID_MASK, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H - 1, &f, &ro, &m));
+        tmnet_framing_options g = f;
+        g.struct_size = 1;
+        EXPECT(TMNET_RESULT_INVALID_ARGUMENT, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H, &g, &ro, &m));
+        g = f;
+        g.fill = 2.0f;
+        EXPECT(TMNET_RESULT_INVALID_OPTIONS, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H, &g, &ro, &m));
+        g = f;
+        g.frame = 0;
+        EXPECT(TMNET_RESULT_INVALID_OPTIONS, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H, &g, &ro, &m));
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H, &f, &ro, NULL));
+        tmnet_mesh *fm = NULL;
+        tmnet_mask_source source = 99;
+        EXPECT(TMNET_RESULT_OK, tmnet_engine_reconstruct_framed(e, &good, mask, (size_t)W * H, NULL, &ro, &fm));
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_mesh_mask_source(fm, NULL));
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_mesh_mask_source(NULL, &source));
+        EXPECT(TMNET_RESULT_OK, tmnet_mesh_mask_source(fm, &source));
+        CHECK_TRUE(source == TMNET_MASK_SOURCE_GIVEN);
+        EXPECT(TMNET_RESULT_OK, tmnet_mesh_free(fm));
+        EXPECT(TMNET_RESULT_INVALID_HANDLE, tmnet_mesh_mask_source(fm, &source));
+        free(mask);
+    }
     CHECK_TRUE(m == SENTINEL_PTR);
 
     /* RGB with padded rows, NULL options (= defaults), then the mesh used below. */

@@ -315,7 +315,7 @@ fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>) ->
     let image = ImageJson {
         width: framed.source_size[0],
         height: framed.source_size[1],
-        mask: framed.mask_source.name(),
+        mask: framed.mask_name(),
         crop: framed.crop,
         fill: (!a.image.no_crop).then_some(a.image.fill),
         bbox: framed.bbox,

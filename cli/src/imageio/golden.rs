@@ -55,7 +55,7 @@ fn line(name: &str, img: &Loaded, mask: Option<&Path>, o: &FramingOptions) -> St
                 f.rgb.width(),
                 f.rgb.height(),
                 fnv(f.rgb.as_raw()),
-                f.mask_source.name(),
+                f.mask_name(),
                 crop.join(","),
                 f.bbox,
                 f.source_size,
