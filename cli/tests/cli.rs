@@ -508,30 +508,39 @@ fn point_cloud_errors() {
     assert!(!out.exists(), "no output left behind");
 }
 
-/// The shipped model's topology modification helps on shapes it never saw (procedural shapes of a
-/// seed other than the training set's): full TMNet's class-mean CD at most 75 % of its deform-only
-/// baseline's, and lower in every category (issue #5; `docs/results.md` has the test-split figures).
-/// Measured: 5.727 -> 4.075 (71 %); the previous default (`fr1`) gave 4.344 (76 %), and `v5` failed
-/// the earlier 85 % bound.
+/// The shipped image model reconstructs shapes it never saw (procedural shapes of a seed other
+/// than the training set's, 48 of chair, table, bench, plane), on the literature's protocol
+/// (`--protocol bbox`, issue #22): full TMNet's class-mean F-score at 2 % of the diagonal at least
+/// 0.60, and topology modification helps: full TMNet's CD is not above its own deform-only
+/// baseline's in any category, at most 95 % of it in the class mean and at most 90 % on chairs
+/// (`docs/results.md` has the test-split figures). Measured (session 13, `lt` + `es`): F@2 % 0.672,
+/// CD 1.861 -> 1.688 (91 %), chair 3.464 -> 2.948 (85 %), plane unchanged (nothing pruned); the
+/// previous default (`fr4`) scored about 0.33 at 2 % and fails.
 #[cfg(all(feature = "data", feature = "eval"))]
 #[test]
-fn default_model_topology_modification_beats_its_baseline() {
+fn default_model_reconstructs_unseen_shapes_and_topology_modification_helps() {
     let Some(m) = shipped_model() else { return };
     let d = tempdir("default-topology");
     let ds = d.join("ds");
     let o = run(&["data", "build", "--out", ds.to_str().unwrap(), "--procedural-per-category", "12", "--views", "1", "--categories", "chair,table,bench,plane", "--seed", "8", "--quiet"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&["eval", ds.to_str().unwrap(), "--model", m.to_str().unwrap(), "--split", "train", "--protocol", "readme", "--no-emd", "--json", "-q", "--columns", "baseline,full"]);
+    let o = run(&["eval", ds.to_str().unwrap(), "--model", m.to_str().unwrap(), "--split", "train", "--protocol", "bbox", "--json", "-q", "--columns", "baseline,full"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j: Value = serde_json::from_str(&stdout(&o)).unwrap();
     let (base, full) = (&j["columns"][0], &j["columns"][1]);
+    assert_eq!(full["class_mean"]["fscore_thresholds"][1].as_f64(), Some(0.02));
+    let f2 = full["class_mean"]["fscore"][1].as_f64().unwrap();
+    assert!(f2 >= 0.60, "full TMNet, class-mean F-score at 2 %: {f2}");
     let (b, f) = (base["class_mean"]["cd"].as_f64().unwrap(), full["class_mean"]["cd"].as_f64().unwrap());
-    assert!(f <= 0.75 * b, "class-mean CD: full {f} vs deform-only {b}");
+    assert!(f <= 0.95 * b, "class-mean CD: full {f} vs deform-only {b}");
     let cats = base["categories"].as_array().unwrap();
     assert_eq!(cats.len(), 4);
     for (cb, cf) in cats.iter().zip(full["categories"].as_array().unwrap()) {
         let (x, y) = (cb["cd"].as_f64().unwrap(), cf["cd"].as_f64().unwrap());
-        assert!(y < x, "{}: full {y} vs deform-only {x}", cb["category"]);
+        assert!(y <= x * 1.001, "{}: full {y} vs deform-only {x}", cb["category"]);
+        if cb["category"] == "chair" {
+            assert!(y <= 0.9 * x, "chair: full {y} vs deform-only {x}");
+        }
     }
 }
 
