@@ -196,6 +196,13 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
         }
         graph.reset_differences(&diff);
         graph.maxflow();
+        // A cut that leaves no object inside the box is never the answer to a box prompt (the
+        // background model explains the object as well as the object model does, e.g. a white
+        // chair against white clouds): keep the last labelling that had an object and stop.
+        let any_object = (ry0..ry1).any(|y| (rx0..rx1).any(|x| trimap[y * w + x] != BG && graph.source_side(node(x, y))));
+        if !any_object {
+            break;
+        }
         let mut changed = 0usize;
         for y in ry0..ry1 {
             for x in rx0..rx1 {

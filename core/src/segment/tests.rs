@@ -338,6 +338,18 @@ fn tiny_and_flat_images_do_not_panic() {
     assert_eq!(seg.alpha.len(), 2000);
 }
 
+/// An object the colour models cannot tell from its background (here: nothing but the flat
+/// background inside the box) must not come back as an empty mask: the cut that empties the box is
+/// dropped and the last labelling with an object (the box itself) stays.
+#[test]
+fn a_cut_that_empties_the_box_keeps_the_last_labelling_with_an_object() {
+    let px = vec![200u8; 64 * 48 * 3];
+    let seg = segment(&ImageView::rgb(&px, 64, 48), Rect::new(16.0, 12.0, 24.0, 20.0), None, &SegmentOptions::default()).unwrap();
+    let inside = |i: usize| (16..40).contains(&(i % 64)) && (12..32).contains(&(i / 64));
+    assert!(seg.area() >= 24 * 20 * 3 / 4, "area {} of the 480-pixel box", seg.area());
+    assert!((0..64 * 48).all(|i| !seg.is_object(i) || inside(i)), "object only inside the box");
+}
+
 #[test]
 fn random_prompts_never_panic() {
     let mut rng = SplitMix64::new(0xf00d);
