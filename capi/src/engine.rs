@@ -147,6 +147,20 @@ impl Default for tmnet_reconstruct_options {
     }
 }
 
+/// Write `T::default()` to `*out_options`: the body of every `*_options_default` function.
+///
+/// # Safety
+///
+/// `out_options` must be NULL or valid for one write.
+unsafe fn write_default<T: Default>(function: &str, out_options: *mut T) -> tmnet_result {
+    ffi::guard(function, || {
+        let out = ffi::out_ptr(out_options, "out_options")?;
+        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
+        unsafe { out.write(T::default()) };
+        Ok(())
+    })
+}
+
 /// Fill `*out_options` with the defaults (and its `struct_size`).
 ///
 /// Thread safety: may be called from any thread.
@@ -156,12 +170,8 @@ impl Default for tmnet_reconstruct_options {
 /// `out_options` must be NULL or valid for one write.
 #[no_mangle]
 pub unsafe extern "C" fn tmnet_engine_options_default(out_options: *mut tmnet_engine_options) -> tmnet_result {
-    ffi::guard("tmnet_engine_options_default", || {
-        let out = ffi::out_ptr(out_options, "out_options")?;
-        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
-        unsafe { out.write(tmnet_engine_options::default()) };
-        Ok(())
-    })
+    // Safety: forwarded contract.
+    unsafe { write_default("tmnet_engine_options_default", out_options) }
 }
 
 impl Default for tmnet_framing_options {
@@ -184,12 +194,8 @@ impl Default for tmnet_framing_options {
 /// `out_options` must be NULL or valid for one write.
 #[no_mangle]
 pub unsafe extern "C" fn tmnet_reconstruct_options_default(out_options: *mut tmnet_reconstruct_options) -> tmnet_result {
-    ffi::guard("tmnet_reconstruct_options_default", || {
-        let out = ffi::out_ptr(out_options, "out_options")?;
-        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
-        unsafe { out.write(tmnet_reconstruct_options::default()) };
-        Ok(())
-    })
+    // Safety: forwarded contract.
+    unsafe { write_default("tmnet_reconstruct_options_default", out_options) }
 }
 
 /// Fill `*out_options` with the defaults (and its `struct_size`): frame on, crop on, fill 0 (0.7).
@@ -201,12 +207,8 @@ pub unsafe extern "C" fn tmnet_reconstruct_options_default(out_options: *mut tmn
 /// `out_options` must be NULL or valid for one write.
 #[no_mangle]
 pub unsafe extern "C" fn tmnet_framing_options_default(out_options: *mut tmnet_framing_options) -> tmnet_result {
-    ffi::guard("tmnet_framing_options_default", || {
-        let out = ffi::out_ptr(out_options, "out_options")?;
-        // Safety: checked non-NULL and aligned; the caller guarantees it is writable.
-        unsafe { out.write(tmnet_framing_options::default()) };
-        Ok(())
-    })
+    // Safety: forwarded contract.
+    unsafe { write_default("tmnet_framing_options_default", out_options) }
 }
 
 /// Read optional engine options (NULL = defaults).

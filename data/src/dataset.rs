@@ -410,8 +410,9 @@ fn prepare_job(job: &Job, p: &BuildParams) -> Result<Prepared> {
     }
 }
 
-/// Random per-view lighting around the defaults.
-fn jitter_lighting(r: &mut Rng) -> Lighting {
+/// Random per-view lighting around the defaults (the dataset's; the segmentation benchmark lights
+/// its composites the same way).
+pub fn jitter_lighting(r: &mut Rng) -> Lighting {
     let base = Lighting::default();
     let kd = [
         base.key_dir[0] + r.range(-0.35, 0.35),

@@ -28,7 +28,7 @@ use tmnet_lite::ImageView;
 use tmnet_lite_data::camera::{Camera, R2N2_DISTANCE_SCALE, R2N2_FOV_DEG};
 use tmnet_lite_data::procedural::random_material;
 use tmnet_lite_data::real;
-use tmnet_lite_data::render::{render_mesh, Lighting, RenderMesh, RenderOptions, RgbaImage};
+use tmnet_lite_data::render::{render_mesh, RenderMesh, RenderOptions, RgbaImage};
 use tmnet_lite_data::rng::Rng;
 
 #[derive(Parser, Debug)]
@@ -248,19 +248,6 @@ fn load_photo(path: &Path, mp: f64) -> Result<image::RgbImage, String> {
     Ok(image::imageops::resize(&img, w, h, FilterType::CatmullRom))
 }
 
-/// Random lights around the renderer's defaults (as the dataset builder jitters them).
-fn jitter_lighting(r: &mut Rng) -> Lighting {
-    let base = Lighting::default();
-    let kd = [base.key_dir[0] + r.range(-0.35, 0.35), base.key_dir[1] + r.range(-0.25, 0.25), base.key_dir[2]];
-    Lighting {
-        ambient: r.range(0.3, 0.46),
-        key: r.range(0.6, 0.82),
-        key_dir: kd,
-        fill: r.range(0.1, 0.3),
-        fill_dir: [-kd[0] * 0.8 + r.range(-0.2, 0.2), r.range(-0.3, 0.2), 0.8],
-    }
-}
-
 /// Bounding box `[x0, y0, x1, y1)` of the pixels with alpha >= `min_alpha`.
 fn alpha_bounds(img: &RgbaImage, min_alpha: u8) -> Option<[u32; 4]> {
     let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
@@ -282,7 +269,7 @@ fn run_case(args: &Args, variants: &[(String, SegmentOptions)], rng: &mut Rng, c
     let (mesh, _, _) = real::prepare(info).map_err(|e| format!("{}: {}", info.rel, e.0))?;
     let camera = Camera::new(rng.range(0.0, 360.0), rng.range(10.0, 35.0), rng.range(0.65, 0.95) * R2N2_DISTANCE_SCALE, R2N2_FOV_DEG);
     let material = random_material(rng);
-    let lighting = jitter_lighting(rng);
+    let lighting = tmnet_lite_data::dataset::jitter_lighting(rng);
     let rmesh = RenderMesh::single(&mesh, &material);
     // A small render finds the silhouette's extent; the real one is sized so the sprite covers
     // `scale` of the frame along its binding side.
