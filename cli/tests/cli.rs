@@ -513,7 +513,7 @@ fn point_cloud_errors() {
 /// (`--protocol bbox`, issue #22): full TMNet's class-mean F-score at 2 % of the diagonal at least
 /// 0.60, and topology modification helps: full TMNet's CD is not above its own deform-only
 /// baseline's in any category, at most 95 % of it in the class mean and at most 90 % on chairs
-/// (`docs/results.md` has the test-split figures). Measured (session 13, `lt` + `es`): F@2 % 0.672,
+/// (`docs/results.md` has the test-split figures). Measured (session 11, `lt` + `es`): F@2 % 0.672,
 /// CD 1.861 -> 1.688 (91 %), chair 3.464 -> 2.948 (85 %), plane unchanged (nothing pruned); the
 /// previous default (`fr4`) scored about 0.33 at 2 % and fails.
 #[cfg(all(feature = "data", feature = "eval"))]
