@@ -27,6 +27,21 @@
 #define TMNET_DEFAULT_SEED 6840257886350737409
 
 /**
+ * Stroke value of `tmnet_segment_box` and `tmnet_engine_reconstruct_box`: no stroke here.
+ */
+#define TMNET_STROKE_NONE 0
+
+/**
+ * Stroke value: the user marked this pixel background.
+ */
+#define TMNET_STROKE_BACKGROUND 1
+
+/**
+ * Stroke value: the user marked this pixel object.
+ */
+#define TMNET_STROKE_OBJECT 2
+
+/**
  * What a call returned. The numeric values are stable: a code keeps its value in every later
  * version, and new codes only get new values. 1..=99 are API-level conditions (arguments, handles,
  * buffers, I/O, panics); 100..=199 mirror the engine's error kinds.
@@ -118,6 +133,11 @@ typedef enum tmnet_result {
      * given mask that is all background, a fully transparent image).
      */
     TMNET_RESULT_INVALID_MASK = 111,
+    /**
+     * The segmentation prompt is unusable: a box outside the image, of zero or negative size or
+     * with a non-finite coordinate; strokes of the wrong length or with a value other than 0, 1, 2.
+     */
+    TMNET_RESULT_INVALID_PROMPT = 112,
     /**
      * An engine error of a kind this version of the C API does not know yet.
      */
@@ -275,6 +295,30 @@ typedef struct tmnet_image {
 } tmnet_image;
 
 /**
+ * A box around the object, in pixels of the image: `x, y` is the top-left corner, `width` and
+ * `height` its size; pixel `(i, j)` is inside when its centre `(i + 0.5, j + 0.5)` is. A box
+ * reaching past the image is clipped to it.
+ */
+typedef struct tmnet_box {
+    /**
+     * Left edge.
+     */
+    float x;
+    /**
+     * Top edge.
+     */
+    float y;
+    /**
+     * Width (> 0).
+     */
+    float width;
+    /**
+     * Height (> 0).
+     */
+    float height;
+} tmnet_box;
+
+/**
  * Milliseconds spent in each step of a reconstruction (zeros for steps that did not run).
  */
 typedef struct tmnet_timings {
@@ -406,6 +450,11 @@ typedef uint32_t tmnet_mesh_format;
  * The border estimate found no object, or almost only object: the whole image was used.
  */
 #define TMNET_MASK_SOURCE_WHOLE_IMAGE 4
+
+/**
+ * Cut out of the image inside the box given to `tmnet_engine_reconstruct_box` (GrabCut).
+ */
+#define TMNET_MASK_SOURCE_BOX 5
 
 #ifdef __cplusplus
 extern "C" {
@@ -605,6 +654,61 @@ enum tmnet_result tmnet_engine_reconstruct_framed(const struct tmnet_engine *eng
                                                   const struct tmnet_framing_options *framing,
                                                   const struct tmnet_reconstruct_options *options,
                                                   struct tmnet_mesh **out_mesh);
+
+/**
+ * Cut the object inside the box `rect` out of `image` (GrabCut, the same segmentation as the CLI's `--box`
+ * and the browser demo) and write its mask to `out_mask`: `width * height` bytes, row-major and
+ * packed whatever the image's stride, 255 object, 0 background, soft only along edges (object
+ * from 128). `strokes` may be NULL; otherwise `strokes_len` = `width * height` bytes, one
+ * `TMNET_STROKE_*` value per pixel, fixing the pixels the user marked. Nothing is written on
+ * error.
+ *
+ * Errors: `NULL_ARGUMENT` (`image`, `image->data`, `rect`, `out_mask`), `INVALID_ARGUMENT`
+ * (unknown `image->format`), `INVALID_IMAGE`, `LIMIT_EXCEEDED` (more than 2^26 pixels),
+ * `INVALID_PROMPT` (a box outside the image, of zero or negative size or with a non-finite
+ * coordinate; strokes of the wrong length or with a value other than 0, 1, 2),
+ * `BUFFER_TOO_SMALL` (`out_mask_len` < `width * height`).
+ *
+ * Thread safety: may be called from any number of threads at once.
+ *
+ * # Safety
+ *
+ * `image` NULL or a readable `tmnet_image` whose `data` is valid for `data_len` bytes; `rect` NULL
+ * or readable; `strokes` NULL or valid for reads of `strokes_len` bytes; `out_mask` NULL or valid
+ * for writes of `out_mask_len` bytes. None of them may be written by another thread during the
+ * call.
+ */
+enum tmnet_result tmnet_segment_box(const struct tmnet_image *image,
+                                    const struct tmnet_box *rect,
+                                    const uint8_t *strokes,
+                                    size_t strokes_len,
+                                    uint8_t *out_mask,
+                                    size_t out_mask_len);
+
+/**
+ * Cut the object inside the box `rect` out of `image` (as `tmnet_segment_box`, with the optional
+ * `strokes`), frame it (as `tmnet_engine_reconstruct_framed` with that mask) and reconstruct a
+ * mesh from it; write a new mesh handle to `*out_mesh` (release it with `tmnet_mesh_free`).
+ * `tmnet_mesh_mask_source` then says `TMNET_MASK_SOURCE_BOX`. `framing` may be NULL (defaults;
+ * `framing->frame = 0` is `INVALID_OPTIONS`: a box needs framing), `options` NULL (defaults).
+ *
+ * Errors: as `tmnet_engine_reconstruct_framed` and `tmnet_segment_box`; `INVALID_MASK` when the
+ * cut keeps no pixel.
+ *
+ * Thread safety: may be called from any number of threads at once on the same engine.
+ *
+ * # Safety
+ *
+ * As `tmnet_engine_reconstruct_framed` and `tmnet_segment_box`.
+ */
+enum tmnet_result tmnet_engine_reconstruct_box(const struct tmnet_engine *engine,
+                                               const struct tmnet_image *image,
+                                               const struct tmnet_box *rect,
+                                               const uint8_t *strokes,
+                                               size_t strokes_len,
+                                               const struct tmnet_framing_options *framing,
+                                               const struct tmnet_reconstruct_options *options,
+                                               struct tmnet_mesh **out_mesh);
 
 /**
  * Release a mesh. NULL is a no-op (`TMNET_RESULT_OK`). A pointer that is not a live mesh (freed

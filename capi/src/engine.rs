@@ -4,6 +4,7 @@ use std::ffi::CStr;
 use std::os::raw::c_char;
 
 use tmnet_lite::framing::{self, FramingOptions, MaskView};
+use tmnet_lite::segment;
 use tmnet_lite::{Engine, EngineOptions, ImageView, Isa, PixelFormat, ReconstructOptions, Weights};
 
 use crate::ffi::{self, invalid, Failure, FfiResult};
@@ -536,6 +537,183 @@ pub unsafe extern "C" fn tmnet_engine_reconstruct_framed(
     })
 }
 
+/// A box around the object, in pixels of the image: `x, y` is the top-left corner, `width` and
+/// `height` its size; pixel `(i, j)` is inside when its centre `(i + 0.5, j + 0.5)` is. A box
+/// reaching past the image is clipped to it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tmnet_box {
+    /// Left edge.
+    pub x: f32,
+    /// Top edge.
+    pub y: f32,
+    /// Width (> 0).
+    pub width: f32,
+    /// Height (> 0).
+    pub height: f32,
+}
+
+/// Stroke value of `tmnet_segment_box` and `tmnet_engine_reconstruct_box`: no stroke here.
+pub const TMNET_STROKE_NONE: u8 = 0;
+/// Stroke value: the user marked this pixel background.
+pub const TMNET_STROKE_BACKGROUND: u8 = 1;
+/// Stroke value: the user marked this pixel object.
+pub const TMNET_STROKE_OBJECT: u8 = 2;
+
+/// The core's prompt from C arguments.
+///
+/// # Safety
+///
+/// `strokes` is NULL or valid for reads of `strokes_len` bytes; `bx` NULL or a readable box.
+unsafe fn prompt<'a>(bx: *const tmnet_box, strokes: *const u8, strokes_len: usize) -> FfiResult<segment::Prompt<'a>> {
+    // Safety: the caller's contract.
+    let b = unsafe { ffi::in_ref(bx, "rect")? };
+    let mut p = segment::Prompt::new(segment::Rect::new(b.x, b.y, b.width, b.height));
+    if !strokes.is_null() {
+        // Safety: not NULL; valid for `strokes_len` bytes (the caller's contract).
+        p = p.with_strokes(unsafe { ffi::in_slice(strokes, strokes_len, "strokes")? });
+    }
+    Ok(p)
+}
+
+/// Cut the object inside the box `rect` out of `image` (GrabCut, the same segmentation as the CLI's `--box`
+/// and the browser demo) and write its mask to `out_mask`: `width * height` bytes, row-major and
+/// packed whatever the image's stride, 255 object, 0 background, soft only along edges (object
+/// from 128). `strokes` may be NULL; otherwise `strokes_len` = `width * height` bytes, one
+/// `TMNET_STROKE_*` value per pixel, fixing the pixels the user marked. Nothing is written on
+/// error.
+///
+/// Errors: `NULL_ARGUMENT` (`image`, `image->data`, `rect`, `out_mask`), `INVALID_ARGUMENT`
+/// (unknown `image->format`), `INVALID_IMAGE`, `LIMIT_EXCEEDED` (more than 2^26 pixels),
+/// `INVALID_PROMPT` (a box outside the image, of zero or negative size or with a non-finite
+/// coordinate; strokes of the wrong length or with a value other than 0, 1, 2),
+/// `BUFFER_TOO_SMALL` (`out_mask_len` < `width * height`).
+///
+/// Thread safety: may be called from any number of threads at once.
+///
+/// # Safety
+///
+/// `image` NULL or a readable `tmnet_image` whose `data` is valid for `data_len` bytes; `rect` NULL
+/// or readable; `strokes` NULL or valid for reads of `strokes_len` bytes; `out_mask` NULL or valid
+/// for writes of `out_mask_len` bytes. None of them may be written by another thread during the
+/// call.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_segment_box(
+    image: *const tmnet_image,
+    rect: *const tmnet_box,
+    strokes: *const u8,
+    strokes_len: usize,
+    out_mask: *mut u8,
+    out_mask_len: usize,
+) -> tmnet_result {
+    ffi::guard("tmnet_segment_box", || {
+        // Safety: `image` is NULL or readable (the caller's contract).
+        let img = unsafe { ffi::in_ref(image, "image")? };
+        if out_mask.is_null() {
+            return Err(ffi::null("out_mask"));
+        }
+        // Safety: `image->data` is NULL or valid for `data_len` bytes (the caller's contract).
+        let view = unsafe { image_view(img)? };
+        // Safety: forwarded contract.
+        let p = unsafe { prompt(rect, strokes, strokes_len)? };
+        let seg = segment::grabcut(&view, &p, &segment::SegmentOptions::default())?;
+        if out_mask_len < seg.alpha.len() {
+            return Err(Failure::new(
+                tmnet_result::BufferTooSmall,
+                format!("out_mask holds {out_mask_len} bytes, the {}x{} mask needs {}", seg.width, seg.height, seg.alpha.len()),
+            ));
+        }
+        // Safety: `out_mask` is not NULL and valid for `out_mask_len` >= alpha.len() bytes (the
+        // caller's contract); the source is our own vector, so the two cannot overlap.
+        unsafe { std::ptr::copy_nonoverlapping(seg.alpha.as_ptr(), out_mask, seg.alpha.len()) };
+        Ok(())
+    })
+}
+
+/// Cut the object inside the box `rect` out of `image` (as `tmnet_segment_box`, with the optional
+/// `strokes`), frame it (as `tmnet_engine_reconstruct_framed` with that mask) and reconstruct a
+/// mesh from it; write a new mesh handle to `*out_mesh` (release it with `tmnet_mesh_free`).
+/// `tmnet_mesh_mask_source` then says `TMNET_MASK_SOURCE_BOX`. `framing` may be NULL (defaults;
+/// `framing->frame = 0` is `INVALID_OPTIONS`: a box needs framing), `options` NULL (defaults).
+///
+/// Errors: as `tmnet_engine_reconstruct_framed` and `tmnet_segment_box`; `INVALID_MASK` when the
+/// cut keeps no pixel.
+///
+/// Thread safety: may be called from any number of threads at once on the same engine.
+///
+/// # Safety
+///
+/// As `tmnet_engine_reconstruct_framed` and `tmnet_segment_box`.
+#[no_mangle]
+pub unsafe extern "C" fn tmnet_engine_reconstruct_box(
+    engine: *const tmnet_engine,
+    image: *const tmnet_image,
+    rect: *const tmnet_box,
+    strokes: *const u8,
+    strokes_len: usize,
+    framing: *const tmnet_framing_options,
+    options: *const tmnet_reconstruct_options,
+    out_mesh: *mut *mut tmnet_mesh,
+) -> tmnet_result {
+    ffi::guard("tmnet_engine_reconstruct_box", || {
+        let e = handle::acquire(engine, "engine")?;
+        // Safety: `image` is NULL or readable (the caller's contract).
+        let img = unsafe { ffi::in_ref(image, "image")? };
+        let out = ffi::out_ptr(out_mesh, "out_mesh")?;
+        // Safety: `options` is NULL or a valid options struct (the caller's contract).
+        let opts = unsafe { reconstruct_options(options, &e.engine)? };
+        // Safety: `framing` is NULL or a valid framing options struct (the caller's contract).
+        let Some(fo) = (unsafe { framing_options(framing, &e.engine)? }) else {
+            return Err(Failure::new(tmnet_result::InvalidOptions, "a box was given with framing->frame = 0: the box needs framing"));
+        };
+        // Safety: `image->data` is NULL or valid for `data_len` bytes (the caller's contract).
+        let view = unsafe { image_view(img)? };
+        // Safety: forwarded contract.
+        let p = unsafe { prompt(rect, strokes, strokes_len)? };
+        let (f, _) = framing::frame_prompt(&view, &p, &segment::SegmentOptions::default(), &fo)?;
+        let rec = e.engine.reconstruct(&f.view(), &opts)?;
+        let h = handle::publish(tmnet_mesh::new(rec, Some(f.mask_source)));
+        // Safety: checked non-NULL and aligned; writable by the caller's contract.
+        unsafe { out.write(h) };
+        Ok(())
+    })
+}
+
+/// The engine's view of a C image.
+///
+/// # Safety
+///
+/// `img.data` is NULL or valid for reads of `img.data_len` bytes.
+unsafe fn image_view(img: &tmnet_image) -> FfiResult<ImageView<'_>> {
+    // Safety: the caller's contract.
+    let data = unsafe { ffi::in_slice(img.data, img.data_len, "image->data")? };
+    let format = match img.format {
+        TMNET_PIXEL_FORMAT_RGBA8 => PixelFormat::Rgba8,
+        TMNET_PIXEL_FORMAT_RGB8 => PixelFormat::Rgb8,
+        other => {
+            return Err(invalid(format!(
+                "image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"
+            )))
+        }
+    };
+    let (width, height) = (img.width as usize, img.height as usize);
+    let stride = if img.stride == 0 {
+        width
+            .checked_mul(format.channels())
+            .ok_or_else(|| invalid("image width overflows the row size"))?
+    } else {
+        img.stride
+    };
+    let view = ImageView {
+        data,
+        width,
+        height,
+        stride,
+        format,
+    };
+    Ok(view)
+}
+
 /// The body of both reconstruct functions.
 ///
 /// # Safety
@@ -565,31 +743,7 @@ unsafe fn reconstruct(
         Some(unsafe { ffi::in_slice(mask, mask_len, "mask")? })
     };
     // Safety: `image->data` is NULL or valid for `data_len` bytes (the caller's contract).
-    let data = unsafe { ffi::in_slice(img.data, img.data_len, "image->data")? };
-    let format = match img.format {
-        TMNET_PIXEL_FORMAT_RGBA8 => PixelFormat::Rgba8,
-        TMNET_PIXEL_FORMAT_RGB8 => PixelFormat::Rgb8,
-        other => {
-            return Err(invalid(format!(
-                "image->format {other} is not a tmnet_pixel_format (RGBA8 = 0, RGB8 = 1)"
-            )))
-        }
-    };
-    let (width, height) = (img.width as usize, img.height as usize);
-    let stride = if img.stride == 0 {
-        width
-            .checked_mul(format.channels())
-            .ok_or_else(|| invalid("image width overflows the row size"))?
-    } else {
-        img.stride
-    };
-    let view = ImageView {
-        data,
-        width,
-        height,
-        stride,
-        format,
-    };
+    let view = unsafe { image_view(img)? };
     let (rec, source) = match fo {
         Some(fo) => {
             let f = framing::frame(&view, mask.map(MaskView::U8), &fo)?;
@@ -618,6 +772,12 @@ mod tests {
         assert_eq!(TMNET_DEFAULT_SEED, tmnet_lite::pipeline::DEFAULT_SEED);
         let d = ReconstructOptions::default();
         assert!(d.prune && d.stages.is_none() && d.tau.is_none() && d.num_samples.is_none() && d.min_samples_per_face == 0);
+    }
+
+    #[test]
+    fn stroke_values_are_the_cores() {
+        use tmnet_lite::segment::{STROKE_BACKGROUND, STROKE_NONE, STROKE_OBJECT};
+        assert_eq!([TMNET_STROKE_NONE, TMNET_STROKE_BACKGROUND, TMNET_STROKE_OBJECT], [STROKE_NONE, STROKE_BACKGROUND, STROKE_OBJECT]);
     }
 
     #[test]

@@ -58,6 +58,8 @@ pub const TMNET_MASK_SOURCE_ALPHA: tmnet_mask_source = 2;
 pub const TMNET_MASK_SOURCE_BORDER_ESTIMATE: tmnet_mask_source = 3;
 /// The border estimate found no object, or almost only object: the whole image was used.
 pub const TMNET_MASK_SOURCE_WHOLE_IMAGE: tmnet_mask_source = 4;
+/// Cut out of the image inside the box given to `tmnet_engine_reconstruct_box` (GrabCut).
+pub const TMNET_MASK_SOURCE_BOX: tmnet_mask_source = 5;
 
 /// Milliseconds spent in each step of a reconstruction (zeros for steps that did not run).
 #[repr(C)]
@@ -388,6 +390,7 @@ pub unsafe extern "C" fn tmnet_mesh_mask_source(mesh: *const tmnet_mesh, out_sou
             Some(MaskSource::Alpha) => TMNET_MASK_SOURCE_ALPHA,
             Some(MaskSource::BorderEstimate) => TMNET_MASK_SOURCE_BORDER_ESTIMATE,
             Some(MaskSource::None) => TMNET_MASK_SOURCE_WHOLE_IMAGE,
+            Some(MaskSource::Box) => TMNET_MASK_SOURCE_BOX,
         };
         // Safety: checked non-NULL and aligned; writable by the caller's contract.
         unsafe { out.write(v) };

@@ -58,6 +58,9 @@ pub enum tmnet_result {
     /// The framing's mask is unusable: a mask of the wrong length, or no object pixel in it (a
     /// given mask that is all background, a fully transparent image).
     InvalidMask = 111,
+    /// The segmentation prompt is unusable: a box outside the image, of zero or negative size or
+    /// with a non-finite coordinate; strokes of the wrong length or with a value other than 0, 1, 2.
+    InvalidPrompt = 112,
     /// An engine error of a kind this version of the C API does not know yet.
     Other = 199,
 }
@@ -65,7 +68,7 @@ pub enum tmnet_result {
 impl tmnet_result {
     /// Every code, in numeric order. (A function, not an associated const, so that cbindgen does
     /// not export it.)
-    pub fn all() -> [tmnet_result; 20] {
+    pub fn all() -> [tmnet_result; 21] {
         [
             tmnet_result::Ok,
             tmnet_result::NullArgument,
@@ -86,6 +89,7 @@ impl tmnet_result {
             tmnet_result::DegenerateMesh,
             tmnet_result::LimitExceeded,
             tmnet_result::InvalidMask,
+            tmnet_result::InvalidPrompt,
             tmnet_result::Other,
         ]
     }
@@ -106,6 +110,7 @@ impl tmnet_result {
             K::DegenerateMesh => tmnet_result::DegenerateMesh,
             K::LimitExceeded => tmnet_result::LimitExceeded,
             K::InvalidMask => tmnet_result::InvalidMask,
+            K::InvalidPrompt => tmnet_result::InvalidPrompt,
             _ => tmnet_result::Other,
         }
     }
@@ -137,6 +142,7 @@ impl tmnet_result {
             tmnet_result::DegenerateMesh => c"the mesh is degenerate",
             tmnet_result::LimitExceeded => c"a limit on untrusted input was exceeded",
             tmnet_result::InvalidMask => c"the framing mask is invalid or empty",
+            tmnet_result::InvalidPrompt => c"the segmentation box or strokes are invalid",
             tmnet_result::Other => c"engine error",
         }
     }

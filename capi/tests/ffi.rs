@@ -337,6 +337,127 @@ fn framing_is_the_cores() {
     }
 }
 
+/// `tmnet_segment_box` into a buffer of `len` bytes: the mask, or the code.
+fn segment_box(img: &tmnet_image, rect: Option<&tmnet_box>, strokes: Option<&[u8]>, len: usize) -> Result<Vec<u8>, tmnet_result> {
+    let mut out = vec![7u8; len];
+    // Safety: valid image, box, strokes and a buffer of `len` bytes.
+    let r = unsafe {
+        tmnet_segment_box(img, rect.map_or(ptr::null(), |b| b as *const _), strokes.map_or(ptr::null(), |s| s.as_ptr()), strokes.map_or(0, |s| s.len()), out.as_mut_ptr(), len)
+    };
+    if r == tmnet_result::Ok {
+        Ok(out)
+    } else {
+        assert!(out.iter().all(|&v| v == 7), "output written on failure");
+        Err(r)
+    }
+}
+
+/// `tmnet_engine_reconstruct_box`: OBJ bytes and the mask source, or the code.
+fn reconstruct_box(e: *const tmnet_engine, img: &tmnet_image, rect: &tmnet_box, strokes: Option<&[u8]>, fo: Option<&tmnet_framing_options>) -> Result<(Vec<u8>, tmnet_mask_source), tmnet_result> {
+    let mut ro = reconstruct_options();
+    ro.num_samples = 500;
+    let mut m = ptr::null_mut();
+    // Safety: valid image, box, strokes, options and output.
+    let r = unsafe {
+        tmnet_engine_reconstruct_box(e, img, rect, strokes.map_or(ptr::null(), |s| s.as_ptr()), strokes.map_or(0, |s| s.len()), fo.map_or(ptr::null(), |o| o as *const _), &ro, &mut m)
+    };
+    if r != tmnet_result::Ok {
+        assert!(m.is_null(), "output written on failure");
+        return Err(r);
+    }
+    // Safety: `m` is a live mesh; the outputs are valid locals or buffers of the given length.
+    unsafe {
+        let (mut size, mut written, mut source) = (0, 0, 99);
+        assert_eq!(tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_OBJ, &mut size), tmnet_result::Ok);
+        let mut buf = vec![0u8; size];
+        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_OBJ, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_mask_source(m, &mut source), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
+        Ok((buf, source))
+    }
+}
+
+#[test]
+fn a_box_prompt_is_the_cores() {
+    use tmnet_lite::segment::{self, Prompt, Rect, SegmentOptions};
+    // An opaque photo-like image: the disc of `image` on a textured background, a second object
+    // (a dark square) outside the box.
+    let (w, h) = (72, 48);
+    let px: Vec<u8> = image(w, h)
+        .chunks(4)
+        .enumerate()
+        .flat_map(|(i, p)| {
+            let (x, y) = (i % w, i / w);
+            if p[3] == 255 {
+                [p[0], p[1], p[2], 255]
+            } else if x >= 62 && y < 10 {
+                [20, 20, 30, 255]
+            } else {
+                [200 + (x % 3) as u8 * 9, 205, 190 + (y % 2) as u8 * 10, 255]
+            }
+        })
+        .collect();
+    let img = c_image(&px, w, h);
+    let view = ImageView::rgba(&px, w, h);
+    let e = new_engine(model(), Some(&engine_options(1, None))).unwrap();
+    let engine = Engine::new(Weights::from_bytes(model()).unwrap(), EngineOptions { threads: 1, clock: None, ..Default::default() }).unwrap();
+    let opts = ReconstructOptions { num_samples: Some(500), ..Default::default() };
+    let rect = tmnet_box { x: 18.0, y: 6.0, width: 36.0, height: 36.0 };
+    let prompt = Prompt::new(Rect::new(18.0, 6.0, 36.0, 36.0));
+
+    // The mask is the core's GrabCut, byte for byte; a larger buffer is fine.
+    let core = segment::grabcut(&view, &prompt, &SegmentOptions::default()).unwrap();
+    assert!(core.area() > 300 && core.area() < 36 * 36, "{}", core.area());
+    assert_eq!(segment_box(&img, Some(&rect), None, w * h).unwrap(), core.alpha);
+    assert_eq!(&segment_box(&img, Some(&rect), None, w * h + 9).unwrap()[..w * h], &core.alpha[..]);
+    // Strokes change the cut the same way in both.
+    let mut strokes = vec![TMNET_STROKE_NONE; w * h];
+    for y in 6..42 {
+        for x in 18..28 {
+            strokes[y * w + x] = TMNET_STROKE_BACKGROUND;
+        }
+    }
+    let stroked = segment::grabcut(&view, &prompt.with_strokes(&strokes), &SegmentOptions::default()).unwrap();
+    assert!(stroked.area() < core.area());
+    assert_eq!(segment_box(&img, Some(&rect), Some(&strokes), w * h).unwrap(), stroked.alpha);
+
+    // The mesh is the engine's on the core's box framing.
+    let (f, _) = framing::frame_prompt(&view, &prompt, &SegmentOptions::default(), &FramingOptions::for_model(engine.config())).unwrap();
+    let (obj, source) = reconstruct_box(e, &img, &rect, None, None).unwrap();
+    assert_eq!((obj, source), (tmnet_lite::mesh::obj::write(&engine.reconstruct(&f.view(), &opts).unwrap().mesh), TMNET_MASK_SOURCE_BOX));
+
+    // Malformed prompts: a typed error naming the function, nothing written.
+    let bad = |x: f32, y: f32, bw: f32, bh: f32| tmnet_box { x, y, width: bw, height: bh };
+    let mut raw = framing_options();
+    raw.frame = 0;
+    let mut wrong = strokes.clone();
+    wrong[5] = 3;
+    for (what, b, st, code) in [
+        ("NaN x", bad(f32::NAN, 0.0, 10.0, 10.0), None, tmnet_result::InvalidPrompt),
+        ("infinite width", bad(0.0, 0.0, f32::INFINITY, 10.0), None, tmnet_result::InvalidPrompt),
+        ("zero area", bad(5.0, 5.0, 0.0, 10.0), None, tmnet_result::InvalidPrompt),
+        ("negative size", bad(5.0, 5.0, -4.0, 10.0), None, tmnet_result::InvalidPrompt),
+        ("outside the image", bad(500.0, 5.0, 10.0, 10.0), None, tmnet_result::InvalidPrompt),
+        ("left of the image", bad(-50.0, 5.0, 10.0, 10.0), None, tmnet_result::InvalidPrompt),
+        ("short strokes", rect, Some(&strokes[1..]), tmnet_result::InvalidPrompt),
+        ("stroke value 3", rect, Some(&wrong[..]), tmnet_result::InvalidPrompt),
+    ] {
+        assert_eq!(segment_box(&img, Some(&b), st, w * h).unwrap_err(), code, "{what}");
+        assert!(last_error().starts_with("tmnet_segment_box: "), "{what}: {}", last_error());
+        assert_eq!(reconstruct_box(e, &img, &b, st, None).unwrap_err(), code, "{what}");
+        assert!(last_error().starts_with("tmnet_engine_reconstruct_box: "), "{what}: {}", last_error());
+    }
+    assert_eq!(segment_box(&img, Some(&rect), None, w * h - 1).unwrap_err(), tmnet_result::BufferTooSmall);
+    assert_eq!(segment_box(&img, None, None, w * h).unwrap_err(), tmnet_result::NullArgument);
+    assert_eq!(reconstruct_box(e, &img, &rect, None, Some(&raw)).unwrap_err(), tmnet_result::InvalidOptions);
+    // Safety: NULL pointers are refused without being dereferenced.
+    unsafe {
+        assert_eq!(tmnet_segment_box(&img, &rect, ptr::null(), 0, ptr::null_mut(), w * h), tmnet_result::NullArgument);
+        assert_eq!(tmnet_engine_reconstruct_box(e, &img, ptr::null(), ptr::null(), 0, ptr::null(), ptr::null(), &mut ptr::null_mut()), tmnet_result::NullArgument);
+        assert_eq!(tmnet_engine_free(e), tmnet_result::Ok);
+    }
+}
+
 #[test]
 fn options_map_to_the_engine() {
     let (w, h) = (40, 40);
@@ -514,6 +635,7 @@ fn result_codes_are_stable() {
         (tmnet_result::DegenerateMesh, 109),
         (tmnet_result::LimitExceeded, 110),
         (tmnet_result::InvalidMask, 111),
+        (tmnet_result::InvalidPrompt, 112),
         (tmnet_result::Other, 199),
     ];
     assert_eq!(expected.len(), tmnet_result::all().len());

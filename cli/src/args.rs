@@ -83,8 +83,17 @@ pub struct PipelineArgs {
 pub struct ImageArgs {
     /// A mask image (white = object), one per input in order. Default: the image's alpha channel,
     /// else an estimate of the background from the border (with a warning).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "boxes")]
     pub mask: Vec<PathBuf>,
+    /// A box around the object, in pixels of the image as stored (after EXIF orientation): left,
+    /// top, width, height; one per input in order. The object is cut out of the photo inside it
+    /// (GrabCut, docs/segmentation.md); everything outside it is background.
+    #[arg(long = "box", value_name = "X,Y,W,H", value_parser = parse_box)]
+    pub boxes: Vec<[f32; 4]>,
+    /// Corrections for --box, one image per input: white marks object, black background, anything
+    /// else (grey, transparent) nothing. Resized to the image like a mask.
+    #[arg(long, value_name = "FILE", requires = "boxes")]
+    pub strokes: Vec<PathBuf>,
     /// Larger side of the object's bounding box, as a fraction of the frame the model sees
     /// (the training renders: 0.6-0.8).
     #[arg(long, value_name = "FRACTION", default_value_t = 0.7, value_parser = parse_fill)]
@@ -107,7 +116,7 @@ pub struct ReconstructArgs {
     /// Point clouds instead of images, for a point-cloud autoencoder model (encoder `pointnet`):
     /// PLY (ASCII or binary), XYZ-like text (.xyz, .txt, .pts, .csv) or the vertices of an OBJ.
     /// The paper's autoencoder takes 2500 points in the training data's frame.
-    #[arg(long, value_name = "CLOUD", num_args = 1.., conflicts_with_all = ["images", "mask", "save_input"])]
+    #[arg(long, value_name = "CLOUD", num_args = 1.., conflicts_with_all = ["images", "mask", "boxes", "strokes", "save_input"])]
     pub points: Vec<PathBuf>,
     /// Largest point cloud accepted, in points (checked before the points are read).
     #[arg(long, value_name = "N", default_value_t = 1_000_000)]
@@ -208,6 +217,25 @@ fn parse_seed(s: &str) -> Result<u64, String> {
         None => s.parse(),
     };
     r.map_err(|e| format!("not a 64-bit unsigned integer: {e}"))
+}
+
+fn parse_box(s: &str) -> Result<[f32; 4], String> {
+    let v: Vec<&str> = s.split(',').map(str::trim).collect();
+    if v.len() != 4 {
+        return Err(format!("expected four numbers X,Y,W,H (left, top, width, height in pixels), got {} value(s)", v.len()));
+    }
+    let mut b = [0f32; 4];
+    for (k, (x, name)) in v.iter().zip(["X", "Y", "W", "H"]).enumerate() {
+        let n: f32 = x.parse().map_err(|e| format!("{name} '{x}' is not a number: {e}"))?;
+        if !n.is_finite() {
+            return Err(format!("{name} '{x}' is not finite"));
+        }
+        b[k] = n;
+    }
+    if b[2] <= 0.0 || b[3] <= 0.0 {
+        return Err(format!("the box is {} x {} pixels: width and height must be positive", b[2], b[3]));
+    }
+    Ok(b)
 }
 
 fn parse_fill(s: &str) -> Result<f32, String> {

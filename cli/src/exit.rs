@@ -71,7 +71,7 @@ pub fn core_code(e: &tmnet_lite::Error) -> Code {
         K::Format | K::UnsupportedVersion | K::Checksum | K::MissingTensor | K::ShapeMismatch | K::Config => Code::Model,
         K::InvalidImage | K::InvalidMask => Code::Input,
         K::LimitExceeded => Code::Limit,
-        K::InvalidOptions => Code::Usage,
+        K::InvalidOptions | K::InvalidPrompt => Code::Usage,
         _ => Code::Failure,
     }
 }

@@ -16,6 +16,7 @@ use std::path::Path;
 
 use image::{DynamicImage, ImageDecoder, ImageReader, Limits, RgbImage, RgbaImage};
 use tmnet_lite::framing::{self, FramingWarning, MaskSource, MaskView};
+use tmnet_lite::segment;
 use tmnet_lite::ImageView;
 
 use crate::exit::{from_core, CliError, CliResult, Code};
@@ -43,6 +44,8 @@ pub struct Framed {
     pub crop: [f32; 3],
     /// Silhouette bounding box in source pixels: x0, y0, x1, y1 (exclusive).
     pub bbox: Option<[u32; 4]>,
+    /// Object pixels of the source image's mask (every pixel when none was used).
+    pub mask_area: u64,
     /// Width and height of the decoded, oriented source image.
     pub source_size: [u32; 2],
     /// Human-readable warnings (also printed).
@@ -55,6 +58,7 @@ impl Framed {
     pub fn mask_name(&self) -> &'static str {
         match self.mask_source {
             MaskSource::Given => "file",
+            // `box`, `alpha`, `border-estimate`, `none`.
             s => s.as_str(),
         }
     }
@@ -293,21 +297,84 @@ fn warning_text(w: &FramingWarning) -> String {
     }
 }
 
-/// Frame `img` for the model with the core's [`framing::frame`]: the mask from `mask_file`, else
-/// the image's non-opaque alpha, else the border estimate; crop and centre, composite, resize to
-/// `opts.size`. An empty mask is an input error (exit 3).
-pub fn frame(img: &Loaded, mask_file: Option<&Path>, opts: &FramingOptions, max_pixels: u64) -> CliResult<Framed> {
+/// Where the silhouette of one input comes from on the command line.
+#[derive(Debug, Clone, Copy)]
+pub enum Silhouette<'a> {
+    /// `--mask FILE`.
+    Mask(&'a Path),
+    /// `--box X,Y,W,H` (and `--strokes FILE`).
+    Box { rect: [f32; 4], strokes: Option<&'a Path> },
+    /// Neither: the image's alpha, else the border estimate.
+    Auto,
+}
+
+/// Read a `--strokes` file as the core's stroke values, fitted to the `w x h` image like a mask:
+/// white (luma >= 192) object, black (luma < 64) background, anything else (and transparent
+/// pixels) no stroke.
+pub fn load_strokes(path: &Path, w: u32, h: u32, max_pixels: u64, warnings: &mut Vec<String>) -> CliResult<Vec<u8>> {
+    let m = load(path, max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context("strokes") })?;
+    let (mw, mh) = m.rgba.dimensions();
+    let class = |p: &image::Rgba<u8>| {
+        let luma = (p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114) / 1000;
+        match (p[3] >= 128, luma) {
+            (true, l) if l >= 192 => segment::STROKE_OBJECT,
+            (true, l) if l < 64 => segment::STROKE_BACKGROUND,
+            _ => segment::STROKE_NONE,
+        }
+    };
+    // Object and background as two planes (255 where stroked), resized like masks, then merged:
+    // a pixel is stroked where exactly one plane is at least half on after resizing.
+    let plane = |c: u8| -> Vec<u8> { m.rgba.pixels().map(|p| if class(p) == c { 255 } else { 0 }).collect() };
+    let (obj, bg) = (plane(segment::STROKE_OBJECT), plane(segment::STROKE_BACKGROUND));
+    let (obj, bg) = if (mw, mh) == (w, h) {
+        (obj, bg)
+    } else {
+        if ((mw as f32 / mh as f32) / (w as f32 / h as f32) - 1.0).abs() > 0.02 {
+            warnings.push(format!("strokes {} are {mw}x{mh} but the image is {w}x{h} (different aspect ratio); stretching them to fit", path.display()));
+        }
+        let fit = |v: &[u8]| framing::resize_mask(v, mw, mh, w, h).map_err(|e| from_core(e, format!("strokes {}", path.display())));
+        (fit(&obj)?, fit(&bg)?)
+    };
+    Ok(obj
+        .iter()
+        .zip(&bg)
+        .map(|(&o, &b)| match (o >= 128, b >= 128) {
+            (true, false) => segment::STROKE_OBJECT,
+            (false, true) => segment::STROKE_BACKGROUND,
+            _ => segment::STROKE_NONE,
+        })
+        .collect())
+}
+
+/// Frame `img` for the model with the core's framing: with a box, [`framing::frame_prompt`]
+/// (GrabCut inside the box, with the strokes); otherwise [`framing::frame`] with the mask file,
+/// else the image's non-opaque alpha, else the border estimate. Crop and centre, composite,
+/// resize to `opts.size`. An empty mask is an input error (exit 3); a box outside the image a
+/// usage error (exit 2).
+pub fn frame(img: &Loaded, silhouette: Silhouette<'_>, opts: &FramingOptions, max_pixels: u64) -> CliResult<Framed> {
     let (w, h) = img.rgba.dimensions();
     let mut warnings = Vec::new();
-    let mask = mask_file.map(|p| load_mask(p, w, h, max_pixels, &mut warnings)).transpose()?;
     let view = ImageView::rgba(img.rgba.as_raw(), w as usize, h as usize);
-    let f = framing::frame(&view, mask.as_deref().map(MaskView::U8), opts).map_err(|e| match mask_file {
-        Some(p) => from_core(e, format!("mask {}", p.display())),
-        None => from_core(e, "framing"),
-    })?;
+    let f = match silhouette {
+        Silhouette::Box { rect: [x, y, bw, bh], strokes } => {
+            let strokes = strokes.map(|p| load_strokes(p, w, h, max_pixels, &mut warnings)).transpose()?;
+            let mut prompt = segment::Prompt::new(segment::Rect::new(x, y, bw, bh));
+            if let Some(s) = strokes.as_deref() {
+                prompt = prompt.with_strokes(s);
+            }
+            framing::frame_prompt(&view, &prompt, &segment::SegmentOptions::default(), opts)
+                .map_err(|e| from_core(e, format!("--box {x},{y},{bw},{bh} on the {w}x{h} image")))?
+                .0
+        }
+        Silhouette::Mask(p) => {
+            let mask = load_mask(p, w, h, max_pixels, &mut warnings)?;
+            framing::frame(&view, Some(MaskView::U8(&mask)), opts).map_err(|e| from_core(e, format!("mask {}", p.display())))?
+        }
+        Silhouette::Auto => framing::frame(&view, None, opts).map_err(|e| from_core(e, "framing"))?,
+    };
     warnings.extend(f.warnings.iter().map(warning_text));
     let rgb = RgbImage::from_raw(f.size, f.size, f.rgb).expect("the core frames size x size RGB8 pixels");
-    Ok(Framed { rgb, mask_source: f.mask_source, crop: f.crop, bbox: f.bbox, source_size: f.source_size, warnings })
+    Ok(Framed { rgb, mask_source: f.mask_source, crop: f.crop, bbox: f.bbox, mask_area: f.mask_area, source_size: f.source_size, warnings })
 }
 
 #[cfg(test)]
@@ -333,19 +400,19 @@ mod tests {
         };
         let opts = FramingOptions { fill: 0.7, crop: true, background: [255, 255, 255], size: 64 };
         let opaque = Loaded { rgba: disc(false), has_alpha: false };
-        let f = frame(&opaque, None, &opts, u64::MAX).unwrap();
+        let f = frame(&opaque, Silhouette::Auto, &opts, u64::MAX).unwrap();
         assert_eq!((f.mask_name(), f.warnings.len()), ("border-estimate", 1));
         assert!(f.warnings[0].contains("--mask FILE"), "{:?}", f.warnings);
         let alpha = Loaded { rgba: disc(true), has_alpha: true };
-        assert_eq!(frame(&alpha, None, &opts, u64::MAX).unwrap().mask_name(), "alpha");
+        assert_eq!(frame(&alpha, Silhouette::Auto, &opts, u64::MAX).unwrap().mask_name(), "alpha");
         let dir = std::env::temp_dir().join(format!("tmnet-imageio-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let (full, empty) = (dir.join("full.png"), dir.join("empty.png"));
         image::GrayImage::from_pixel(60, 40, image::Luma([255])).save(&full).unwrap();
         image::GrayImage::from_pixel(120, 80, image::Luma([0])).save(&empty).unwrap();
-        let f = frame(&opaque, Some(&full), &opts, u64::MAX).unwrap();
+        let f = frame(&opaque, Silhouette::Mask(&full), &opts, u64::MAX).unwrap();
         assert_eq!((f.mask_name(), f.bbox, f.warnings.is_empty()), ("file", Some([0, 0, 120, 80]), true));
-        let e = frame(&opaque, Some(&empty), &opts, u64::MAX).unwrap_err();
+        let e = frame(&opaque, Silhouette::Mask(&empty), &opts, u64::MAX).unwrap_err();
         assert_eq!(e.code, Code::Input, "{e}");
         assert!(e.to_string().contains("empty.png") && e.to_string().contains("empty"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);

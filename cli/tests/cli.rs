@@ -182,6 +182,78 @@ fn mask_file_is_used() {
     assert!(bb[2].as_u64().unwrap() <= (w / 2) as u64);
 }
 
+#[test]
+fn a_box_cuts_the_object_out_of_a_photo() {
+    let d = tempdir("box");
+    // A render's object (its alpha is the truth) pasted onto a real photo at a known place.
+    let obj = image::open(render("p2m_chair_0.png")).unwrap().into_rgba8();
+    let mut photo = image::open(photo("library.jpg")).unwrap().into_rgba8();
+    let (px, py) = (photo.width() / 3, photo.height() / 4);
+    image::imageops::overlay(&mut photo, &obj, px as i64, py as i64);
+    let opaque = image::DynamicImage::ImageRgba8(photo).into_rgb8();
+    let img = d.join("pasted.png");
+    opaque.save(&img).unwrap();
+    let truth: Vec<(u32, u32)> = obj.enumerate_pixels().filter(|p| p.2[3] >= 128).map(|(x, y, _)| (x + px, y + py)).collect();
+    let (x0, y0) = (truth.iter().map(|p| p.0).min().unwrap(), truth.iter().map(|p| p.1).min().unwrap());
+    let (x1, y1) = (truth.iter().map(|p| p.0).max().unwrap() + 1, truth.iter().map(|p| p.1).max().unwrap() + 1);
+    // The true box grown by 10 %.
+    let (gw, gh) = ((x1 - x0) as f32 * 0.05, (y1 - y0) as f32 * 0.05);
+    let b = format!("{},{},{},{}", x0 as f32 - gw, y0 as f32 - gh, (x1 - x0) as f32 + 2.0 * gw, (y1 - y0) as f32 + 2.0 * gh);
+    let (out, seen) = (d.join("b.obj"), d.join("seen.png"));
+    let m = model_arg();
+    let o = run(&["reconstruct", img.to_str().unwrap(), "--box", &b, "-o", out.to_str().unwrap(), "--model", &m, "--json", "--save-input", seen.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("border"), "a box is not the border estimate: {}", stderr(&o));
+    let j = &json_lines(&stdout(&o))[0];
+    assert_eq!(j["image"]["mask"], "box", "{j}");
+    let jb: Vec<f64> = j["image"]["box"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(jb.len(), 4);
+    // The cut is about the object: its area near the truth's, its bounding box inside the prompt.
+    let area = j["image"]["mask_area"].as_u64().unwrap() as f64;
+    assert!(area > 0.6 * truth.len() as f64 && area < 1.5 * truth.len() as f64, "cut {area} px, truth {} px", truth.len());
+    let bb: Vec<f64> = j["image"]["bbox"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(bb[0] >= jb[0] - 1.0 && bb[1] >= jb[1] - 1.0 && bb[2] <= jb[0] + jb[2] + 1.0 && bb[3] <= jb[1] + jb[3] + 1.0, "{bb:?} in {jb:?}");
+    let (pos, faces) = read_obj(&out);
+    assert!(!pos.is_empty() && !faces.is_empty());
+    // --save-input is the cut-out on the model's background: its corners are background.
+    let s = image::open(&seen).unwrap().into_rgb8();
+    let bg = s.get_pixel(0, 0);
+    assert_eq!(s.get_pixel(s.width() - 1, s.height() - 1), bg);
+    // An object stroke (white) left of the box joins the cut: the strokes reach the core.
+    let (sx, sy) = (x0 - 30, y0 + 10);
+    let strokes = image::GrayImage::from_fn(opaque.width(), opaque.height(), |x, y| image::Luma([if (sx..sx + 10).contains(&x) && (sy..sy + 10).contains(&y) { 255 } else { 128 }]));
+    let sp = d.join("strokes.png");
+    strokes.save(&sp).unwrap();
+    let o = run(&["reconstruct", img.to_str().unwrap(), "--box", &b, "--strokes", sp.to_str().unwrap(), "-o", d.join("s.obj").to_str().unwrap(), "--model", &m, "--json", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let js = &json_lines(&stdout(&o))[0];
+    assert!(js["image"]["mask_area"].as_u64().unwrap() as f64 >= area + 90.0, "{js}");
+    assert_eq!(js["image"]["bbox"][0].as_u64().unwrap(), sx as u64, "{js}");
+
+    // Malformed boxes: usage errors (exit 2) that say what is wrong, and no output file.
+    let bad = d.join("bad.obj");
+    let bad_s = bad.to_str().unwrap();
+    let w = opaque.width();
+    let outside = format!("{},{},10,10", w + 5, 3);
+    for (args, needle) in [
+        (vec!["--box", "1,2,3"], "four numbers"),
+        (vec!["--box", "NaN,2,3,4"], "not finite"),
+        (vec!["--box", "1,2,inf,4"], "not finite"),
+        (vec!["--box", "1,2,0,4"], "must be positive"),
+        (vec!["--box", "1,2,-5,4"], "must be positive"),
+        (vec!["--box", "a,2,3,4"], "not a number"),
+        (vec!["--box", &outside], "outside"),
+        (vec!["--box", "1,2,3,4", "--box", "1,2,3,4"], "one box per image"),
+        (vec!["--box", "1,2,3,4", "--mask", sp.to_str().unwrap()], "cannot be used with"),
+        (vec!["--strokes", sp.to_str().unwrap()], "--box"),
+    ] {
+        let mut a = vec!["reconstruct", img.to_str().unwrap(), "-o", bad_s, "--model", &m];
+        a.extend(args.iter().copied());
+        expect_failure(&a, 2, needle);
+        assert!(!bad.exists(), "{args:?}");
+    }
+}
+
 fn expect_failure(args: &[&str], code: i32, needle: &str) -> Value {
     let o = run(args);
     assert_eq!(o.status.code(), Some(code), "args {args:?}\nstderr: {}", stderr(&o));

@@ -12,7 +12,9 @@
 //!    pixels is the background, pixels farther from it than a threshold (from the border's colour
 //!    spread) are the object, specks are removed and pin holes filled; large holes stay, they are the
 //!    topology the model should see. When the estimate finds nothing or almost everything, the whole
-//!    image is used unmasked ([`MaskSource::None`]).
+//!    image is used unmasked ([`MaskSource::None`]). [`frame_prompt`] takes a box around the
+//!    object (and optional strokes) instead and cuts the silhouette out with
+//!    [`segment::grabcut`] ([`MaskSource::Box`]).
 //! 2. **Crop.** A square around the bounding box of the mask (values >= 0.5) whose side is the box's
 //!    larger side divided by [`FramingOptions::fill`], centred on the box; with
 //!    [`FramingOptions::crop`] off, the whole image padded to a square. Parts of the square outside
@@ -43,6 +45,7 @@ use core::fmt;
 use crate::config::ModelConfig;
 use crate::error::{bail, Result};
 use crate::preprocess::{ImageView, PixelFormat};
+use crate::segment;
 
 /// Default [`FramingOptions::fill`]: the object's larger side covers 70 % of the frame.
 pub const DEFAULT_FILL: f32 = 0.7;
@@ -121,12 +124,16 @@ pub enum MaskSource {
     BorderEstimate,
     /// No usable silhouette: the whole image is the object.
     None,
+    /// Cut out of the image from a box around the object (and optional strokes) by
+    /// [`crate::segment::grabcut`] ([`frame_prompt`]).
+    Box,
 }
 
 impl MaskSource {
-    /// A short, stable, lower-case name: `given`, `alpha`, `border-estimate`, `none`.
+    /// A short, stable, lower-case name: `given`, `alpha`, `border-estimate`, `none`, `box`.
     pub fn as_str(self) -> &'static str {
         match self {
+            MaskSource::Box => "box",
             MaskSource::Given => "given",
             MaskSource::Alpha => "alpha",
             MaskSource::BorderEstimate => "border-estimate",
@@ -195,6 +202,9 @@ pub struct Framed {
     /// The silhouette's bounding box in source pixels: x0, y0, x1, y1 (exclusive); `None` when the
     /// whole image was used ([`MaskSource::None`]).
     pub bbox: Option<[u32; 4]>,
+    /// Object pixels of the source image (mask value >= 0.5; every pixel for
+    /// [`MaskSource::None`]).
+    pub mask_area: u64,
     /// Width and height of the source image.
     pub source_size: [u32; 2],
     /// What the caller should know, in the order it happened.
@@ -250,12 +260,14 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
         }
     };
     let mut bb = bbox(&mask, w, h);
-    let covered = mask.iter().filter(|&&m| m >= 0.5).count() as f64 / (w as f64 * h as f64);
+    let mut area = mask.iter().filter(|&&m| m >= 0.5).count() as u64;
+    let covered = area as f64 / (w as f64 * h as f64);
     if source == MaskSource::BorderEstimate && (bb.is_none() || covered > 0.95) {
         warnings.push(if bb.is_none() { FramingWarning::NoObjectFound } else { FramingWarning::ObjectCoversImage });
         mask = vec![1.0; n_px];
         source = MaskSource::None;
         bb = None;
+        area = n_px as u64;
     } else if bb.is_none() {
         bail!(InvalidMask, "the {} mask is empty: no pixel belongs to the object", source.as_str());
     }
@@ -305,7 +317,28 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
         let d = ((oy + y) * n as usize + ox) * 3;
         out[d..d + row].copy_from_slice(&part[y * row..(y + 1) * row]);
     }
-    Ok(Framed { rgb: out, size: n, mask_source: source, crop: [sx, sy, side], bbox: bb, source_size: [w, h], warnings })
+    Ok(Framed { rgb: out, size: n, mask_source: source, crop: [sx, sy, side], bbox: bb, mask_area: area, source_size: [w, h], warnings })
+}
+
+/// Frame `image` for the model with the silhouette cut out from a box around the object (and the
+/// user's strokes, when given) by [`segment::grabcut`]: the box path of every front end, so that
+/// one photo and one box give one mesh in the CLI, the browser and from C. Returns the framing
+/// (its [`Framed::mask_source`] is [`MaskSource::Box`]) and the segmentation (the mask, to show
+/// the user the cut-out).
+///
+/// Errors: those of [`segment::grabcut`] (the box or the strokes:
+/// [`ErrorKind::InvalidPrompt`](crate::ErrorKind::InvalidPrompt)) and of [`frame`]; a cut that
+/// keeps no pixel is an [`ErrorKind::InvalidMask`] error that says so.
+pub fn frame_prompt(image: &ImageView<'_>, prompt: &segment::Prompt<'_>, seg: &segment::SegmentOptions, opts: &FramingOptions) -> Result<(Framed, segment::Segmentation)> {
+    opts.validate()?;
+    let cut = segment::grabcut(image, prompt, seg)?;
+    if cut.area() == 0 {
+        let [x0, y0, x1, y1] = cut.rect;
+        bail!(InvalidMask, "the cut inside the box [{x0}, {y0}, {x1}, {y1}) kept no pixel: draw the box closer around the object or mark it with an object stroke");
+    }
+    let mut framed = frame(image, Some(cut.mask()), opts)?;
+    framed.mask_source = MaskSource::Box;
+    Ok((framed, cut))
 }
 
 /// Resize a one-channel mask (`w x h` values, row-major) to `out_w x out_h` with the same
@@ -758,5 +791,35 @@ mod tests {
             assert!(r.chunks(3).all(|p| p == [37, 200, 3]), "{ow}x{oh}");
         }
         assert_eq!(resize_mask(&[0, 255], 2, 1, 4, 1).unwrap(), vec![0, 64, 191, 255]);
+    }
+
+    #[test]
+    fn a_box_cuts_out_the_object_inside_it_and_frames_like_its_mask() {
+        // Two discs on near-white: the box is around the left one only.
+        let (w, h) = (120u32, 80u32);
+        let left = disc(w, h, 35.0, 40.0, 18.0, false);
+        let right = disc(w, h, 90.0, 40.0, 18.0, false);
+        let px: Vec<u8> = left.chunks(4).zip(right.chunks(4)).flat_map(|(a, b)| if b[0] == 200 { [30, 60, 200, 255] } else { [a[0], a[1], a[2], a[3]] }).collect();
+        let image = ImageView::rgba(&px, w as usize, h as usize);
+        let prompt = segment::Prompt::new(segment::Rect::new(12.0, 17.0, 46.0, 46.0));
+        let seg = segment::SegmentOptions::default();
+        let (f, cut) = frame_prompt(&image, &prompt, &seg, &opts()).unwrap();
+        assert_eq!(f.mask_source, MaskSource::Box);
+        let [x0, y0, x1, y1] = f.bbox.unwrap();
+        assert!(x0 >= 15 && y0 >= 20 && x1 <= 55 && y1 <= 60 && x1 - x0 >= 32 && y1 - y0 >= 32, "{:?}", f.bbox);
+        // The same bytes as framing with the cut's mask: one framing, whatever the mask's source.
+        let g = frame(&image, Some(cut.mask()), &opts()).unwrap();
+        assert_eq!((f.rgb.as_slice(), f.crop, f.bbox), (g.rgb.as_slice(), g.crop, g.bbox));
+        // No blue pixel (the other disc) reaches the model's view.
+        assert!(f.rgb.chunks(3).all(|p| !(p[2] > 150 && p[0] < 100)));
+        // Malformed boxes are typed errors naming the box.
+        for r in [segment::Rect::new(200.0, 0.0, 10.0, 10.0), segment::Rect::new(10.0, 10.0, 0.0, 5.0), segment::Rect::new(f32::NAN, 0.0, 5.0, 5.0), segment::Rect::new(5.0, 5.0, -3.0, 4.0)] {
+            let e = frame_prompt(&image, &segment::Prompt::new(r), &seg, &opts()).unwrap_err();
+            assert_eq!(e.kind(), ErrorKind::InvalidPrompt, "{r:?}: {e}");
+            assert!(e.to_string().contains("box"), "{e}");
+        }
+        // Bad framing options are reported before the cut runs.
+        let e = frame_prompt(&image, &prompt, &seg, &FramingOptions { fill: 0.0, ..opts() }).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::InvalidOptions);
     }
 }

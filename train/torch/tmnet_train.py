@@ -614,9 +614,17 @@ def cmd_train(args):
     t_start = time.time()
     t_ck = time.time()
     bsz = cfg["batch"]
-    model.train()
-    for m in frozen:
-        m.eval()
+    def train_mode():
+        model.train()
+        for m in frozen:
+            m.eval()
+        if args.freeze_bn:
+            # Train the function that ships: batch norm uses its running statistics (eval mode) while its
+            # affine parameters still learn, so train-mode and eval-mode losses are the same function.
+            for m in model.modules():
+                if isinstance(m, (nn.BatchNorm1d, nn.BatchNorm2d)):
+                    m.eval()
+    train_mode()
     while not stop:
         if args.steps and step >= args.steps:
             break
@@ -669,8 +677,7 @@ def cmd_train(args):
                   + f" {dt:.2f}s/step", flush=True)
         if step % args.val_every == 0 and stage != "estimate":
             v = evaluate(model, stage, val, sphere, cfg, dev)
-            for m in frozen:
-                m.eval()
+            train_mode()
             with open(os.path.join(run, "val.csv"), "a") as f:
                 f.write(f"{step},{v:.4f}\n")
             print(f"step {step} val stage-1 CD x1000 {v:.3f}", flush=True)
@@ -767,6 +774,8 @@ def main():
         p.add_argument("--seed", type=int, default=6185)
         p.add_argument("--lr", type=float, default=1e-3)
         p.add_argument("--head-lr-scale", type=float, default=0.1)
+        p.add_argument("--freeze-bn", action="store_true", help="batch norm in eval mode while training "
+                       "(running statistics fixed, affine parameters trainable): for fine-tunes")
         p.add_argument("--steps", type=int, default=0, help="stop at this global step (0: no limit)")
         p.add_argument("--minutes", type=float, default=0, help="stop after this many minutes (0: no limit)")
         p.add_argument("--threads", type=int, default=2)

@@ -150,12 +150,12 @@ int main(int argc, char **argv) {
     /* ---- version, result messages, last error ---- */
     CHECK_TRUE(strcmp(tmnet_version(), TMNET_LITE_VERSION) == 0);
     CHECK_TRUE(tmnet_last_error_length() == 0);
-    const int known[] = {0, 1, 2, 3, 4, 5, 6, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 199};
+    const int known[] = {0, 1, 2, 3, 4, 5, 6, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 112, 199};
     for (size_t i = 0; i < sizeof known / sizeof known[0]; i++) {
         const char *m = tmnet_result_message(known[i]);
         CHECK_TRUE(m != NULL && m[0] != '\0' && strcmp(m, "unknown result code") != 0);
     }
-    const int unknown[] = {-1, 7, 99, 112, 198, 200, 1 << 30};
+    const int unknown[] = {-1, 7, 99, 113, 198, 200, 1 << 30};
     for (size_t i = 0; i < sizeof unknown / sizeof unknown[0]; i++)
         CHECK_TRUE(strcmp(tmnet_result_message(unknown[i]), "unknown result code") == 0);
     CHECK_TRUE(strcmp(tmnet_result_message(TMNET_RESULT_OK), "ok") == 0);
@@ -327,6 +327,42 @@ int main(int argc, char **argv) {
         CHECK_TRUE(source == TMNET_MASK_SOURCE_GIVEN);
         EXPECT(TMNET_RESULT_OK, tmnet_mesh_free(fm));
         EXPECT(TMNET_RESULT_INVALID_HANDLE, tmnet_mesh_mask_source(fm, &source));
+        free(mask);
+    }
+    {
+        /* A box prompt: malformed boxes and strokes, small buffers; then a good one. */
+        const tmnet_box bad[] = {
+            {NAN, 0.0f, 10.0f, 10.0f}, {0.0f, 0.0f, INFINITY, 10.0f}, {5.0f, 5.0f, 0.0f, 10.0f},
+            {5.0f, 5.0f, -4.0f, 10.0f}, {(float)W + 1.0f, 0.0f, 10.0f, 10.0f}, {-50.0f, 0.0f, 10.0f, 10.0f},
+        };
+        const tmnet_box box = {W / 4.0f, H / 4.0f, W / 2.0f, H / 2.0f};
+        unsigned char *mask = malloc((size_t)W * H);
+        unsigned char *strokes = calloc((size_t)W * H, 1);
+        for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+            EXPECT(TMNET_RESULT_INVALID_PROMPT, tmnet_segment_box(&good, &bad[i], NULL, 0, mask, (size_t)W * H));
+            EXPECT(TMNET_RESULT_INVALID_PROMPT, tmnet_engine_reconstruct_box(e, &good, &bad[i], NULL, 0, NULL, &ro, &m));
+        }
+        EXPECT(TMNET_RESULT_INVALID_PROMPT, tmnet_segment_box(&good, &box, strokes, (size_t)W * H - 1, mask, (size_t)W * H));
+        strokes[7] = 9;
+        EXPECT(TMNET_RESULT_INVALID_PROMPT, tmnet_engine_reconstruct_box(e, &good, &box, strokes, (size_t)W * H, NULL, &ro, &m));
+        strokes[7] = TMNET_STROKE_OBJECT;
+        EXPECT(TMNET_RESULT_BUFFER_TOO_SMALL, tmnet_segment_box(&good, &box, NULL, 0, mask, (size_t)W * H - 1));
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_segment_box(&good, NULL, NULL, 0, mask, (size_t)W * H));
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_segment_box(&good, &box, NULL, 0, NULL, (size_t)W * H));
+        EXPECT(TMNET_RESULT_NULL_ARGUMENT, tmnet_engine_reconstruct_box(e, &good, NULL, NULL, 0, NULL, &ro, &m));
+        tmnet_framing_options raw;
+        EXPECT(TMNET_RESULT_OK, tmnet_framing_options_default(&raw));
+        raw.frame = 0;
+        EXPECT(TMNET_RESULT_INVALID_OPTIONS, tmnet_engine_reconstruct_box(e, &good, &box, NULL, 0, &raw, &ro, &m));
+        EXPECT(TMNET_RESULT_OK, tmnet_segment_box(&good, &box, strokes, (size_t)W * H, mask, (size_t)W * H));
+        CHECK_TRUE(mask[7] >= 128); /* the object stroke holds, even outside the box */
+        tmnet_mesh *bm = NULL;
+        tmnet_mask_source source = 99;
+        EXPECT(TMNET_RESULT_OK, tmnet_engine_reconstruct_box(e, &good, &box, strokes, (size_t)W * H, NULL, &ro, &bm));
+        EXPECT(TMNET_RESULT_OK, tmnet_mesh_mask_source(bm, &source));
+        CHECK_TRUE(source == TMNET_MASK_SOURCE_BOX);
+        EXPECT(TMNET_RESULT_OK, tmnet_mesh_free(bm));
+        free(strokes);
         free(mask);
     }
     CHECK_TRUE(m == SENTINEL_PTR);

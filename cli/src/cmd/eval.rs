@@ -250,7 +250,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
             let view = ds.load_view(s, v).map_err(|e| CliError::msg(Code::Input, e))?;
             let loaded = to_loaded(&view)?;
             let fo = FramingOptions { fill: a.fill, crop: a.reframe, background: cfg.background, size: cfg.input_size as u32 };
-            let framed = imageio::frame(&loaded, None, &fo, u64::MAX)?;
+            let framed = imageio::frame(&loaded, imageio::Silhouette::Auto, &fo, u64::MAX)?;
             let n = framed.rgb.width() as usize;
             let iv = ImageView::rgb(framed.rgb.as_raw(), n, n);
             let id = if n_views > 1 { format!("{}#{v}", s.id) } else { s.id.clone() };

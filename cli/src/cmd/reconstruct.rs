@@ -12,7 +12,7 @@ use tmnet_lite::ImageView;
 
 use crate::args::ReconstructArgs;
 use crate::exit::{from_core, CliError, CliResult, Code};
-use crate::imageio::{self, FramingOptions};
+use crate::imageio::{self, FramingOptions, Silhouette};
 use crate::output::{self, Format};
 use crate::pointio;
 use crate::report::{ErrorJson, ModelJson, TimingsJson};
@@ -61,6 +61,10 @@ pub struct ImageJson {
     pub width: u32,
     pub height: u32,
     pub mask: &'static str,
+    /// Object pixels of the source image's mask (every pixel for `none`).
+    pub mask_area: u64,
+    /// `--box`: left, top, width, height in source pixels.
+    pub r#box: Option<[f32; 4]>,
     /// Square crop in source pixels: x, y, side.
     pub crop: [f32; 3],
     pub fill: Option<f32>,
@@ -135,6 +139,18 @@ fn setup(args: &ReconstructArgs) -> CliResult<Ctx<'_>> {
             format!("{} --mask file(s) for {} image(s): give one mask per image, in order, or none", args.image.mask.len(), args.images.len()),
         ));
     }
+    if !args.image.boxes.is_empty() && args.image.boxes.len() != args.images.len() {
+        return Err(CliError::msg(
+            Code::Usage,
+            format!("{} --box value(s) for {} image(s): give one box per image, in order, or none", args.image.boxes.len(), args.images.len()),
+        ));
+    }
+    if !args.image.strokes.is_empty() && args.image.strokes.len() != args.image.boxes.len() {
+        return Err(CliError::msg(
+            Code::Usage,
+            format!("{} --strokes file(s) for {} --box value(s): give one strokes file per box, in order, or none", args.image.strokes.len(), args.image.boxes.len()),
+        ));
+    }
     let points = !args.points.is_empty();
     let inputs: &[PathBuf] = if points { &args.points } else { &args.images };
     let plan = output::plan_outputs(inputs, &args.output, args.format)?;
@@ -174,6 +190,7 @@ fn check_no_overwrite(args: &ReconstructArgs, inputs: &[PathBuf], plan: &[(PathB
     let kind = if args.points.is_empty() { "input image" } else { "input point cloud" };
     let mut reads: Vec<(&str, PathBuf)> = inputs.iter().map(|p| (kind, p.clone())).collect();
     reads.extend(args.image.mask.iter().map(|p| ("--mask file", p.clone())));
+    reads.extend(args.image.strokes.iter().map(|p| ("--strokes file", p.clone())));
     if let Some(m) = crate::model::input_path(args.engine.model.as_deref()) {
         reads.push(("model", m));
     }
@@ -206,8 +223,12 @@ fn process(ctx: &Ctx<'_>) -> Code {
     let mut first_failure = Code::Ok;
     for (i, (input, (out, fmt))) in ctx.inputs.iter().zip(plan.iter()).enumerate() {
         ctx.ui.start(input);
-        let mask = args.image.mask.get(i).map(PathBuf::as_path);
-        match one(ctx, i, input, mask, out, *fmt) {
+        let silhouette = match (args.image.mask.get(i), args.image.boxes.get(i)) {
+            (Some(m), _) => Silhouette::Mask(m),
+            (None, Some(&rect)) => Silhouette::Box { rect, strokes: args.image.strokes.get(i).map(PathBuf::as_path) },
+            (None, None) => Silhouette::Auto,
+        };
+        match one(ctx, i, input, silhouette, out, *fmt) {
             Ok(rep) => {
                 if args.json {
                     ctx.ui.stdout(&serde_json::to_string(&rep).expect("serializable"));
@@ -251,9 +272,9 @@ fn expand(template: &Path, input: &Path, index: usize) -> PathBuf {
     PathBuf::from(template.to_string_lossy().replace("{stem}", &stem).replace("{index}", &index.to_string()))
 }
 
-fn one(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>, out: &Path, fmt: Format) -> CliResult<Report> {
+fn one(ctx: &Ctx<'_>, index: usize, input: &Path, silhouette: Silhouette<'_>, out: &Path, fmt: Format) -> CliResult<Report> {
     let t_start = Instant::now();
-    let acquired = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, mask)? };
+    let acquired = if ctx.points { from_points(ctx, input)? } else { from_image(ctx, index, input, silhouette)? };
     let t_rec = Instant::now();
     // (A pipeline whose pruning removes every face is an error of the core, never an empty mesh.)
     finish(ctx, input, out, fmt, acquired, t_start, t_rec)
@@ -287,13 +308,13 @@ fn from_points(ctx: &Ctx<'_>, input: &Path) -> CliResult<Acquired> {
     Ok(Acquired { rec, image: None, points: Some(pj), warnings: Vec::new(), save_input: None, t_decoded, t_framed: t_decoded })
 }
 
-fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>) -> CliResult<Acquired> {
+fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, silhouette: Silhouette<'_>) -> CliResult<Acquired> {
     let a = ctx.args;
     let cfg = ctx.engine.config();
     let loaded = imageio::load(input, ctx.max_pixels)?;
     let t_decoded = Instant::now();
     let fo = FramingOptions { fill: a.image.fill, crop: !a.image.no_crop, background: cfg.background, size: cfg.input_size as u32 };
-    let framed = imageio::frame(&loaded, mask, &fo, ctx.max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?;
+    let framed = imageio::frame(&loaded, silhouette, &fo, ctx.max_pixels).map_err(|e| CliError { code: e.code, error: e.error.context(input.display().to_string()) })?;
     for w in &framed.warnings {
         ctx.ui.warn(&format!("{}: {w}", input.display()));
     }
@@ -316,6 +337,11 @@ fn from_image(ctx: &Ctx<'_>, index: usize, input: &Path, mask: Option<&Path>) ->
         width: framed.source_size[0],
         height: framed.source_size[1],
         mask: framed.mask_name(),
+        mask_area: framed.mask_area,
+        r#box: match silhouette {
+            Silhouette::Box { rect, .. } => Some(rect),
+            _ => None,
+        },
         crop: framed.crop,
         fill: (!a.image.no_crop).then_some(a.image.fill),
         bbox: framed.bbox,

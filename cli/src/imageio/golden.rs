@@ -47,7 +47,7 @@ fn opts(fill: f32, crop: bool, bg: [u8; 3], size: u32) -> FramingOptions {
 
 /// One line: the case, a hash of the framed pixels, and every piece of metadata (crop as f32 bits).
 fn line(name: &str, img: &Loaded, mask: Option<&Path>, o: &FramingOptions) -> String {
-    match frame(img, mask, o, u64::MAX) {
+    match frame(img, mask.map_or(super::Silhouette::Auto, super::Silhouette::Mask), o, u64::MAX) {
         Ok(f) => {
             let crop: Vec<String> = f.crop.iter().map(|v| format!("{:08x}", v.to_bits())).collect();
             format!(
