@@ -33,6 +33,7 @@ use wasm_bindgen::prelude::*;
 
 use tmnet_lite::config::{EncoderKind, ModelConfig, TemplateKind};
 use tmnet_lite::framing::{self, Framed, FramingOptions, MaskView};
+use tmnet_lite::segment::{self, Prompt, Rect, SegmentOptions};
 use tmnet_lite::topology::boundary;
 use tmnet_lite::{
     Engine, EngineOptions, Error, ErrorKind, ImageView, Isa, ReconstructOptions, Reconstruction,
@@ -120,6 +121,35 @@ pub fn available_isas() -> Array {
         .collect()
 }
 
+/// Cut the object inside `box` (`[x, y, width, height]` in pixels) out of an RGBA8 image: the
+/// core's `segment::grabcut`, the same cut as `reconstruct(..., { box, strokes })`, the CLI's
+/// `--box` and the C API's `tmnet_segment_box`. Returns the mask, `width * height` bytes (255
+/// object, 0 background, soft along edges; object from 128), to show the user the cut-out.
+/// `strokes` (optional): one value per pixel, 0 none, 1 background, 2 object. Errors: a typed
+/// error (`kind` `invalid-prompt` for the box or strokes, `invalid-image`, `limit-exceeded`).
+#[wasm_bindgen(js_name = segmentBox)]
+pub fn segment_box(
+    rgba: &[u8],
+    width: u32,
+    height: u32,
+    r#box: JsValue,
+    strokes: JsValue,
+) -> Result<Uint8Array, JsValue> {
+    let rect = to_rect(&r#box, "box")?;
+    let strokes = if strokes.is_undefined() || strokes.is_null() {
+        None
+    } else {
+        Some(to_strokes(&strokes, "strokes")?)
+    };
+    let mut p = Prompt::new(rect);
+    if let Some(s) = &strokes {
+        p = p.with_strokes(s);
+    }
+    let image = ImageView::rgba(rgba, width as usize, height as usize);
+    let seg = segment::grabcut(&image, &p, &SegmentOptions::default()).map_err(js_error)?;
+    Ok(Uint8Array::from(seg.alpha.as_slice()))
+}
+
 // ---------------------------------------------------------------------------------------------
 // Reading JS option objects (conversions only: type checks and range checks of integers).
 // ---------------------------------------------------------------------------------------------
@@ -203,7 +233,7 @@ fn to_f32(v: &JsValue, key: &str) -> Result<f32, JsValue> {
     })
 }
 
-const RECONSTRUCT_KEYS: [&str; 10] = [
+const RECONSTRUCT_KEYS: [&str; 12] = [
     "seed",
     "stages",
     "prune",
@@ -214,6 +244,8 @@ const RECONSTRUCT_KEYS: [&str; 10] = [
     "fill",
     "crop",
     "mask",
+    "box",
+    "strokes",
 ];
 
 /// JS reconstruct options -> [`ReconstructOptions`]. Range checks of the values are the core's.
@@ -262,11 +294,46 @@ enum Mask {
     F32(Vec<f32>),
 }
 
-/// How the image is framed: the core's options, the mask, or no framing at all.
+/// How the image is framed: the core's options, the mask or the box prompt, or no framing at all.
 struct FramingRequest {
     frame: bool,
     opts: FramingOptions,
     mask: Option<Mask>,
+    /// `box: [x, y, width, height]` and `strokes`.
+    prompt: Option<(Rect, Option<Vec<u8>>)>,
+}
+
+/// `[x, y, width, height]` (four numbers) -> a [`Rect`]; its range checks are the core's.
+fn to_rect(v: &JsValue, key: &str) -> Result<Rect, JsValue> {
+    let bad = || {
+        invalid(
+            ErrorKind::InvalidPrompt,
+            format!("'{key}' must be an array of four numbers [x, y, width, height]"),
+        )
+    };
+    if !Array::is_array(v) {
+        return Err(bad());
+    }
+    let a: Array = v.clone().unchecked_into();
+    if a.length() != 4 {
+        return Err(bad());
+    }
+    let n = |i: u32| a.get(i).as_f64().map(|f| f as f32).ok_or_else(bad);
+    Ok(Rect::new(n(0)?, n(1)?, n(2)?, n(3)?))
+}
+
+/// Stroke values (`Uint8Array` or `Uint8ClampedArray`), copied into wasm memory.
+fn to_strokes(v: &JsValue, key: &str) -> Result<Vec<u8>, JsValue> {
+    if let Some(a) = v.dyn_ref::<Uint8Array>() {
+        Ok(a.to_vec())
+    } else if let Some(a) = v.dyn_ref::<Uint8ClampedArray>() {
+        Ok(a.to_vec())
+    } else {
+        Err(invalid(
+            ErrorKind::InvalidPrompt,
+            format!("'{key}' must be a Uint8Array or Uint8ClampedArray (one value per pixel: 0 none, 1 background, 2 object)"),
+        ))
+    }
 }
 
 /// JS framing options (`frame`, `fill`, `crop`, `mask` of the reconstruct options) ->
@@ -277,6 +344,7 @@ fn framing_request(o: &JsValue, cfg: &ModelConfig) -> Result<FramingRequest, JsV
         frame: true,
         opts: FramingOptions::for_model(cfg),
         mask: None,
+        prompt: None,
     };
     if let Some(v) = field(o, "frame") {
         r.frame = to_bool(&v, "frame")?;
@@ -301,10 +369,32 @@ fn framing_request(o: &JsValue, cfg: &ModelConfig) -> Result<FramingRequest, JsV
             ));
         });
     }
-    if !r.frame && (r.mask.is_some() || field(o, "fill").is_some() || field(o, "crop").is_some()) {
+    if let Some(v) = field(o, "box") {
+        let strokes = field(o, "strokes")
+            .map(|s| to_strokes(&s, "strokes"))
+            .transpose()?;
+        r.prompt = Some((to_rect(&v, "box")?, strokes));
+    } else if field(o, "strokes").is_some() {
         return Err(invalid(
             ErrorKind::InvalidOptions,
-            "options 'mask', 'fill' and 'crop' need framing: drop 'frame: false'".into(),
+            "option 'strokes' corrects a box prompt: give 'box' too".into(),
+        ));
+    }
+    if r.mask.is_some() && r.prompt.is_some() {
+        return Err(invalid(
+            ErrorKind::InvalidOptions,
+            "options 'mask' and 'box' are two silhouettes: give one".into(),
+        ));
+    }
+    if !r.frame
+        && (r.mask.is_some()
+            || r.prompt.is_some()
+            || field(o, "fill").is_some()
+            || field(o, "crop").is_some())
+    {
+        return Err(invalid(
+            ErrorKind::InvalidOptions,
+            "options 'mask', 'box', 'fill' and 'crop' need framing: drop 'frame: false'".into(),
         ));
     }
     Ok(r)
@@ -438,9 +528,11 @@ impl Reconstructor {
     /// cropped and centred to cover `fill` of the frame and composited onto the model's background.
     ///
     /// `options`: `{ seed, stages, prune, tau: [t1, t2], numSamples, minSamplesPerFace }` for the
-    /// reconstruction and `{ fill (default 0.7), crop (default true), mask, frame (default true) }`
-    /// for the framing, all optional. `mask`: one value per pixel, row-major (`Uint8Array` or
-    /// `Uint8ClampedArray`, 255 = object; or `Float32Array`, 1 = object). `frame: false` hands the
+    /// reconstruction and `{ fill (default 0.7), crop (default true), mask, box, strokes, frame
+    /// (default true) }` for the framing, all optional. `mask`: one value per pixel, row-major
+    /// (`Uint8Array` or `Uint8ClampedArray`, 255 = object; or `Float32Array`, 1 = object). `box:
+    /// [x, y, width, height]` (pixels) instead of a mask: the object is cut out inside it (as
+    /// `segmentBox`), with `strokes` (one value per pixel: 0 none, 1 background, 2 object). `frame: false` hands the
     /// image to the engine as it is (resized to the model's input).
     pub fn reconstruct(
         &self,
@@ -482,7 +574,18 @@ impl Reconstructor {
                 Some(Mask::F32(m)) => Some(MaskView::F32(m)),
                 None => None,
             };
-            let mut f = framing::frame(image, mask, &req.opts).map_err(js_error)?;
+            let mut f = match &req.prompt {
+                Some((rect, strokes)) => {
+                    let mut p = Prompt::new(*rect);
+                    if let Some(s) = strokes {
+                        p = p.with_strokes(s);
+                    }
+                    framing::frame_prompt(image, &p, &SegmentOptions::default(), &req.opts)
+                        .map_err(js_error)?
+                        .0
+                }
+                None => framing::frame(image, mask, &req.opts).map_err(js_error)?,
+            };
             let rec = self
                 .engine
                 .reconstruct(&f.view(), &opts)
@@ -622,7 +725,7 @@ impl MeshResult {
     }
 
     /// How the image was framed, or `null` (`frame: false`): `{ maskSource: "given" | "alpha" |
-    /// "border-estimate" | "none", crop: [x, y, side], bbox: [x0, y0, x1, y1] | null, sourceWidth,
+    /// "box" | "border-estimate" | "none", maskArea (object pixels of the source), crop: [x, y, side], bbox: [x0, y0, x1, y1] | null, sourceWidth,
     /// sourceHeight, size, warnings: [{ kind, message }] }` (source pixels; the core's names).
     pub fn framing(&self) -> JsValue {
         let Some(f) = &self.framed else {
@@ -630,6 +733,7 @@ impl MeshResult {
         };
         let o = Object::new();
         set(&o, "maskSource", f.mask_source.as_str());
+        set(&o, "maskArea", f.mask_area as f64);
         set(
             &o,
             "crop",

@@ -313,6 +313,60 @@ fn framing_options_through_the_bindings() {
 }
 
 #[wasm_bindgen_test]
+fn box_prompts_through_the_bindings() {
+    use tmnet_lite::segment::{self, Prompt, Rect, SegmentOptions};
+    let r = reconstructor();
+    let n = common::IMAGE;
+    // The test image made opaque (a photo has no alpha): the object on a light background.
+    let img: Vec<u8> = common::test_image(n)
+        .chunks_exact(4)
+        .flat_map(|p| if p[3] == 255 { [p[0], p[1], p[2], 255] } else { [235, 238, 240, 255] })
+        .collect();
+    let engine = tmnet_lite::Engine::new(Weights::from_vec(common::model_bytes()).unwrap(), Default::default()).unwrap();
+    let q = n as f64 / 8.0;
+    let b = [q, q, 6.0 * q, 6.0 * q];
+    let jbox = || -> JsValue { b.iter().map(|&v| JsValue::from(v)).collect::<js_sys::Array>().into() };
+    let prompt = Prompt::new(Rect::new(b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32));
+    let view = tmnet_lite::ImageView::rgba(&img, n, n);
+    // segmentBox is the core's GrabCut, byte for byte.
+    let core = segment::grabcut(&view, &prompt, &SegmentOptions::default()).unwrap();
+    let mask = tmnet_lite_wasm::segment_box(&img, n as u32, n as u32, jbox(), JsValue::UNDEFINED).unwrap();
+    assert_eq!(mask.to_vec(), core.alpha);
+    // Strokes: an object stroke outside the box joins the cut.
+    let mut strokes = vec![0u8; n * n];
+    strokes[1] = segment::STROKE_OBJECT;
+    let m2 = tmnet_lite_wasm::segment_box(&img, n as u32, n as u32, jbox(), Uint8Array::from(&strokes[..]).into()).unwrap();
+    assert_eq!(m2.to_vec(), segment::grabcut(&view, &prompt.with_strokes(&strokes), &SegmentOptions::default()).unwrap().alpha);
+    assert_eq!(m2.get_index(1), 255);
+    // reconstruct with a box: the core's frame_prompt, then the engine.
+    let o = options(&[("seed", js_sys::BigInt::from(common::SEED).into()), ("box", jbox())]);
+    let m = r.reconstruct(&img, n as u32, n as u32, o).unwrap();
+    let (f, _) = framing::frame_prompt(&view, &prompt, &SegmentOptions::default(), &FramingOptions::for_model(engine.config())).unwrap();
+    let opts = tmnet_lite::ReconstructOptions { seed: common::SEED, ..Default::default() };
+    assert_eq!(m.reconstruction().mesh, engine.reconstruct(&f.view(), &opts).unwrap().mesh);
+    let info = m.framing();
+    assert_eq!(Reflect::get(&info, &js("maskSource")).unwrap().as_string().as_deref(), Some("box"));
+    assert_eq!(Reflect::get(&info, &js("maskArea")).unwrap().as_f64(), Some(core.area() as f64));
+
+    // Malformed prompts: typed JS errors, never a trap.
+    let arr = |v: &[f64]| -> JsValue { v.iter().map(|&x| JsValue::from(x)).collect::<js_sys::Array>().into() };
+    let seg_err = |bx: JsValue, st: JsValue| tmnet_lite_wasm::segment_box(&img, n as u32, n as u32, bx, st).unwrap_err();
+    assert_js_error(seg_err(arr(&[f64::NAN, 0.0, 4.0, 4.0]), JsValue::UNDEFINED), "invalid-prompt", "non-finite");
+    assert_js_error(seg_err(arr(&[1.0, 1.0, 0.0, 4.0]), JsValue::UNDEFINED), "invalid-prompt", "zero area");
+    assert_js_error(seg_err(arr(&[1.0, 1.0, -3.0, 4.0]), JsValue::UNDEFINED), "invalid-prompt", "negative");
+    assert_js_error(seg_err(arr(&[1e6, 1.0, 3.0, 4.0]), JsValue::UNDEFINED), "invalid-prompt", "outside");
+    assert_js_error(seg_err(arr(&[1.0, 1.0, 3.0]), JsValue::UNDEFINED), "invalid-prompt", "four numbers");
+    assert_js_error(seg_err(js("1,2,3,4"), JsValue::UNDEFINED), "invalid-prompt", "four numbers");
+    assert_js_error(seg_err(jbox(), Uint8Array::from(&strokes[1..]).into()), "invalid-prompt", "stroke buffer");
+    assert_js_error(seg_err(jbox(), js("strokes")), "invalid-prompt", "Uint8Array");
+    let bad = |o: JsValue| r.reconstruct(&img, n as u32, n as u32, o).unwrap_err();
+    assert_js_error(bad(options(&[("box", arr(&[1.0, 1.0, 0.0, 4.0]))])), "invalid-prompt", "zero area");
+    assert_js_error(bad(options(&[("box", jbox()), ("mask", Uint8Array::from(&core.alpha[..]).into())])), "invalid-options", "give one");
+    assert_js_error(bad(options(&[("strokes", Uint8Array::from(&strokes[..]).into())])), "invalid-options", "give 'box' too");
+    assert_js_error(bad(options(&[("frame", false.into()), ("box", jbox())])), "invalid-options", "need framing");
+}
+
+#[wasm_bindgen_test]
 fn bad_input_raises_js_errors() {
     // Bad weights bytes.
     assert_js_error(
