@@ -141,6 +141,7 @@ fn parse_variant(base: SegmentOptions, spec: &str) -> Result<SegmentOptions, Str
             "refine_eps" => o.refine_eps = v.parse().map_err(|e| bad(&e))?,
             "min_island" => o.min_island = v.parse().map_err(|e| bad(&e))?,
             "local_background" => o.local_background = v.parse().map_err(|e| bad(&e))?,
+            "region_margin" => o.region_margin = v.parse().map_err(|e| bad(&e))?,
             other => return Err(format!("--variant {spec}: unknown option `{other}`")),
         }
     }
@@ -474,8 +475,8 @@ fn print_report(args: &Args, variants: &[(String, SegmentOptions)], rs: &[CaseRe
     let mp: f64 = rs.iter().map(|r| r.megapixels).sum::<f64>() / n.max(1) as f64;
     let o = &variants[0].1;
     println!(
-        "Segmentation benchmark: {n} composites (seed {}), photos resized to {:.2} MP on average; GrabCut options: iterations {}, components {}, gamma {}, max_side {}, refine_radius {}, refine_eps {}, min_island {}, local_background {}; one thread; {wall:.0} s wall in all.",
-        args.seed, mp, o.iterations, o.components, o.gamma, o.max_side, o.refine_radius, o.refine_eps, o.min_island, o.local_background
+        "Segmentation benchmark: {n} composites (seed {}), photos resized to {:.2} MP on average; GrabCut options: iterations {}, components {}, gamma {}, max_side {}, refine_radius {}, refine_eps {}, min_island {}, local_background {}, region_margin {}; one thread; {wall:.0} s wall in all.",
+        args.seed, mp, o.iterations, o.components, o.gamma, o.max_side, o.refine_radius, o.refine_eps, o.min_island, o.local_background, o.region_margin
     );
     println!();
     println!("| method | cases | mean IoU | median IoU | min IoU | IoU >= 0.90 | CPU ms / MP (mean) | CPU ms / MP (max) | wall ms / MP (mean) |");

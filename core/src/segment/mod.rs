@@ -137,11 +137,16 @@ pub struct SegmentOptions {
     /// holds too little background (under a quarter of the box's area), all of it is used
     /// (0..=10).
     pub local_background: f32,
+    /// The cut runs only on the box grown by this fraction of its larger side on every side
+    /// (and the object strokes), clipped to the image, at up to [`SegmentOptions::max_side`]
+    /// pixels: a small object in a large photo gets a finer grid (thin legs stay apart). The rest
+    /// of the image is background, as it is outside the box. 0 cuts on the whole image (0..=10).
+    pub region_margin: f32,
 }
 
 impl Default for SegmentOptions {
     fn default() -> Self {
-        SegmentOptions { iterations: 5, components: 5, gamma: 50.0, max_side: 400, refine_radius: 2, refine_eps: 1e-3, min_island: 0.05, local_background: 0.0 }
+        SegmentOptions { iterations: 5, components: 5, gamma: 50.0, max_side: 400, refine_radius: 2, refine_eps: 1e-3, min_island: 0.05, local_background: 0.0, region_margin: 0.0 }
     }
 }
 
@@ -171,6 +176,9 @@ impl SegmentOptions {
         }
         if !(self.local_background.is_finite() && (0.0..=10.0).contains(&self.local_background)) {
             bail!(InvalidOptions, "segmentation local_background {} is outside 0..=10", self.local_background);
+        }
+        if !(self.region_margin.is_finite() && (0.0..=10.0).contains(&self.region_margin)) {
+            bail!(InvalidOptions, "segmentation region_margin {} is outside 0..=10", self.region_margin);
         }
         Ok(())
     }
@@ -267,6 +275,57 @@ pub fn grabcut(image: &ImageView<'_>, prompt: &Prompt<'_>, opts: &SegmentOptions
         }
     }
 
+    // The region the cut runs on: the whole image, or the box grown by the margin (and every
+    // object stroke); outside it everything is background.
+    let [rx0, ry0, rx1, ry1] = if opts.region_margin > 0.0 {
+        let m = libm::ceil(opts.region_margin as f64 * (x1 - x0).max(y1 - y0) as f64) as usize;
+        let mut r = [x0.saturating_sub(m), y0.saturating_sub(m), (x1 + m).min(w), (y1 + m).min(h)];
+        if let Some(hs) = hints {
+            if let Some([sx0, sy0, sx1, sy1]) = grabcut::bounds(w, h, |i| hs[i] == STROKE_OBJECT) {
+                r = [r[0].min(sx0), r[1].min(sy0), r[2].max(sx1), r[3].max(sy1)];
+            }
+        }
+        r
+    } else {
+        [0, 0, w, h]
+    };
+    let (rw, rh) = (rx1 - rx0, ry1 - ry0);
+    let ch_bytes = image.format.channels();
+    let sub = ImageView { data: &image.data[ry0 * image.stride + rx0 * ch_bytes..], width: rw, height: rh, stride: image.stride, format: image.format };
+    let sub_hints: Option<Vec<u8>> = hints.map(|hs| (ry0..ry1).flat_map(|y| hs[y * w + rx0..y * w + rx1].iter().copied()).collect());
+    let (region_alpha, grid, iterations) = cut(&sub, [x0 - rx0, y0 - ry0, x1 - rx0, y1 - ry0], sub_hints.as_deref(), opts);
+    let mut out = vec![0u8; w * h];
+    for y in 0..rh {
+        out[(ry0 + y) * w + rx0..(ry0 + y) * w + rx1].copy_from_slice(&region_alpha[y * rw..(y + 1) * rw]);
+    }
+    drop(region_alpha);
+    // The box and the strokes, pixel-exact.
+    for y in 0..h {
+        let row = &mut out[y * w..(y + 1) * w];
+        if y < y0 || y >= y1 {
+            row.fill(0);
+        } else {
+            row[..x0].fill(0);
+            row[x1..].fill(0);
+        }
+        if let Some(hs) = hints {
+            for (o, &s) in row.iter_mut().zip(&hs[y * w..(y + 1) * w]) {
+                match s {
+                    STROKE_BACKGROUND => *o = 0,
+                    STROKE_OBJECT => *o = 255,
+                    _ => {}
+                }
+            }
+        }
+    }
+    Ok(Segmentation { width: w, height: h, alpha: out, rect: [x0, y0, x1, y1], grid, iterations })
+}
+
+/// The cut of a validated `image` with the box `[x0, y0, x1, y1)` (pixels, inside the image) and
+/// validated strokes: the soft mask at full resolution (before the box and strokes are enforced),
+/// the grid size and the iterations run.
+fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>, opts: &SegmentOptions) -> (Vec<u8>, (usize, usize), u32) {
+    let (w, h) = (image.width, image.height);
     // The grid.
     let longer = w.max(h);
     let (cw, ch) = if longer <= opts.max_side {
@@ -351,24 +410,5 @@ pub fn grabcut(image: &ImageView<'_>, prompt: &Prompt<'_>, opts: &SegmentOptions
     drop(p);
     let mut out = vec![0u8; w * h];
     resample::apply(&coef, cw, ch, image, &mut out);
-    // The box and the strokes, pixel-exact.
-    for y in 0..h {
-        let row = &mut out[y * w..(y + 1) * w];
-        if y < y0 || y >= y1 {
-            row.fill(0);
-        } else {
-            row[..x0].fill(0);
-            row[x1..].fill(0);
-        }
-        if let Some(hs) = hints {
-            for (o, &s) in row.iter_mut().zip(&hs[y * w..(y + 1) * w]) {
-                match s {
-                    STROKE_BACKGROUND => *o = 0,
-                    STROKE_OBJECT => *o = 255,
-                    _ => {}
-                }
-            }
-        }
-    }
-    Ok(Segmentation { width: w, height: h, alpha: out, rect: [x0, y0, x1, y1], grid: (cw, ch), iterations })
+    (out, (cw, ch), iterations)
 }

@@ -114,6 +114,41 @@ fn large_image_is_cut_on_a_smaller_grid_and_refined() {
 }
 
 #[test]
+fn a_region_around_the_box_cuts_a_small_object_on_a_finer_grid() {
+    // A small ellipse in a large image: on the whole image the grid is 400 wide; on the box's
+    // region (margin 0.25 of its larger side) the cut runs at full resolution.
+    let s = ellipse_scene(240, 180, 3);
+    let mut rgb = vec![0u8; 1200 * 900 * 3];
+    let mut truth = vec![false; 1200 * 900];
+    let (ox, oy) = (700, 500);
+    for y in 0..900 {
+        for x in 0..1200 {
+            let src = ((y * 7 + x * 3) % 180) * 240 + (x * 5 + y) % 240;
+            let inside = (ox..ox + 240).contains(&x) && (oy..oy + 180).contains(&y);
+            let i = if inside { (y - oy) * 240 + (x - ox) } else { src };
+            rgb[(y * 1200 + x) * 3..][..3].copy_from_slice(&s.rgb[i * 3..i * 3 + 3]);
+            truth[y * 1200 + x] = inside && s.truth[i];
+        }
+    }
+    let big = Scene { w: 1200, h: 900, rgb, truth };
+    let rect = big.box_around(0.1);
+    let whole = segment(&big.view(), rect, None, &SegmentOptions::default()).unwrap();
+    let region = segment(&big.view(), rect, None, &SegmentOptions { region_margin: 0.25, ..Default::default() }).unwrap();
+    assert_eq!(whole.grid, (400, 300));
+    assert!(region.grid.0 < 400 && region.grid.0 >= 200, "{:?}", region.grid);
+    let (iw, ir) = (big.iou(&whole), big.iou(&region));
+    assert!(ir > 0.95 && ir >= iw - 0.01, "region {ir}, whole {iw}");
+    // Outside the box nothing is object; an object stroke outside the region still counts.
+    let [x0, y0, x1, y1] = region.rect;
+    assert!((0..1200 * 900).all(|i| !region.is_object(i) || ((x0..x1).contains(&(i % 1200)) && (y0..y1).contains(&(i / 1200)))));
+    let mut strokes = vec![STROKE_NONE; 1200 * 900];
+    strokes[10 * 1200 + 10] = STROKE_OBJECT;
+    let stroked = segment(&big.view(), rect, Some(&strokes), &SegmentOptions { region_margin: 0.25, ..Default::default() }).unwrap();
+    assert!(stroked.is_object(10 * 1200 + 10));
+    assert!(matches!(SegmentOptions { region_margin: f32::NAN, ..Default::default() }.validate(), Err(e) if e.kind() == ErrorKind::InvalidOptions));
+}
+
+#[test]
 fn rgba_input_gives_the_rgb_result() {
     let s = ellipse_scene(120, 90, 3);
     let rgba: Vec<u8> = s.rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 77]).collect();
