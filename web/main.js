@@ -1,5 +1,9 @@
 // The page: UI, gallery, drag-and-drop, downloads. All inference happens in worker.js.
 //
+// A photo without alpha opens the cut-out editor (prompt.js): the user drags a box around the object
+// and paints corrections, the worker cuts it out (the core's GrabCut, segmentBox) and shows the mask;
+// "Reconstruct" then frames the photo with that box prompt. Images with alpha reconstruct at once.
+//
 // URL parameters: ?flavour=relaxed|simd|baseline caps the wasm build (the worker loads the best one
 // the browser supports, no better than that: relaxed -> simd -> baseline); ?simd=0 is
 // ?flavour=baseline (?simd=1: any build, as without the parameter),
@@ -8,6 +12,7 @@
 
 import { Viewer } from "./viewer.js";
 import { writeGlb } from "./glb.js";
+import { PromptEditor } from "./prompt.js";
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -38,6 +43,8 @@ const app = {
   pending: new Map(),
   busySince: 0,
   runs: 0, // reconstructions finished (successfully or not)
+  prompt: null, // the cut-out editor (PromptEditor): box, strokes, mask, segments, ...
+  promptImage: null, // { name, width, height } of the photo in the editor
 };
 window.tmnet = app; // for the headless test and for poking around in the console
 
@@ -48,6 +55,12 @@ function setState(state, message) {
   const busy = state === "busy" || state === "loading";
   for (const el of document.querySelectorAll(".gallery button")) el.disabled = busy;
   $("file").disabled = busy;
+  updatePromptButtons();
+}
+
+/** 12345 -> "12 345" (narrow no-break spaces). */
+function fmtCount(n) {
+  return String(Math.round(n)).replace(/\B(?=(\d{3})+(?!\d))/g, "\u202f");
 }
 
 function fmtMs(ms) {
@@ -106,7 +119,9 @@ function onWorkerMessage(msg) {
   const waiter = app.pending.get(msg.id);
   if (msg.type === "error") {
     if (waiter) app.pending.delete(msg.id), waiter.reject(msg);
-    showError(`${msg.phase} failed: ${msg.message}`);
+    // A quiet request shows its own error (the cut-out editor, next to the photo).
+    if (!waiter?.quiet) showError(`${msg.phase} failed: ${msg.message}`);
+    else app.errors.push(`${msg.phase} failed: ${msg.message}`);
     return;
   }
   if (waiter) {
@@ -115,10 +130,10 @@ function onWorkerMessage(msg) {
   }
 }
 
-function request(msg, transfer = []) {
+function request(msg, transfer = [], { quiet = false } = {}) {
   const id = app.nextId++;
   return new Promise((resolve, reject) => {
-    app.pending.set(id, { resolve, reject });
+    app.pending.set(id, { resolve, reject, quiet });
     app.worker.postMessage({ ...msg, id }, transfer);
   });
 }
@@ -150,7 +165,11 @@ function showPreview(bytes, name) {
   $("drop-hint").hidden = true;
 }
 
-/** Reconstruct an image file given as bytes. Resolves with the result message. */
+/**
+ * Open an image file given as bytes: an image with alpha is reconstructed at once (resolves with
+ * the result message); a photo without alpha opens the cut-out editor (resolves with the decoded
+ * image's description), to be reconstructed from the editor's "Reconstruct".
+ */
 async function run(bytes, name) {
   if (app.state === "busy" || app.state === "loading") return null;
   let options;
@@ -163,19 +182,40 @@ async function run(bytes, name) {
   showPreview(bytes, name);
   const copy = bytes.slice(0);
   app.busySince = performance.now();
+  setState("busy", `Decoding ${name}…`);
+  let img;
+  try {
+    img = await request({ type: "load", bytes: copy, name }, [copy]);
+  } catch {
+    closePrompt();
+    app.runs++;
+    return null; // already shown by onWorkerMessage
+  }
+  if (img.opaque) {
+    openPrompt(img);
+    return img;
+  }
+  closePrompt();
+  return reconstruct(name, options, { decoded: true });
+}
+
+/** Reconstruct the image the worker holds (the last one opened). Resolves with the result message. */
+async function reconstruct(name, options, { decoded = false } = {}) {
+  if (!decoded) app.busySince = performance.now();
   setState("busy", `Reconstructing ${name}…`);
   const ticker = setInterval(() => {
     $("status").textContent = `Reconstructing ${name}… ${((performance.now() - app.busySince) / 1000).toFixed(1)} s`;
   }, 100);
   try {
-    const res = await request({ type: "reconstruct", bytes: copy, name, options }, [copy]);
+    const res = await request({ type: "reconstruct", name, options });
     app.lastResult = res;
     showResult(res);
     const wall = performance.now() - app.busySince;
     // The core frames the image as the CLI and the C API do; say where the silhouette came from.
     const fr = res.framing;
-    const framing = fr ? ` Silhouette: ${fr.maskSource}.${fr.warnings.map((w) => ` Warning: ${w.message}.`).join("")}` : "";
-    setState("done", `${name}: ${res.stats.faces} faces, ${res.stats.vertices} vertices in ${fmtMs(res.timings.totalMs)} (${fmtMs(wall)} with decoding and transfer).${framing}`);
+    const framing = fr ? ` Silhouette: ${silhouetteText(fr)}.${fr.warnings.map((w) => ` Warning: ${w.message}.`).join("")}` : "";
+    if (app.promptImage) promptMessage(`Reconstructed: ${res.stats.faces} faces. Silhouette: ${fr ? silhouetteText(fr) : "none"}.`);
+    setState("done", `${name}: ${res.stats.faces} faces, ${res.stats.vertices} vertices in ${fmtMs(res.timings.totalMs)} (${fmtMs(wall)} with ${decoded ? "decoding and " : ""}transfer).${framing}`);
     return res;
   } catch (e) {
     return null; // already shown by onWorkerMessage
@@ -183,6 +223,11 @@ async function run(bytes, name) {
     clearInterval(ticker);
     app.runs++;
   }
+}
+
+/** "box, 12 345 px": where the silhouette came from and its area in source pixels. */
+function silhouetteText(fr) {
+  return fr.maskArea ? `${fr.maskSource}, ${fmtCount(fr.maskArea)} px` : fr.maskSource;
 }
 
 function showResult(res) {
@@ -193,6 +238,7 @@ function showResult(res) {
   $("stat-faces").textContent = stats.faces;
   $("stat-pruned").textContent = `${stats.pruned1} + ${stats.pruned2} of ${mesh.faceStage.length}`;
   $("stat-boundary").textContent = `${mesh.boundaryVertices.length} vertices (${stats.refinedVertices} refined)`;
+  $("stat-silhouette").textContent = res.framing ? silhouetteText(res.framing) : "none (not framed)";
   renderTimings(res.timings, null, res.image);
   for (const b of ["dl-obj", "dl-ply", "dl-glb"]) $(b).disabled = false;
 }
@@ -257,6 +303,117 @@ function wireDownloads() {
   }
 }
 
+// ------------------------------------------------------------------ cut-out editor (photos)
+
+function promptMessage(text, error = false) {
+  const el = $("prompt-msg");
+  el.textContent = text;
+  el.classList.toggle("error", error);
+}
+
+function openPrompt(img) {
+  app.promptImage = { name: img.name, width: img.width, height: img.height };
+  document.body.classList.add("prompting");
+  $("prompt-panel").hidden = false; // before open(): the canvas is sized to the panel
+  $("preview").hidden = true; // the editor shows the photo
+  $("drop-hint").hidden = false;
+  $("prompt-size").textContent = `${img.name}, ${img.width}×${img.height}`;
+  app.prompt.open({ width: img.width, height: img.height, rgba: img.rgba });
+  app.prompt.setMode("box");
+  promptMessage(`Drag a box around the object. Brush radius: ${app.prompt.radius} px.`);
+  setState("prompt", `${img.name} (${img.width}x${img.height}) has no alpha channel: drag a box around the object, correct the cut-out with the brushes if needed, then press Reconstruct.`);
+}
+
+function closePrompt() {
+  if (!app.promptImage) return;
+  app.promptImage = null;
+  app.prompt.close();
+  document.body.classList.remove("prompting");
+  $("prompt-panel").hidden = true;
+  promptMessage("");
+}
+
+function updatePromptButtons() {
+  const p = app.prompt;
+  if (!p) return;
+  for (const b of document.querySelectorAll("#prompt-panel [data-mode]")) {
+    b.setAttribute("aria-checked", String(b.dataset.mode === p.mode));
+    // The brushes correct a box's cut-out: there is nothing to correct without a box.
+    if (b.dataset.mode !== "box") b.disabled = !p.box;
+  }
+  $("clear-strokes").disabled = !p.strokeCount;
+  $("reconstruct").disabled = !p.image || app.state === "busy" || app.state === "loading";
+}
+
+/** Cut the object out for the editor's box and strokes (in the worker); one cut at a time, the
+ * latest prompt wins. */
+async function segment() {
+  const p = app.prompt;
+  if (!p.box) return;
+  if (p.segmenting) {
+    p.again = true;
+    return;
+  }
+  p.segmenting = true;
+  p.again = false;
+  const revision = p.revision;
+  const strokes = p.strokeCount ? p.strokes.slice() : undefined;
+  promptMessage("Cutting out…");
+  try {
+    const r = await request({ type: "segment", box: p.box.slice(), strokes }, strokes ? [strokes.buffer] : [], { quiet: true });
+    if (revision === p.revision) {
+      p.lastError = null;
+      p.setMask(r.mask);
+      const pct = (100 * p.maskArea) / (p.width * p.height);
+      const strokesNote = p.strokeCount ? ` with ${p.strokeCount} stroke${p.strokeCount > 1 ? "s" : ""}` : "";
+      promptMessage(`Cut-out${strokesNote}: ${fmtCount(p.maskArea)} px (${pct.toFixed(1)} % of the photo) in ${fmtMs(r.ms)}. Correct it with the brushes (radius ${p.radius} px) or press Reconstruct.`);
+    }
+  } catch (e) {
+    if (revision === p.revision) {
+      p.lastError = e.message;
+      p.setMask(null);
+      promptMessage(`Cut-out failed: ${e.message}`, true);
+    }
+  } finally {
+    p.segmenting = false;
+    p.segments++;
+    if (p.again) segment();
+  }
+}
+
+async function reconstructPrompt() {
+  const p = app.prompt;
+  if (!p.image || app.state === "busy" || app.state === "loading") return null;
+  let options;
+  try {
+    options = readOptions();
+  } catch (e) {
+    showError(e.message);
+    return null;
+  }
+  if (p.box) {
+    options.box = p.box.slice();
+    if (p.strokeCount) options.strokes = p.strokes.slice();
+  } else {
+    promptMessage("No box: the silhouette is estimated from the border colour (unreliable on cluttered photos).");
+  }
+  return reconstruct(app.promptImage.name, options);
+}
+
+function wirePrompt() {
+  app.prompt = new PromptEditor($("prompt-canvas"), $("prompt-stage"), {
+    onPrompt: () => segment(),
+    onMessage: (text, error) => promptMessage(text, error),
+    onChange: () => updatePromptButtons(),
+  });
+  for (const b of document.querySelectorAll("#prompt-panel [data-mode]")) {
+    b.addEventListener("click", () => app.prompt.setMode(b.dataset.mode));
+  }
+  $("clear-strokes").addEventListener("click", () => app.prompt.clearStrokes());
+  $("show-mask").addEventListener("change", (e) => app.prompt.setOverlay(e.target.checked));
+  $("reconstruct").addEventListener("click", () => reconstructPrompt());
+}
+
 // ------------------------------------------------------------------ inputs
 
 function wireInputs() {
@@ -319,6 +476,7 @@ async function main() {
   } catch (e) {
     $("viewer-empty").textContent = `3D view unavailable (WebGL): ${e.message}`;
   }
+  wirePrompt();
   wireInputs();
   wireDownloads();
   let manifest;
@@ -348,4 +506,5 @@ async function main() {
 window.addEventListener("error", (e) => app.errors.push(String(e.message)));
 window.addEventListener("unhandledrejection", (e) => app.errors.push(String(e.reason?.message || e.reason)));
 app.run = run;
+app.segment = segment;
 main();

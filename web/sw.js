@@ -12,6 +12,7 @@ const SHELL = [
   "features.js",
   "png.js",
   "glb.js",
+  "prompt.js",
   "style.css",
   "pkg/manifest.json",
   "pkg/relaxed/tmnet_lite_wasm.js",

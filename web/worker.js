@@ -4,11 +4,18 @@
 //   { type: "init", modelUrl, modelName, maxFlavour? }         load the wasm build + the model
 //       maxFlavour "relaxed" | "simd" | "baseline": the best build to consider (default: any);
 //       the worker loads the best one this engine validates (web/features.js)
-//   { type: "reconstruct", id, bytes: ArrayBuffer, name, options }  decode an image file, reconstruct
+//   { type: "load", id, bytes: ArrayBuffer, name }              decode an image file and keep it
+//   { type: "segment", id, box: [x, y, w, h], strokes? }       the core's GrabCut on the kept image
+//       (segmentBox; strokes: Uint8Array, one value per pixel, 0 none, 1 background, 2 object)
+//   { type: "reconstruct", id, bytes?: ArrayBuffer, name, options }  reconstruct an image file, or
+//       the kept image when bytes is absent; options may hold box and strokes (a box prompt)
 //   { type: "export", id, format: "obj" | "ply" }              bytes of the last result
 // (worker -> page):
 //   { type: "status", phase, message, loaded?, total? }         progress
 //   { type: "ready", info }                                     after init
+//   { type: "loaded", id, name, width, height, decoder, decodeMs, opaque, rgba }  rgba (transferred
+//       Uint8ClampedArray, straight RGBA8) only for an opaque image: the page shows it to be boxed
+//   { type: "mask", id, mask, ms }                              mask: Uint8Array, width * height
 //   { type: "result", id, mesh, timings, stats, image, framing }  typed arrays are transferred;
 //       framing: how the core framed the image (maskSource, crop, bbox, warnings), as the CLI does
 //   { type: "export", id, format, bytes }
@@ -22,6 +29,7 @@ const MODEL_CACHE = "tmnet-lite-models-v1";
 let wasm = null; // the imported wasm-bindgen module
 let engine = null; // Reconstructor
 let last = null; // { id, result: MeshResult }
+let image = null; // the last decoded image: { name, width, height, data, decoder, decodeMs }
 
 const post = (msg, transfer = []) => self.postMessage(msg, transfer);
 const status = (phase, message, extra = {}) => post({ type: "status", phase, message, ...extra });
@@ -133,14 +141,47 @@ async function decodeImage(buffer) {
   return { width: bitmap.width, height: bitmap.height, data, decoder: "browser" };
 }
 
-async function reconstruct({ id, bytes, name, options }) {
-  if (!engine) throw new Error("the model is not loaded yet");
+async function decodeAndKeep(bytes, name) {
   status("decode", `decoding ${name}`);
+  image = null;
   const t0 = performance.now();
   const img = await decodeImage(bytes);
-  const decodeMs = performance.now() - t0;
+  image = { name, ...img, decodeMs: performance.now() - t0 };
+  return image;
+}
+
+/** True when every pixel is opaque: the image has no silhouette of its own (a photo). */
+function isOpaque(data) {
+  for (let i = 3; i < data.length; i += 4) if (data[i] !== 255) return false;
+  return true;
+}
+
+const rgbaBytes = (img) => new Uint8Array(img.data.buffer, img.data.byteOffset, img.data.byteLength);
+
+async function load({ id, bytes, name }) {
+  const img = await decodeAndKeep(bytes, name);
+  const opaque = isOpaque(img.data);
+  const rgba = opaque ? new Uint8ClampedArray(img.data) : null;
+  post(
+    { type: "loaded", id, name, width: img.width, height: img.height, decoder: img.decoder, decodeMs: img.decodeMs, opaque, rgba },
+    rgba ? [rgba.buffer] : [],
+  );
+}
+
+function segment({ id, box, strokes }) {
+  if (!wasm) throw new Error("the module is not loaded yet");
+  if (!image) throw new Error("no image is loaded");
+  const t0 = performance.now();
+  const mask = wasm.segmentBox(rgbaBytes(image), image.width, image.height, box, strokes || undefined);
+  post({ type: "mask", id, mask, ms: performance.now() - t0 }, [mask.buffer]);
+}
+
+async function reconstruct({ id, bytes, name, options }) {
+  if (!engine) throw new Error("the model is not loaded yet");
+  const img = bytes ? await decodeAndKeep(bytes, name) : image;
+  if (!img) throw new Error("no image is loaded");
   status("reconstruct", `reconstructing ${name} (${img.width}x${img.height})`);
-  const result = engine.reconstruct(new Uint8Array(img.data.buffer, img.data.byteOffset, img.data.byteLength), img.width, img.height, options || undefined);
+  const result = engine.reconstruct(rgbaBytes(img), img.width, img.height, options || undefined);
   if (last) last.result.free();
   last = { id, result };
   const mesh = {
@@ -161,7 +202,7 @@ async function reconstruct({ id, bytes, name, options }) {
       timings: result.timings(),
       stats: result.stats(),
       isa: result.isa,
-      image: { width: img.width, height: img.height, decoder: img.decoder, decodeMs },
+      image: { width: img.width, height: img.height, decoder: img.decoder, decodeMs: img.decodeMs },
       framing: result.framing(),
     },
     transfer,
@@ -182,6 +223,8 @@ self.onmessage = (e) => {
   queue = queue.then(async () => {
     try {
       if (msg.type === "init") await init(msg);
+      else if (msg.type === "load") await load(msg);
+      else if (msg.type === "segment") segment(msg);
       else if (msg.type === "reconstruct") await reconstruct(msg);
       else if (msg.type === "export") exportMesh(msg);
       else throw new Error(`unknown message ${msg.type}`);

@@ -11,10 +11,16 @@
 // broken file shows an error, the plain SIMD build (?flavour=simd) and the baseline build
 // (?simd=0) give the same mesh with the model from the Cache API, and the demo works offline. With the default model (when the repo has one): it
 // reconstructs, the page keeps rendering frames meanwhile, the canvas is not blank.
-// Screenshots and downloads go to --out.
+// A photo without alpha (a render pasted onto a real photo, flattened to an opaque PNG): the
+// cut-out editor opens, a box dragged with the mouse gives the box in image pixels and a mask (the
+// core's GrabCut, in the worker) with IoU >= 0.6 against the render's alpha, the overlay shows and
+// hides, an object stroke outside the box joins the mask, a click is not a box, a segmentation
+// error is a message, "Reconstruct" frames with the box (maskSource "box"), a touch drag draws the
+// same box. Screenshots and downloads go to --out; TMNET_UPDATE_DOCS_IMG=1 also copies the four
+// cut-out screenshots to docs/img/web-box/.
 
 import { chromium } from "playwright-core";
-import { mkdtempSync, mkdirSync, readFileSync, rmSync, writeFileSync } from "node:fs";
+import { copyFileSync, existsSync, mkdtempSync, mkdirSync, readFileSync, rmSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
@@ -26,6 +32,9 @@ const outIdx = args.indexOf("--out");
 const OUT = path.resolve(outIdx >= 0 ? args[outIdx + 1] : path.join(WEB, "..", "target", "browser-test"));
 const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
 const TIMEOUT = Number(process.env.TMNET_BROWSER_TIMEOUT_MS || 120_000);
+const SHARED = process.env.TMNET_SHARED || path.join(WEB, "..", "..", "shared");
+const DOCS_IMG = path.join(WEB, "..", "docs", "img", "web-box");
+const UPDATE_DOCS_IMG = process.env.TMNET_UPDATE_DOCS_IMG === "1";
 
 let failures = 0;
 const t0 = Date.now();
@@ -100,6 +109,337 @@ const lastResult = (page) =>
   });
 
 const samplePath = (s) => path.join(WEB, "pkg", "samples", s.name);
+
+const b64 = (buf) => Buffer.from(buf).toString("base64");
+
+/**
+ * The test photo, made in `page`: a render with alpha pasted at a known place onto a real photo
+ * (../shared/data/images; a bundled sample on a generated background when that is missing),
+ * flattened to an opaque PNG. Returns { png: Buffer, width, height, truth: Uint8Array (1 where
+ * the pasted render's alpha >= 128), bbox: [x0, y0, x1, y1], what }.
+ */
+async function makePhoto(page) {
+  const renderFile = path.join(SHARED, "data", "images", "renders", "p2m_chair_0.png");
+  const photoFile = path.join(SHARED, "data", "images", "photos", "pool_table.jpg");
+  const real = existsSync(renderFile) && existsSync(photoFile);
+  const fallback = manifest.samples.find((s) => s.name === "chair.png") || manifest.samples[0];
+  const render = readFileSync(real ? renderFile : samplePath(fallback));
+  const photo = real ? readFileSync(photoFile) : null;
+  const made = await page.evaluate(
+    async ({ renderB64, photoB64 }) => {
+      const bytes = (s) => Uint8Array.from(atob(s), (c) => c.charCodeAt(0));
+      const W = 480, H = 360, scale = 2;
+      const canvas = new OffscreenCanvas(W, H);
+      const ctx = canvas.getContext("2d");
+      if (photoB64) {
+        const bmp = await createImageBitmap(new Blob([bytes(photoB64)], { type: "image/jpeg" }));
+        ctx.drawImage(bmp, 0, 0, W, H);
+      } else {
+        // A textured background unlike the sample's colours.
+        const g = ctx.createLinearGradient(0, 0, W, H);
+        g.addColorStop(0, "#1f3f6b");
+        g.addColorStop(1, "#5a2f4a");
+        ctx.fillStyle = g;
+        ctx.fillRect(0, 0, W, H);
+        ctx.fillStyle = "rgba(255, 150, 60, 0.2)";
+        for (let x = 0; x < W; x += 24) ctx.fillRect(x, 0, 8, H);
+      }
+      const rbmp = await createImageBitmap(new Blob([bytes(renderB64)], { type: "image/png" }));
+      const rw = rbmp.width * scale, rh = rbmp.height * scale;
+      const x = Math.round((W - rw) / 2) + 40, y = Math.round((H - rh) / 2);
+      ctx.drawImage(rbmp, x, y, rw, rh);
+      // The truth: the same render, same place, alone on a transparent canvas.
+      const t = new OffscreenCanvas(W, H);
+      const tctx = t.getContext("2d", { willReadFrequently: true });
+      tctx.drawImage(rbmp, x, y, rw, rh);
+      const a = tctx.getImageData(0, 0, W, H).data;
+      const truth = new Uint8Array(W * H);
+      let x0 = W, y0 = H, x1 = 0, y1 = 0;
+      for (let i = 0; i < W * H; i++) {
+        if (a[4 * i + 3] < 128) continue;
+        truth[i] = 1;
+        const px = i % W, py = (i / W) | 0;
+        (x0 = Math.min(x0, px)), (y0 = Math.min(y0, py)), (x1 = Math.max(x1, px + 1)), (y1 = Math.max(y1, py + 1));
+      }
+      const opaque = ctx.getImageData(0, 0, W, H).data.every((v, i) => i % 4 !== 3 || v === 255);
+      const png = new Uint8Array(await (await canvas.convertToBlob({ type: "image/png" })).arrayBuffer());
+      let s = "";
+      for (let i = 0; i < png.length; i += 0x8000) s += String.fromCharCode(...png.subarray(i, i + 0x8000));
+      let ts = "";
+      for (let i = 0; i < truth.length; i += 0x8000) ts += String.fromCharCode(...truth.subarray(i, i + 0x8000));
+      return { png: btoa(s), truth: btoa(ts), width: W, height: H, bbox: [x0, y0, x1, y1], opaque, at: [x, y, rw, rh] };
+    },
+    { renderB64: b64(render), photoB64: photo ? b64(photo) : null },
+  );
+  return {
+    ...made,
+    png: Buffer.from(made.png, "base64"),
+    truth: new Uint8Array(Buffer.from(made.truth, "base64")),
+    what: real ? "p2m_chair_0.png pasted onto pool_table.jpg (480x360)" : `${fallback.name} on a generated background (no ${SHARED}/data/images)`,
+  };
+}
+
+/** Wait until the editor has finished one more cut than `before`. */
+async function waitCut(page, before) {
+  await page.waitForFunction((n) => window.tmnet.prompt.segments > n && !window.tmnet.prompt.segmenting, before, { timeout: TIMEOUT });
+}
+
+async function boxPromptSection() {
+  const page = await context.newPage();
+  watch(page);
+  await page.setViewportSize({ width: 1000, height: 700 });
+  await openDemo(page, "?model=test");
+  const shots = [];
+  const shoot = async (name) => {
+    const file = path.join(OUT, `web-box-${name}`);
+    await page.screenshot({ path: file });
+    shots.push([file, name]);
+  };
+  const photo = await makePhoto(page);
+  const { width: W, height: H, truth } = photo;
+  check(photo.opaque, "test photo is opaque (no alpha)", photo.what);
+  const prompt = () => page.evaluate(() => {
+    const p = window.tmnet.prompt;
+    return { box: p.box, segments: p.segments, segmenting: p.segmenting, strokeCount: p.strokeCount, maskArea: p.maskArea, mode: p.mode, radius: p.radius, width: p.width, height: p.height, lastError: p.lastError, pointerType: p.lastPointerType };
+  });
+  const message = () => page.textContent("#prompt-msg");
+
+  // Open the photo: no reconstruction yet, the editor instead.
+  const runsBefore = await page.evaluate(() => window.tmnet.runs);
+  await page.setInputFiles("#file", { name: "photo-chair.png", mimeType: "image/png", buffer: photo.png });
+  const st = await waitState(page, ["prompt", "error", "done"]);
+  const panelShown = await page.isVisible("#prompt-panel");
+  let p = await prompt();
+  check(st.state === "prompt" && panelShown && p.width === W && p.height === H, "a photo without alpha opens the cut-out editor", `${st.state}, ${p.width}x${p.height}: ${st.status}`);
+  check((await page.evaluate(() => window.tmnet.runs)) === runsBefore && !(await page.evaluate(() => window.tmnet.prompt.mask)), "no reconstruction and no cut before a box");
+  check((await page.isDisabled("#mode-object")) && (await page.isDisabled("#mode-background")) && !(await page.isDisabled("#reconstruct")), "brushes wait for a box; Reconstruct is available");
+
+  // Image pixels -> page (CSS) coordinates of the canvas, computed here from its bounding box.
+  const canvasBox = await page.locator("#prompt-canvas").boundingBox();
+  const toPage = ([x, y]) => [canvasBox.x + (x * canvasBox.width) / W, canvasBox.y + (y * canvasBox.height) / H];
+  const dpr = await page.evaluate(() => ({ dpr: window.devicePixelRatio, backing: [document.getElementById("prompt-canvas").width, document.getElementById("prompt-canvas").height] }));
+  check(Math.abs(dpr.backing[0] - Math.round(canvasBox.width * dpr.dpr)) <= 1, "canvas backing store = CSS size x devicePixelRatio", `${canvasBox.width.toFixed(0)}x${canvasBox.height.toFixed(0)} CSS px, ${dpr.backing.join("x")} backing, dpr ${dpr.dpr}; photo ${W}x${H}`);
+
+  // The true box grown by 8 % of its size on each side (~15 % larger), as the benchmark's prompts.
+  const [tx0, ty0, tx1, ty1] = photo.bbox;
+  const gx = 0.08 * (tx1 - tx0), gy = 0.08 * (ty1 - ty0);
+  const want = [Math.max(0, tx0 - gx), Math.max(0, ty0 - gy), Math.min(W, tx1 + gx), Math.min(H, ty1 + gy)];
+  const a = toPage([want[0], want[1]]), b = toPage([want[2], want[3]]);
+  let before = p.segments;
+  await page.mouse.move(a[0], a[1]);
+  await page.mouse.down();
+  await page.mouse.move((a[0] + b[0]) / 2, (a[1] + b[1]) / 2, { steps: 6 });
+  await page.mouse.move(b[0], b[1], { steps: 6 });
+  await shoot("01-box.png"); // the rubber band, before the button is released
+  await page.mouse.up();
+  await waitCut(page, before);
+  p = await prompt();
+  const boxErr = p.box ? Math.max(Math.abs(p.box[0] - want[0]), Math.abs(p.box[1] - want[1]), Math.abs(p.box[0] + p.box[2] - want[2]), Math.abs(p.box[1] + p.box[3] - want[3])) : Infinity;
+  check(boxErr <= 1.5, "mouse-drawn box is in image pixels", `box ${JSON.stringify(p.box)}, wanted [${want.map((v) => v.toFixed(1)).join(", ")}] (x0 y0 x1 y1), off by ${boxErr.toFixed(2)} px; true bbox ${JSON.stringify(photo.bbox)}`);
+  const iou = await page.evaluate((t64) => {
+    const t = Uint8Array.from(atob(t64), (c) => c.charCodeAt(0));
+    const m = window.tmnet.prompt.mask;
+    if (!m || m.length !== t.length) return { iou: -1, n: m ? m.length : 0 };
+    let inter = 0, union = 0;
+    for (let i = 0; i < t.length; i++) {
+      const o = m[i] >= 128, q = t[i] === 1;
+      inter += o && q;
+      union += o || q;
+    }
+    return { iou: inter / union, n: m.length };
+  }, b64(truth));
+  check(iou.iou >= 0.6, "box cut-out (segmentBox in the worker) matches the pasted object", `IoU ${iou.iou.toFixed(3)} vs the render's alpha (>= 0.6), ${p.maskArea} object px; ${photo.what}`);
+  const msg1 = await message();
+  check(/Cut-out: [\d\u202f]+ px/.test(msg1), "editor reports the cut-out", msg1);
+
+  // The overlay: background dimmed, object at full brightness; the toggle hides and shows it.
+  const shade = () => page.evaluate(() => {
+    const p = window.tmnet.prompt;
+    const c = document.getElementById("prompt-canvas");
+    const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+    let bg = 0, nb = 0, obj = 0, no = 0;
+    for (let y = 0; y < c.height; y++) {
+      const iy = Math.min(p.height - 1, Math.floor(((y + 0.5) * p.height) / c.height));
+      for (let x = 0; x < c.width; x++) {
+        const ix = Math.min(p.width - 1, Math.floor(((x + 0.5) * p.width) / c.width));
+        const m = p.mask[iy * p.width + ix];
+        const [bx, by, bw, bh] = p.box;
+        const inBox = ix >= bx - 3 && ix < bx + bw + 3 && iy >= by - 3 && iy < by + bh + 3;
+        const o = 4 * (y * c.width + x), lum = 0.299 * d[o] + 0.587 * d[o + 1] + 0.114 * d[o + 2];
+        if (m === 0 && !inBox) (bg += lum), nb++; // background, away from the box's outline
+        else if (m === 255) (obj += lum), no++;
+      }
+    }
+    return { background: bg / Math.max(1, nb), object: obj / Math.max(1, no) };
+  });
+  const on = await shade();
+  await shoot("02-overlay.png");
+  await page.uncheck("#show-mask");
+  const off = await shade();
+  await page.check("#show-mask");
+  const on2 = await shade();
+  check(on.background < 0.5 * off.background && Math.abs(on.object - off.object) < 2, "mask overlay dims the background, not the object", `background luminance ${off.background.toFixed(1)} -> ${on.background.toFixed(1)}, object ${off.object.toFixed(1)} -> ${on.object.toFixed(1)}`);
+  check(Math.abs(on2.background - on.background) < 0.5, "mask overlay toggles off and on", `${on.background.toFixed(1)} -> ${off.background.toFixed(1)} -> ${on2.background.toFixed(1)}`);
+
+  // An object stroke outside the box: a short drag in object-brush mode.
+  await page.click("#mode-object");
+  p = await prompt();
+  check(p.mode === "object" && (await page.getAttribute("#mode-object", "aria-checked")) === "true", "object brush selected", `radius ${p.radius} px (1.5 % of ${Math.max(W, H)})`);
+  const [bx, by, bw, bh] = p.box;
+  const left = bx, right = W - (bx + bw);
+  const sx = left >= right ? bx / 2 : bx + bw + right / 2; // the middle of the wider margin
+  const sy0 = by + 0.35 * bh, sy1 = by + 0.55 * bh;
+  const maskAt = () => page.evaluate(() => {
+    const p = window.tmnet.prompt;
+    let painted = 0, inMask = 0, inBox = 0, far = 0;
+    const [bx, by, bw, bh] = p.box;
+    for (let i = 0; i < p.strokes.length; i++) {
+      if (p.strokes[i] !== 2) continue;
+      painted++;
+      if (p.mask[i] >= 128) inMask++;
+      const x = i % p.width, y = (i / p.width) | 0;
+      if (x >= bx && x < bx + bw && y >= by && y < by + bh) inBox++;
+    }
+    return { painted, inMask, inBox };
+  });
+  const s0 = await page.evaluate(([x, y0, y1]) => {
+    const p = window.tmnet.prompt;
+    let n = 0, obj = 0;
+    for (let y = Math.ceil(y0); y <= y1; y++) n++, (obj += p.mask[y * p.width + Math.round(x)] >= 128);
+    return { n, obj };
+  }, [sx, sy0, sy1]);
+  before = p.segments;
+  const c0 = toPage([sx, sy0]), c1 = toPage([sx, sy1]);
+  await page.mouse.move(c0[0], c0[1]);
+  await page.mouse.down();
+  await page.mouse.move(c1[0], c1[1], { steps: 8 });
+  await page.mouse.up();
+  await waitCut(page, before);
+  p = await prompt();
+  const s1 = await maskAt();
+  // The painted pixels: a capsule of the brush radius around the drag, in image pixels.
+  const geometry = await page.evaluate(([x, y0, y1]) => {
+    const p = window.tmnet.prompt;
+    let outside = 0;
+    for (let i = 0; i < p.strokes.length; i++) {
+      if (p.strokes[i] !== 2) continue;
+      const px = (i % p.width) + 0.5, py = ((i / p.width) | 0) + 0.5;
+      const cy = Math.min(y1, Math.max(y0, py));
+      if (Math.hypot(px - x, py - cy) > p.radius + 1.5) outside++;
+    }
+    return outside;
+  }, [sx, sy0, sy1]);
+  check(p.strokeCount === 1 && s1.painted > 0 && geometry === 0 && s1.inBox === 0, "object stroke rasterised in image pixels, outside the box", `${s1.painted} px painted, ${geometry} off the brush capsule, ${s1.inBox} inside the box`);
+  check(s0.obj === 0 && s1.inMask === s1.painted, "the mask now includes the stroke's pixels", `before: ${s0.obj} of ${s0.n} pixels on the stroke line were object; after: ${s1.inMask} of ${s1.painted} painted pixels`);
+  check(!(await page.isDisabled("#clear-strokes")), "Clear strokes enabled after a stroke");
+  await shoot("03-stroke.png");
+
+  // A click without a drag is not a box: no cut, a message, the box stays.
+  await page.click("#mode-box");
+  before = p.segments;
+  const boxBefore = p.box;
+  const mid = toPage([bx + bw / 2, by + bh / 2]);
+  await page.mouse.click(mid[0], mid[1]);
+  await page.waitForTimeout(300);
+  p = await prompt();
+  const clickMsg = await message();
+  check(p.segments === before && !p.segmenting && JSON.stringify(p.box) === JSON.stringify(boxBefore) && /click is not a box/.test(clickMsg), "a click without a drag does not cut", clickMsg);
+
+  // A segmentation error (a zero-area box, as a bad caller would send) is a message, not a crash.
+  before = p.segments;
+  await page.evaluate(() => {
+    window.tmnet.prompt.box = [10, 10, 0, 0];
+    window.tmnet.segment();
+  });
+  await waitCut(page, before);
+  const errMsg = await message();
+  const errCls = await page.getAttribute("#prompt-msg", "class");
+  p = await prompt();
+  check(/failed/.test(errMsg) && /error/.test(errCls) && /invalid-prompt/.test(p.lastError || ""), "a segmentBox error is shown in the editor", errMsg);
+  before = p.segments;
+  await page.evaluate((box) => {
+    window.tmnet.prompt.box = box;
+    window.tmnet.prompt.revision++;
+    window.tmnet.segment();
+  }, boxBefore);
+  await waitCut(page, before);
+
+  // Reconstruct with the box and the stroke.
+  const cut = await prompt();
+  const r = await reconstructVia(page, () => page.click("#reconstruct"));
+  const fr = await page.evaluate(() => ({ framing: window.tmnet.lastResult?.framing, faces: window.tmnet.lastResult?.stats.faces, silhouette: document.getElementById("stat-silhouette").textContent }));
+  check(r.state === "done" && fr.faces > 0 && fr.framing?.maskSource === "box", "Reconstruct frames the photo with the box prompt", `${fr.faces} faces, maskSource ${fr.framing?.maskSource}: ${r.status}`);
+  check(/Silhouette: box, [\d\u202f]+ px/.test(r.status) && /^box, [\d\u202f]+ px$/.test(fr.silhouette), "page shows the mask source and area", fr.silhouette);
+  check(fr.framing?.maskArea === cut.maskArea, "reconstruct's silhouette is the cut-out shown", `maskArea ${fr.framing?.maskArea}, editor ${cut.maskArea} object px`);
+  const px = await page.evaluate(() => window.tmnet.viewer.pixelStats());
+  check(px.fraction > 0.01, "canvas is not blank (box prompt)", `${(100 * px.fraction).toFixed(1)}% non-background pixels`);
+  await shoot("04-mesh.png");
+
+  // Touch: the same drag with a finger (CDP touch events -> pointer events, pointerType "touch")
+  // gives the same box.
+  const cdp = await page.context().newCDPSession(page);
+  await cdp.send("Emulation.setTouchEmulationEnabled", { enabled: true, maxTouchPoints: 1 });
+  await page.evaluate(() => (window.tmnet.prompt.box = null)); // so the touch box is new
+  before = (await prompt()).segments;
+  const touch = (type, pt) => cdp.send("Input.dispatchTouchEvent", { type, touchPoints: pt ? [{ x: pt[0], y: pt[1] }] : [] });
+  await touch("touchStart", a);
+  for (let i = 1; i <= 8; i++) await touch("touchMove", [a[0] + ((b[0] - a[0]) * i) / 8, a[1] + ((b[1] - a[1]) * i) / 8]);
+  await touch("touchEnd", null);
+  await waitCut(page, before);
+  const pt = await prompt();
+  check(pt.pointerType === "touch" && JSON.stringify(pt.box) === JSON.stringify(boxBefore), "a touch drag draws the same box", `${pt.pointerType}: ${JSON.stringify(pt.box)} vs mouse ${JSON.stringify(boxBefore)}`);
+
+  // devicePixelRatio 2 (a high-density screen): twice the backing store, the same box for the
+  // same CSS drag.
+  await cdp.send("Emulation.setTouchEmulationEnabled", { enabled: false });
+  await cdp.send("Emulation.setDeviceMetricsOverride", { width: 1000, height: 700, deviceScaleFactor: 2, mobile: false });
+  await page.waitForFunction(() => window.devicePixelRatio === 2);
+  await page.waitForFunction(() => {
+    const c = document.getElementById("prompt-canvas");
+    return Math.abs(c.width - 2 * c.getBoundingClientRect().width) <= 1;
+  }, null, { timeout: 10_000 }).catch(() => {});
+  const hi = await page.evaluate(() => {
+    const c = document.getElementById("prompt-canvas");
+    return { dpr: window.devicePixelRatio, backing: c.width, css: c.getBoundingClientRect().width };
+  });
+  await page.evaluate(() => (window.tmnet.prompt.box = null));
+  before = (await prompt()).segments;
+  const box2 = await page.locator("#prompt-canvas").boundingBox();
+  const toPage2 = ([x, y]) => [box2.x + (x * box2.width) / W, box2.y + (y * box2.height) / H];
+  const a2 = toPage2([want[0], want[1]]), b2 = toPage2([want[2], want[3]]);
+  await page.mouse.move(a2[0], a2[1]);
+  await page.mouse.down();
+  await page.mouse.move(b2[0], b2[1], { steps: 8 });
+  await page.mouse.up();
+  await waitCut(page, before);
+  const p2 = await prompt();
+  check(hi.dpr === 2 && Math.abs(hi.backing - 2 * hi.css) <= 1 && JSON.stringify(p2.box) === JSON.stringify(boxBefore), "devicePixelRatio 2: backing store doubles, the same drag gives the same box", `${hi.css.toFixed(0)} CSS px -> ${hi.backing} backing; ${JSON.stringify(p2.box)}`);
+  await cdp.send("Emulation.clearDeviceMetricsOverride");
+  await cdp.detach();
+
+  // Without a box, "Reconstruct" falls back to the border estimate, as before the editor.
+  await page.evaluate(() => {
+    window.tmnet.prompt.box = null;
+    window.tmnet.prompt.clearStrokes();
+  });
+  const rn = await reconstructVia(page, () => page.click("#reconstruct"));
+  const fn = await page.evaluate(() => window.tmnet.lastResult.framing.maskSource);
+  check(rn.state === "done" && fn === "border-estimate", "Reconstruct without a box uses the border estimate", rn.status);
+
+  // An image with alpha still reconstructs in one click, and the editor closes.
+  const alphaSample = manifest.samples[0];
+  const ra = await reconstructVia(page, () => page.click(`#gallery button[data-name="${alphaSample.name}"]`));
+  const fa = await page.evaluate(() => window.tmnet.lastResult.framing.maskSource);
+  check(ra.state === "done" && fa === "alpha" && !(await page.isVisible("#prompt-panel")), "an image with alpha still reconstructs in one click (editor closed)", `${alphaSample.name}: maskSource ${fa}`);
+
+  console.log(`screenshots: ${shots.map(([f]) => path.basename(f)).join(", ")} in ${OUT}`);
+  if (UPDATE_DOCS_IMG) {
+    mkdirSync(DOCS_IMG, { recursive: true });
+    for (const [file, name] of shots) copyFileSync(file, path.join(DOCS_IMG, name));
+    console.log(`copied to ${DOCS_IMG} (TMNET_UPDATE_DOCS_IMG=1)`);
+  }
+  await page.close();
+}
 
 try {
   // ---- A. The random test model (?model=test): meshes must equal the native engine's exactly.
@@ -232,7 +572,10 @@ try {
     await page3.close();
   }
 
-  // ---- E. Offline: the service worker serves the page, the Cache API the model.
+  // ---- E. A photo without alpha: the cut-out editor (box prompt, strokes), then "Reconstruct".
+  await boxPromptSection();
+
+  // ---- F. Offline: the service worker serves the page, the Cache API the model.
   await context.setOffline(true);
   const page4 = await context.newPage();
   watch(page4);
