@@ -3,12 +3,19 @@
 //!
 //! ```sh
 //! cargo run --release -p tmnet-lite-cli --example reconstruction_sheet -- \
-//!     DATASET MODEL.tmw OUT.png [--split test] [--categories chair,table,bench,plane] [--per 3] [--size 128]
+//!     DATASET MODEL.tmw OUT.png [--split test] [--categories chair,table,bench,plane] [--per 3] [--size 128] \
+//!     [--renders DIR] [--azimuth 45]
 //! ```
 //!
 //! Shapes are the first view of `--per` test shapes per category, evenly spaced over the split
 //! (deterministic). The ground truth is drawn as its point cloud (small octahedra), because the
 //! dataset stores points, not meshes.
+//!
+//! `--renders DIR` adds a row per image file of DIR (PNG / JPEG, sorted; `p2mgen_*`, 24 views of
+//! one car, skipped): renders of real meshes made by other renderers, framed exactly as the CLI
+//! frames them (`tmnet_lite::framing`, the image's alpha or the border estimate). They have no
+//! camera or ground truth here, so both meshes are drawn from `--azimuth` (degrees, elevation 25,
+//! the dataset's distance and field of view) and the ground-truth column stays empty.
 
 use std::path::PathBuf;
 
@@ -64,6 +71,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let per: usize = arg(&args, "--per").map(|s| s.parse()).transpose()?.unwrap_or(3);
     let size: u32 = arg(&args, "--size").map(|s| s.parse()).transpose()?.unwrap_or(128);
 
+    let renders: Vec<PathBuf> = match arg(&args, "--renders") {
+        Some(d) => {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(&d)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                    let ext = p.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+                    matches!(ext.as_str(), "png" | "jpg" | "jpeg") && !name.starts_with("p2mgen_")
+                })
+                .collect();
+            v.sort();
+            v
+        }
+        None => Vec::new(),
+    };
+    let azimuth: f32 = arg(&args, "--azimuth").map(|s| s.parse()).transpose()?.unwrap_or(45.0);
     let ds = Dataset::open(&ds_path)?;
     let bytes = std::fs::read(&model_path)?;
     let engine = Engine::new(Weights::from_bytes(&bytes)?, Default::default())?;
@@ -76,7 +99,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let gap = 2u32;
     let cols = 4u32;
-    let (w, h) = (cols * size + (cols + 1) * gap, rows.len() as u32 * (size + gap) + gap);
+    let n_rows = rows.len() + renders.len();
+    let (w, h) = (cols * size + (cols + 1) * gap, n_rows as u32 * (size + gap) + gap);
     let mut sheet = RgbaImage::new(w, h);
     for px in sheet.data.chunks_mut(4) {
         px.copy_from_slice(&[40, 40, 40, 255]);
@@ -105,9 +129,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         eprintln!("{} {}: baseline {} faces, TMNet {} faces", s.category, s.id, base.mesh.faces.len(), full.mesh.faces.len());
     }
+    if !renders.is_empty() {
+        let c0 = rows.first().map(|s| ds.camera(s, 0)).ok_or("the split has no shape of these categories (the renders take its camera)")?;
+        let cam = tmnet_lite_data::Camera::new(azimuth, 25.0, c0.distance, c0.fov);
+        let fo = tmnet_lite::framing::FramingOptions::for_model(engine.config());
+        for (k, p) in renders.iter().enumerate() {
+            let img = image::open(p)?.into_rgba8();
+            let (iw, ih) = img.dimensions();
+            let framed = tmnet_lite::framing::frame(&ImageView::rgba(img.as_raw(), iw as usize, ih as usize), None, &fo)?;
+            let z = engine.encode_image(&framed.view())?;
+            let base = engine.reconstruct_latent(&z, &ReconstructOptions { stages: Some(1), prune: false, ..Default::default() })?;
+            let full = engine.reconstruct_latent(&z, &ReconstructOptions { stages: Some(stages), ..Default::default() })?;
+            let tm = |m: &tmnet_lite::Mesh| TriMesh { vertices: m.positions.clone(), faces: m.faces.clone() };
+            let n = framed.size;
+            let input = RgbaImage { width: n, height: n, data: framed.rgb.chunks(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect() };
+            let tiles = [
+                resize(&input, size),
+                render_mesh(&RenderMesh::single(&tm(&base.mesh), &mat([0.55, 0.65, 0.85])), &cam, &ro),
+                render_mesh(&RenderMesh::single(&tm(&full.mesh), &mat([0.85, 0.65, 0.45])), &cam, &ro),
+            ];
+            let oy = gap + (rows.len() + k) as u32 * (size + gap);
+            for (c, t) in tiles.iter().enumerate() {
+                blit(&mut sheet, t, gap + c as u32 * (size + gap), oy);
+            }
+            eprintln!("{} ({}): baseline {} faces, TMNet {} faces", p.display(), framed.mask_source.as_str(), base.mesh.faces.len(), full.mesh.faces.len());
+        }
+    }
     let tmp = out.with_extension("png.partial");
     sheet.save_png(&tmp)?;
     std::fs::rename(&tmp, &out)?;
-    eprintln!("wrote {} ({} rows: input | baseline (deform only) | TMNet | ground truth)", out.display(), rows.len());
+    eprintln!("wrote {} ({n_rows} rows: input | baseline (deform only) | TMNet | ground truth; {} rows of renders without ground truth)", out.display(), renders.len());
     Ok(())
 }
