@@ -107,17 +107,20 @@ fn best_of(reps: usize, threads: usize, mut f: impl FnMut()) -> Best {
     best
 }
 
-/// 16 independent FMA chains per lane set: the FMA throughput of one core.
-struct Peak {
+/// `N` independent FMA chains of one vector register each: with enough chains to cover the FMA
+/// latency times the number of FMA pipes, and few enough to stay in registers (AVX2 has 16 vector
+/// registers: 16 chains plus the two constants spill, which halved the figure on Zen), this is the
+/// FMA throughput of one core.
+struct Peak<const N: usize> {
     iters: usize,
 }
 
-impl SimdOp for Peak {
+impl<const N: usize> SimdOp for Peak<N> {
     type Output = f32;
 
     #[inline(always)]
     fn eval<S: Simd>(self, s: S) -> f32 {
-        let mut acc = [s.splat(0.0); 16];
+        let mut acc = [s.splat(0.0); N];
         let (a, b) = (s.splat(0.999_999), s.splat(1e-7));
         for _ in 0..self.iters {
             for v in acc.iter_mut() {
@@ -140,13 +143,33 @@ fn lanes(isa: Isa) -> usize {
     }
 }
 
-/// Best of 20 short runs, GFLOP/s of one thread.
-fn fma_peak(isa: Isa) -> f64 {
+/// GFLOP/s of one thread with `N` chains: best of 20 short runs.
+fn fma_rate<const N: usize>(isa: Isa) -> f64 {
     let iters = 1_000_000;
     let b = best_of(20, 1, || {
-        black_box(simd::dispatch(isa, Peak { iters: black_box(iters) }));
+        black_box(simd::dispatch(isa, Peak::<N> { iters: black_box(iters) }));
     });
-    (iters * 16 * lanes(isa) * 2) as f64 / (b.wall_ms * 1e-3) / 1e9
+    (iters * N * lanes(isa) * 2) as f64 / (b.wall_ms * 1e-3) / 1e9
+}
+
+/// The FMA peak of one core: the best over 8 to 16 chains (the right count depends on the FMA
+/// latency, the number of pipes and the register file), with each count's figure.
+fn fma_peak_table(isa: Isa) -> Vec<(usize, f64)> {
+    vec![(8, fma_rate::<8>(isa)), (10, fma_rate::<10>(isa)), (12, fma_rate::<12>(isa)), (14, fma_rate::<14>(isa)), (16, fma_rate::<16>(isa))]
+}
+
+fn fma_peak(isa: Isa) -> f64 {
+    fma_peak_table(isa).into_iter().map(|(_, g)| g).fold(0.0, f64::max)
+}
+
+/// `bench_engine peak [--isa I]`: the probe's figure for each chain count.
+fn peak(args: &[String]) {
+    let isa = arg(args, "--isa").map(|n| Isa::from_name(&n).unwrap_or_else(|| panic!("unknown --isa {n}"))).unwrap_or_else(simd::detect);
+    let t = fma_peak_table(isa);
+    for (n, g) in &t {
+        println!("{} {n:>2} chains: {g:.1} GFLOP/s", isa.name());
+    }
+    println!("{} peak: {:.1} GFLOP/s (the best of these)", isa.name(), t.iter().map(|p| p.1).fold(0.0, f64::max));
 }
 
 fn packing(args: &[String]) -> Packing {
@@ -474,8 +497,9 @@ fn main() {
         Some("profile") if args.len() >= 4 => profile(&args),
         Some("layers") if args.len() >= 4 => layers(&args),
         Some("encode") if args.len() >= 4 => encode(&args),
+        Some("peak") => peak(&args),
         _ => {
-            eprintln!("usage: bench_engine prepare DIR | time MODEL INPUT [--reps N] [--packing P] [--isa I] | rss MODEL INPUT [--packing P] [--threads T]");
+            eprintln!("usage: bench_engine prepare DIR | time MODEL INPUT [--reps N] [--packing P] [--isa I] | rss MODEL INPUT [--packing P] [--threads T] | peak [--isa I]");
             std::process::exit(2);
         }
     }
