@@ -238,6 +238,20 @@ fn framing_options() -> tmnet_framing_options {
     unsafe { o.assume_init() }
 }
 
+/// The OBJ bytes and the mask source of a live mesh, which is then freed.
+fn obj_and_source(m: *mut tmnet_mesh) -> (Vec<u8>, tmnet_mask_source) {
+    // Safety: `m` is a live mesh; the outputs are valid locals or buffers of the given length.
+    unsafe {
+        let (mut size, mut written, mut source) = (0, 0, 99);
+        assert_eq!(tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_OBJ, &mut size), tmnet_result::Ok);
+        let mut buf = vec![0u8; size];
+        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_OBJ, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_mask_source(m, &mut source), tmnet_result::Ok);
+        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
+        (buf, source)
+    }
+}
+
 /// `tmnet_engine_reconstruct_framed`: OBJ bytes and the mask source, or the code.
 fn reconstruct_framed(
     e: *const tmnet_engine,
@@ -264,16 +278,7 @@ fn reconstruct_framed(
         assert!(m.is_null(), "output written on failure");
         return Err(r);
     }
-    // Safety: `m` is a live mesh; the outputs are valid locals or buffers of the given length.
-    unsafe {
-        let (mut size, mut written, mut source) = (0, 0, 99);
-        assert_eq!(tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_OBJ, &mut size), tmnet_result::Ok);
-        let mut buf = vec![0u8; size];
-        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_OBJ, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
-        assert_eq!(tmnet_mesh_mask_source(m, &mut source), tmnet_result::Ok);
-        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
-        Ok((buf, source))
-    }
+    Ok(obj_and_source(m))
 }
 
 #[test]
@@ -365,16 +370,7 @@ fn reconstruct_box(e: *const tmnet_engine, img: &tmnet_image, rect: &tmnet_box, 
         assert!(m.is_null(), "output written on failure");
         return Err(r);
     }
-    // Safety: `m` is a live mesh; the outputs are valid locals or buffers of the given length.
-    unsafe {
-        let (mut size, mut written, mut source) = (0, 0, 99);
-        assert_eq!(tmnet_mesh_write_size(m, TMNET_MESH_FORMAT_OBJ, &mut size), tmnet_result::Ok);
-        let mut buf = vec![0u8; size];
-        assert_eq!(tmnet_mesh_write_buffer(m, TMNET_MESH_FORMAT_OBJ, buf.as_mut_ptr(), size, &mut written), tmnet_result::Ok);
-        assert_eq!(tmnet_mesh_mask_source(m, &mut source), tmnet_result::Ok);
-        assert_eq!(tmnet_mesh_free(m), tmnet_result::Ok);
-        Ok((buf, source))
-    }
+    Ok(obj_and_source(m))
 }
 
 #[test]
