@@ -24,6 +24,7 @@ use std::collections::HashMap;
 
 use rayon::prelude::*;
 use tmnet_lite::mesh::Mesh;
+use tmnet_lite::topology::rng::SplitMix64;
 
 /// Options of the surface reconstruction.
 #[derive(Debug, Clone, Copy)]
@@ -50,21 +51,6 @@ pub struct ClosedReport {
     pub sample_ms: f64,
     pub solve_ms: f64,
     pub extract_ms: f64,
-}
-
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
 }
 
 type V3 = [f64; 3];
@@ -97,15 +83,15 @@ pub fn oriented_samples(mesh: &Mesh, n: usize, seed: u64) -> anyhow::Result<(Vec
     if total.is_nan() || total <= 0.0 {
         anyhow::bail!("the mesh has no area to sample ({} faces)", mesh.faces.len());
     }
-    let mut rng = SplitMix64(seed ^ 0xC105_ED00_5EED_0001);
+    let mut rng = SplitMix64::new(seed ^ 0xC105_ED00_5EED_0001);
     let mut pts = Vec::with_capacity(n);
     let mut nrm = Vec::with_capacity(n);
     for _ in 0..n {
-        let r = rng.unit() * total;
+        let r = rng.next_f64() * total;
         let fi = cum.partition_point(|&c| c <= r).min(cum.len() - 1);
         let f = mesh.faces[fi];
         let (a, b, c) = (p(f[0]), p(f[1]), p(f[2]));
-        let (u, v) = (rng.unit(), rng.unit());
+        let (u, v) = (rng.next_f64(), rng.next_f64());
         let su = u.sqrt();
         let (wa, wb, wc) = (1.0 - su, su * (1.0 - v), su * v);
         pts.push([0, 1, 2].map(|k| a[k] * wa + b[k] * wb + c[k] * wc));

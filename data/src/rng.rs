@@ -4,16 +4,19 @@
 //! Nothing in this crate uses OS randomness or hash-map iteration order, so one seed gives one
 //! dataset, byte for byte, on any machine and with any number of threads.
 
-/// SplitMix64 stream.
+use tmnet_lite::topology::rng::SplitMix64;
+
+/// A stream of the core's SplitMix64 (`tmnet_lite::topology::rng`), with the draws the data
+/// builder needs.
 #[derive(Clone, Debug)]
 pub struct Rng {
-    state: u64,
+    inner: SplitMix64,
 }
 
 impl Rng {
     /// A stream starting at `seed`.
     pub fn new(seed: u64) -> Self {
-        Self { state: seed }
+        Self { inner: SplitMix64::new(seed) }
     }
 
     /// A stream derived from a seed and a label (e.g. a shape id and a purpose), so that
@@ -24,16 +27,12 @@ impl Rng {
 
     /// Next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.inner.next_u64()
     }
 
     /// Uniform in [0, 1) with 53 random bits.
     pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        self.inner.next_f64()
     }
 
     /// Uniform in [0, 1) as f32 (computed from `next_f64`).
@@ -82,12 +81,8 @@ impl Rng {
     }
 }
 
-/// The SplitMix64 finaliser.
-pub fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+/// The SplitMix64 finaliser (the core's).
+pub use tmnet_lite::topology::rng::mix64;
 
 /// FNV-1a 64 followed by the SplitMix64 finaliser. Stable across versions and platforms.
 pub fn hash64(bytes: &[u8]) -> u64 {

@@ -1,40 +1,7 @@
-//! Deterministic random stream (SplitMix64, the same generator as `docs/sampling.md`) and seed mixing.
+//! Deterministic random stream (the core's SplitMix64, `docs/sampling.md`) and seed mixing.
 
-/// SplitMix64: one `u64` of state; `next_u64` as in `docs/sampling.md`.
-#[derive(Clone, Debug)]
-pub struct SplitMix64 {
-    state: u64,
-}
-
-impl SplitMix64 {
-    /// A stream whose state starts at `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self { state: seed }
-    }
-
-    /// Next 64 random bits.
-    #[inline]
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)` with 53 random bits.
-    #[inline]
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Uniform integer in `[0, n)` (`n > 0`), by 128-bit multiply (Lemire, without the rejection step:
-    /// the bias is below `n / 2^64`).
-    #[inline]
-    pub fn below(&mut self, n: u64) -> u64 {
-        ((self.next_u64() as u128 * n as u128) >> 64) as u64
-    }
-}
+/// The core's SplitMix64 (`docs/sampling.md`), shared by every crate.
+pub use tmnet_lite::topology::rng::SplitMix64;
 
 /// FNV-1a 64-bit hash of a string (stable across platforms and Rust versions, unlike `DefaultHasher`).
 pub fn fnv1a(s: &str) -> u64 {
