@@ -8,7 +8,7 @@ use crate::format::Weights;
 use crate::kernels::{Act, Ctx, Scratch};
 use crate::nn::{self, PointNet, ResNet18, Store};
 pub use crate::nn::{Packing, Precision};
-use crate::pipeline::{self, ReconstructOptions, Reconstruction};
+use crate::pipeline::{self, Model, ReconstructOptions, Reconstruction};
 use crate::preprocess::{self, ImageView};
 use crate::simd::{self, Isa};
 
@@ -794,5 +794,30 @@ mod tests {
             }
         }
         v
+    }
+}
+
+/// The engine as the stages see it ([`pipeline::Model`]).
+impl Model for Engine<'_> {
+    fn config(&self) -> &ModelConfig {
+        Engine::config(self)
+    }
+    fn template(&self) -> (&[[f32; 3]], &[[u32; 3]]) {
+        Engine::template(self)
+    }
+    fn has_head(&self, head: Head) -> bool {
+        Engine::has_head(self, head)
+    }
+    fn run_head(&self, head: Head, latent: &[f32], points: &[[f32; 3]], scratch: &mut Scratch) -> Result<Vec<f32>> {
+        self.head_with(head, latent, points, scratch)
+    }
+    fn run_head_rows(&self, head: Head, latent: &[f32], rows: &[f32], scratch: &mut Scratch) -> Result<Vec<f32>> {
+        self.head_rows_with(head, latent, rows, scratch)
+    }
+    fn now(&self) -> f64 {
+        Engine::now(self)
+    }
+    fn isa(&self) -> Isa {
+        Engine::isa(self)
     }
 }

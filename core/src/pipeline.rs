@@ -11,7 +11,8 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::engine::{Engine, Head};
+use crate::config::ModelConfig;
+use crate::engine::Head;
 use crate::error::{bail, Result};
 use crate::kernels::Scratch;
 use crate::mesh::Mesh;
@@ -19,6 +20,26 @@ use crate::simd::Isa;
 use crate::config::EstimatorInput;
 use crate::topology::{boundary, features, prune, refine, rng::SplitMix64, sampling, stretch};
 
+
+/// What the stages need of a model: its configuration and template, its heads, a clock and the
+/// instruction set the heads run with. [`Engine`](crate::Engine) implements it; the stages know
+/// nothing else of the engine (weights, packing, threads).
+pub trait Model {
+    /// The architecture and defaults (stages, tau, samples, estimator input).
+    fn config(&self) -> &ModelConfig;
+    /// The template mesh: positions and faces.
+    fn template(&self) -> (&[[f32; 3]], &[[u32; 3]]);
+    /// True when the model has this head.
+    fn has_head(&self, head: Head) -> bool;
+    /// `head` on `[point ; latent]` for each point: the outputs, row-major.
+    fn run_head(&self, head: Head, latent: &[f32], points: &[[f32; 3]], scratch: &mut Scratch) -> Result<Vec<f32>>;
+    /// `head` on `[row ; latent]` for rows of the head's point width (richer estimator inputs).
+    fn run_head_rows(&self, head: Head, latent: &[f32], rows: &[f32], scratch: &mut Scratch) -> Result<Vec<f32>>;
+    /// Milliseconds on the model's clock (0 without one).
+    fn now(&self) -> f64;
+    /// The instruction set the heads run with.
+    fn isa(&self) -> Isa;
+}
 
 /// Default seed of the sampling stream.
 pub const DEFAULT_SEED: u64 = 0x5EED_7A4E_7000_0001;
@@ -139,7 +160,7 @@ pub struct Reconstruction {
 
 /// Run the decoders for latent `z`.
 #[allow(unused_assignments)]
-pub(crate) fn run(engine: &Engine<'_>, z: &[f32], opts: &ReconstructOptions, encoder_ms: f64) -> Result<Reconstruction> {
+pub(crate) fn run<M: Model + ?Sized>(engine: &M, z: &[f32], opts: &ReconstructOptions, encoder_ms: f64) -> Result<Reconstruction> {
     let cfg = engine.config();
     let stages = opts.stages.unwrap_or(cfg.stages);
     if !(1..=3).contains(&stages) {
@@ -183,7 +204,7 @@ pub(crate) fn run(engine: &Engine<'_>, z: &[f32], opts: &ReconstructOptions, enc
     }
 
     // Stage 1: absolute deformation of the template.
-    let out = engine.head_with(Head::Deform1, z, v0, &mut scratch)?;
+    let out = engine.run_head(Head::Deform1, z, v0, &mut scratch)?;
     let mut pos: Vec<[f32; 3]> = out.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     lap!(t.deform1_ms);
     keep(&mut kept, StageKind::Stage1, &pos, &alive)?;
@@ -262,7 +283,7 @@ pub struct PruneOutcome {
 /// max e^2 exceeds `tau / 10`, then the authors' cleanup. Updates `alive`.
 #[allow(clippy::too_many_arguments)]
 pub fn estimate_and_prune(
-    engine: &Engine<'_>,
+    engine: &(impl Model + ?Sized),
     z: &[f32],
     positions: &[[f32; 3]],
     alive: &mut [bool],
@@ -273,12 +294,11 @@ pub fn estimate_and_prune(
 ) -> Result<PruneOutcome> {
     // prune_on_errors refuses any stage but 1 and 2 before it asks for errors.
     let head = if stage == 1 { Head::Estimate1 } else { Head::Estimate2 };
-    let faces = &engine.template.faces;
-    let template = &engine.template.positions;
+    let (template, faces) = engine.template();
     let input = engine.config().estimator_input;
     prune_on_errors(engine, positions, alive, stage, tau, sampling, |samples| {
         if input == EstimatorInput::XYZ {
-            return engine.head_with(head, z, &samples.points, scratch);
+            return engine.run_head(head, z, &samples.points, scratch);
         }
         // Richer estimator inputs: each sample's row also carries its face's log stretch and/or
         // Fourier features of its position (`topology::features`).
@@ -289,7 +309,7 @@ pub fn estimate_and_prune(
             Vec::new()
         };
         let rows = features::estimator_rows(input, &samples.points, &stretch);
-        engine.head_rows_with(head, z, &rows, scratch)
+        engine.run_head_rows(head, z, &rows, scratch)
     })
 }
 
@@ -305,7 +325,7 @@ pub fn estimate_and_prune(
 /// [`ErrorKind::DegenerateMesh`](crate::ErrorKind::DegenerateMesh).
 #[allow(clippy::too_many_arguments)]
 pub fn prune_on_errors(
-    engine: &Engine<'_>,
+    engine: &(impl Model + ?Sized),
     positions: &[[f32; 3]],
     alive: &mut [bool],
     stage: u32,
@@ -313,12 +333,12 @@ pub fn prune_on_errors(
     sampling: &Sampling,
     errors: impl FnOnce(&sampling::Samples) -> Result<Vec<f32>>,
 ) -> Result<PruneOutcome> {
-    let faces = &engine.template.faces;
+    let (template, faces) = engine.template();
     if stage != 1 && stage != 2 {
         bail!(InvalidOptions, "topology modification runs at stage {}: only 1 and 2 have estimators", stage);
     }
-    if positions.len() != engine.template.positions.len() || alive.len() != faces.len() {
-        bail!(InvalidOptions, "positions/alive must cover the template ({} vertices, {} faces)", engine.template.positions.len(), faces.len());
+    if positions.len() != template.len() || alive.len() != faces.len() {
+        bail!(InvalidOptions, "positions/alive must cover the template ({} vertices, {} faces)", template.len(), faces.len());
     }
     let c0 = engine.now();
     let mut rng = SplitMix64::for_stage(sampling.seed, stage);
@@ -349,20 +369,20 @@ pub fn prune_on_errors(
 }
 
 /// Stage 2's deformation: `V2 = V1 + deform2([V1 ; z])` for every template vertex.
-pub fn deform2(engine: &Engine<'_>, z: &[f32], v1: &[[f32; 3]], scratch: &mut Scratch) -> Result<Vec<[f32; 3]>> {
-    let off = engine.head_with(Head::Deform2, z, v1, scratch)?;
+pub fn deform2(engine: &(impl Model + ?Sized), z: &[f32], v1: &[[f32; 3]], scratch: &mut Scratch) -> Result<Vec<[f32; 3]>> {
+    let off = engine.run_head(Head::Deform2, z, v1, scratch)?;
     Ok(v1.iter().zip(off.chunks_exact(3)).map(|(p, d)| [p[0] + d[0], p[1] + d[1], p[2] + d[2]]).collect())
 }
 
 /// Stage 3: move every open-boundary vertex of the live faces by `alpha u1 + beta u2` in the plane
 /// of its two boundary edges. Returns the number of vertices moved.
-pub fn refine_boundary(engine: &Engine<'_>, z: &[f32], positions: &mut [[f32; 3]], alive: &[bool], scratch: &mut Scratch) -> Result<usize> {
-    let pairs = boundary::boundary_pairs(&engine.template.faces, alive);
+pub fn refine_boundary(engine: &(impl Model + ?Sized), z: &[f32], positions: &mut [[f32; 3]], alive: &[bool], scratch: &mut Scratch) -> Result<usize> {
+    let pairs = boundary::boundary_pairs(engine.template().1, alive);
     if pairs.is_empty() {
         return Ok(0);
     }
     let inputs = refine::boundary_refine_inputs(positions, &pairs);
-    let ab = engine.head_with(Head::Refine, z, &inputs, scratch)?;
+    let ab = engine.run_head(Head::Refine, z, &inputs, scratch)?;
     let ab: Vec<[f32; 2]> = ab.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
     refine::apply(positions, &pairs, &ab);
     let mut moved: Vec<u32> = pairs.iter().map(|p| p[0]).collect();
