@@ -11,6 +11,7 @@ use alloc::vec::Vec;
 
 use crate::error::{bail, Result};
 
+pub mod edges;
 pub mod obj;
 pub mod ply;
 pub mod template;
@@ -66,7 +67,7 @@ impl Mesh {
 
     /// Number of distinct undirected edges `{a, b}` of the faces (each face contributes its three sides).
     pub fn edge_count(&self) -> usize {
-        let mut e = edge_keys(&self.faces, None);
+        let mut e = edges::edge_keys(&self.faces, None);
         e.sort_unstable();
         e.dedup();
         e.len()
@@ -188,7 +189,7 @@ impl Mesh {
     /// Number of boundary components: connected components of the graph of boundary edges (edges used
     /// by exactly one face). Two boundary loops that touch at a (pinch) vertex count as one.
     pub fn boundary_loop_count(&self) -> usize {
-        crate::topology::boundary::boundary_loops(&self.faces, &vec![true; self.faces.len()])
+        edges::boundary_loops(&self.faces, &vec![true; self.faces.len()])
     }
 
     /// Euler characteristic `V - E + F` with `V` the number of *referenced* vertices (unreferenced
@@ -199,29 +200,3 @@ impl Mesh {
     }
 }
 
-/// Undirected edge keys `min << 32 | max` of the three sides of every (live) face, in face order.
-pub(crate) fn edge_keys(faces: &[[u32; 3]], alive: Option<&[bool]>) -> Vec<u64> {
-    let mut out = Vec::with_capacity(faces.len() * 3);
-    for (i, f) in faces.iter().enumerate() {
-        if let Some(alive) = alive {
-            if !alive.get(i).copied().unwrap_or(false) {
-                continue;
-            }
-        }
-        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
-            out.push(edge_key(a, b));
-        }
-    }
-    out
-}
-
-#[inline]
-pub(crate) fn edge_key(a: u32, b: u32) -> u64 {
-    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-    ((lo as u64) << 32) | hi as u64
-}
-
-#[inline]
-pub(crate) fn edge_from_key(k: u64) -> [u32; 2] {
-    [(k >> 32) as u32, k as u32]
-}

@@ -160,7 +160,7 @@ pub fn icosphere(level: u32) -> Result<Mesh> {
     let mut faces: Vec<[u32; 3]> = ICOSAHEDRON_FACES.to_vec();
     for _ in 0..level {
         // Unique undirected edges of this level, sorted; mid[e] = midpoint index once assigned.
-        let mut keys = super::edge_keys(&faces, None);
+        let mut keys = super::edges::edge_keys(&faces, None);
         keys.sort_unstable();
         keys.dedup();
         let mut mid = vec![u32::MAX; keys.len()];
@@ -169,7 +169,7 @@ pub fn icosphere(level: u32) -> Result<Mesh> {
             let mut m = [0u32; 3];
             for (k, (a, b)) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])].into_iter().enumerate() {
                 // Every side of every face is in `keys`, so the search always succeeds.
-                let e = keys.binary_search(&super::edge_key(a, b)).unwrap_or(0);
+                let e = keys.binary_search(&super::edges::edge_key(a, b)).unwrap_or(0);
                 if mid[e] == u32::MAX {
                     let (p, q) = (verts[a as usize], verts[b as usize]);
                     verts.push([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]);

@@ -10,27 +10,9 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::mesh::{edge_from_key, edge_keys};
-
-/// Undirected edges `[a, b]` (`a <= b`) used by exactly one live face, sorted ascending.
-pub fn boundary_edges(faces: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 2]> {
-    let mut keys = edge_keys(faces, Some(alive));
-    keys.sort_unstable();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < keys.len() {
-        let k = keys[i];
-        let mut j = i + 1;
-        while j < keys.len() && keys[j] == k {
-            j += 1;
-        }
-        if j - i == 1 {
-            out.push(edge_from_key(k));
-        }
-        i = j;
-    }
-    out
-}
+// Boundary edges and loops are plain mesh facts (the mesh's own statistics use them); they live
+// in `mesh::edges` and are part of this module's API too.
+pub use crate::mesh::edges::{boundary_edges, boundary_loops};
 
 /// Vertices on at least one boundary edge, sorted ascending (the authors' `boundary_point`).
 pub fn boundary_vertices(faces: &[[u32; 3]], alive: &[bool]) -> Vec<u32> {
@@ -38,36 +20,6 @@ pub fn boundary_vertices(faces: &[[u32; 3]], alive: &[bool]) -> Vec<u32> {
     v.sort_unstable();
     v.dedup();
     v
-}
-
-/// Number of connected components of the graph formed by the boundary edges (a closed mesh has 0;
-/// two loops sharing a pinch vertex count as one).
-pub fn boundary_loops(faces: &[[u32; 3]], alive: &[bool]) -> usize {
-    let edges = boundary_edges(faces, alive);
-    let mut verts: Vec<u32> = edges.iter().flat_map(|e| [e[0], e[1]]).collect();
-    verts.sort_unstable();
-    verts.dedup();
-    // Union-find over dense ids (position in `verts`).
-    let mut parent: Vec<usize> = (0..verts.len()).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
-    let mut components = verts.len();
-    for e in &edges {
-        // Both endpoints are in `verts` by construction.
-        let a = verts.binary_search(&e[0]).unwrap_or(0);
-        let b = verts.binary_search(&e[1]).unwrap_or(0);
-        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-        if ra != rb {
-            parent[ra] = rb;
-            components -= 1;
-        }
-    }
-    components
 }
 
 /// Boundary pairs `(v, a, b)` for the refinement stage: `v` a boundary vertex, `a` and `b` two of its
