@@ -3,8 +3,9 @@
 # the committed point-cloud autoencoder (models/tmnet-lite-ae.tmw) gives the frozen deformation decoder
 # and the latent targets; ResNet-18 learns to regress those latents from images (three learning-rate
 # phases); ResNet-18 and the deformation decoder are then fine-tuned end to end on the Chamfer loss
-# (batch norm frozen to its running statistics, so the function trained is the one that ships; the
-# decoder at a tenth of the encoder's learning rate; two phases); the stage-1 error estimator then
+# of the vertices and of surface samples (the evaluation samples the surface), batch norm frozen to
+# its running statistics (the function trained is the one that ships), the decoder at a tenth of the
+# encoder's learning rate, in two phases; the stage-1 error estimator then
 # learns on the frozen, fine-tuned deformation; the result is exported as a two-stage model (stage
 # 2's estimator starts from stage 1's, as in the authors' code).
 #
@@ -43,7 +44,7 @@ lt "$s3" "$l3"
 
 ft() { # phase end-step lr
     python3 "$P" finetune --data "$D" --run "$R/ft" --init "$R/lt" --batch 32 --aug 1 --freeze-bn \
-        --head-lr-scale 0.1 --lr "$2" --steps "$1" --val-every 150 --threads "$TH" 2>&1 | tee -a "$R/ft.log"
+        --w-sample 1 --head-lr-scale 0.1 --lr "$2" --steps "$1" --val-every 150 --threads "$TH" 2>&1 | tee -a "$R/ft.log"
 }
 ft "$f1" "$fl1"
 ft "$f2" "$fl2"

@@ -320,9 +320,9 @@ def sample_surface(v, faces, n, gen=None):
     a, b, c = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
     with torch.no_grad():
         area = torch.linalg.norm(torch.cross(b - a, c - a, dim=2), dim=2) + 1e-12
-        fid = torch.multinomial(area, n, replacement=True)
-        r1 = torch.rand(v.shape[0], n, 1, device=v.device)
-        r2 = torch.rand(v.shape[0], n, 1, device=v.device)
+        fid = torch.multinomial(area, n, replacement=True, generator=gen)
+        r1 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
+        r2 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
         s = r1.sqrt()
         wa, wb, wc = 1 - s, s * (1 - r2), s * r2
     g = lambda t: torch.gather(t, 1, fid.unsqueeze(2).expand(-1, -1, 3))
@@ -378,11 +378,15 @@ def spaced(n, k):
     return [int(i * n / k) for i in range(k)]
 
 
-def evaluate(model, stage, ds, sphere, cfg, dev, limit=64):
+def evaluate(model, stage, ds, sphere, cfg, dev, limit=64, faces=None):
     """Mean vertex Chamfer (x1000) of the eval-mode stage-1 mesh on `limit` evenly spread shapes
-    (view 0; for an AE run the fixed input cloud)."""
+    (view 0; for an AE run the fixed input cloud), and with `faces` also the Chamfer of 10 000
+    area-weighted surface samples (fixed generator) to the GT points: the vertex term alone does
+    not see triangles stretched across gaps, the evaluation's surface samples do."""
     model.eval()
     tot, k = 0.0, 0
+    stot = 0.0
+    sgen = torch.Generator().manual_seed(7)
     ids_all = spaced(len(ds), limit)
     with torch.no_grad():
         for s in range(0, len(ids_all), 16):
@@ -393,11 +397,16 @@ def evaluate(model, stage, ds, sphere, cfg, dev, limit=64):
             else:
                 z = model.resnet(batch_images(ds, [(i, 0) for i in ids], dev))
             v1 = model.heads["deform1"](sphere.expand(len(ids), -1, -1), z)
+            smp = sample_surface(v1, faces, 10000, sgen) if faces is not None else None
             for j in range(len(ids)):
                 tot += float(chamfer(v1[j:j + 1], gt[j:j + 1]))
+                if smp is not None:
+                    stot += float(chamfer(smp[j:j + 1], gt[j:j + 1]))
                 k += 1
     model.train()
-    return 1000.0 * tot / max(k, 1)
+    if faces is None:
+        return 1000.0 * tot / max(k, 1)
+    return 1000.0 * tot / max(k, 1), 1000.0 * stot / max(k, 1)
 
 
 ENCODER = {"ae": "points", "latent": "both", "finetune": "image", "estimate": "image"}
@@ -676,11 +685,11 @@ def cmd_train(args):
             print(f"step {step} loss {float(loss.detach()):.5f} " + " ".join(f"{k} {v:.5f}" for k, v in terms.items())
                   + f" {dt:.2f}s/step", flush=True)
         if step % args.val_every == 0 and stage != "estimate":
-            v = evaluate(model, stage, val, sphere, cfg, dev)
+            v, vs = evaluate(model, stage, val, sphere, cfg, dev, faces=faces)
             train_mode()
             with open(os.path.join(run, "val.csv"), "a") as f:
-                f.write(f"{step},{v:.4f}\n")
-            print(f"step {step} val stage-1 CD x1000 {v:.3f}", flush=True)
+                f.write(f"{step},{v:.4f},{vs:.4f}\n")
+            print(f"step {step} val stage-1 CD x1000 {v:.3f} (vertices), {vs:.3f} (surface samples)", flush=True)
         if time.time() - t_ck > args.ckpt_seconds:
             save_state(run, dict(model=model.state_dict(), opt=opt.state_dict(), step=step))
             t_ck = time.time()
