@@ -165,6 +165,16 @@ function showPreview(bytes, name) {
   $("drop-hint").hidden = true;
 }
 
+
+/** The form's options, or null after showing why they are invalid. */
+function readOptionsOrShowError() {
+  try {
+    return readOptions();
+  } catch (e) {
+    showError(e.message);
+    return null;
+  }
+}
 /**
  * Open an image file given as bytes: an image with alpha is reconstructed at once (resolves with
  * the result message); a photo without alpha opens the cut-out editor (resolves with the decoded
@@ -172,13 +182,8 @@ function showPreview(bytes, name) {
  */
 async function run(bytes, name) {
   if (app.state === "busy" || app.state === "loading") return null;
-  let options;
-  try {
-    options = readOptions();
-  } catch (e) {
-    showError(e.message);
-    return null;
-  }
+  const options = readOptionsOrShowError();
+  if (!options) return null;
   showPreview(bytes, name);
   const copy = bytes.slice(0);
   app.busySince = performance.now();
@@ -384,13 +389,8 @@ async function segment() {
 async function reconstructPrompt() {
   const p = app.prompt;
   if (!p.image || app.state === "busy" || app.state === "loading") return null;
-  let options;
-  try {
-    options = readOptions();
-  } catch (e) {
-    showError(e.message);
-    return null;
-  }
+  const options = readOptionsOrShowError();
+  if (!options) return null;
   if (p.box) {
     options.box = p.box.slice();
     if (p.strokeCount) options.strokes = p.strokes.slice();
