@@ -107,6 +107,19 @@ pub struct ImageArgs {
     pub max_pixels: u64,
 }
 
+impl ImageArgs {
+    /// Where the silhouette of input `i` comes from: its `--mask`, else its `--box` (with its
+    /// `--strokes`), else the image itself.
+    pub fn silhouette(&self, i: usize) -> crate::imageio::Silhouette<'_> {
+        use crate::imageio::Silhouette;
+        match (self.mask.get(i), self.boxes.get(i)) {
+            (Some(m), _) => Silhouette::Mask(m),
+            (None, Some(&rect)) => Silhouette::Box { rect, strokes: self.strokes.get(i).map(PathBuf::as_path) },
+            (None, None) => Silhouette::Auto,
+        }
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct ReconstructArgs {
     /// Input images (PNG, JPEG, WebP, GIF, BMP, TIFF, PNM, QOI, ICO, HDR, DDS, farbfeld: detected

@@ -43,12 +43,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Code> {
         None => (synthetic(), "synthetic".to_string()),
     };
     let fo = FramingOptions { fill: a.image_opts.fill, crop: !a.image_opts.no_crop, background: cfg.background, size: cfg.input_size as u32 };
-    let silhouette = match (a.image_opts.mask.first(), a.image_opts.boxes.first()) {
-        (Some(m), _) => imageio::Silhouette::Mask(m),
-        (None, Some(&rect)) => imageio::Silhouette::Box { rect, strokes: a.image_opts.strokes.first().map(|p| p.as_path()) },
-        (None, None) => imageio::Silhouette::Auto,
-    };
-    let framed = imageio::frame(&loaded, silhouette, &fo, max_pixels)?;
+    let framed = imageio::frame(&loaded, a.image_opts.silhouette(0), &fo, max_pixels)?;
     let n = framed.rgb.width() as usize;
     let view = ImageView::rgb(framed.rgb.as_raw(), n, n);
     for _ in 0..a.warmup {

@@ -223,12 +223,7 @@ fn process(ctx: &Ctx<'_>) -> Code {
     let mut first_failure = Code::Ok;
     for (i, (input, (out, fmt))) in ctx.inputs.iter().zip(plan.iter()).enumerate() {
         ctx.ui.start(input);
-        let silhouette = match (args.image.mask.get(i), args.image.boxes.get(i)) {
-            (Some(m), _) => Silhouette::Mask(m),
-            (None, Some(&rect)) => Silhouette::Box { rect, strokes: args.image.strokes.get(i).map(PathBuf::as_path) },
-            (None, None) => Silhouette::Auto,
-        };
-        match one(ctx, i, input, silhouette, out, *fmt) {
+        match one(ctx, i, input, args.image.silhouette(i), out, *fmt) {
             Ok(rep) => {
                 if args.json {
                     ctx.ui.stdout(&serde_json::to_string(&rep).expect("serializable"));

@@ -290,15 +290,19 @@ pub fn grabcut(image: &ImageView<'_>, prompt: &Prompt<'_>, opts: &SegmentOptions
         [0, 0, w, h]
     };
     let (rw, rh) = (rx1 - rx0, ry1 - ry0);
-    let ch_bytes = image.format.channels();
-    let sub = ImageView { data: &image.data[ry0 * image.stride + rx0 * ch_bytes..], width: rw, height: rh, stride: image.stride, format: image.format };
-    let sub_hints: Option<Vec<u8>> = hints.map(|hs| (ry0..ry1).flat_map(|y| hs[y * w + rx0..y * w + rx1].iter().copied()).collect());
-    let (region_alpha, grid, iterations) = cut(&sub, [x0 - rx0, y0 - ry0, x1 - rx0, y1 - ry0], sub_hints.as_deref(), opts);
-    let mut out = vec![0u8; w * h];
-    for y in 0..rh {
-        out[(ry0 + y) * w + rx0..(ry0 + y) * w + rx1].copy_from_slice(&region_alpha[y * rw..(y + 1) * rw]);
-    }
-    drop(region_alpha);
+    let (mut out, grid, iterations) = if (rw, rh) == (w, h) {
+        cut(image, [x0, y0, x1, y1], hints, opts)
+    } else {
+        let ch_bytes = image.format.channels();
+        let sub = ImageView { data: &image.data[ry0 * image.stride + rx0 * ch_bytes..], width: rw, height: rh, stride: image.stride, format: image.format };
+        let sub_hints: Option<Vec<u8>> = hints.map(|hs| (ry0..ry1).flat_map(|y| hs[y * w + rx0..y * w + rx1].iter().copied()).collect());
+        let (region_alpha, grid, iterations) = cut(&sub, [x0 - rx0, y0 - ry0, x1 - rx0, y1 - ry0], sub_hints.as_deref(), opts);
+        let mut out = vec![0u8; w * h];
+        for y in 0..rh {
+            out[(ry0 + y) * w + rx0..(ry0 + y) * w + rx1].copy_from_slice(&region_alpha[y * rw..(y + 1) * rw]);
+        }
+        (out, grid, iterations)
+    };
     // The box and the strokes, pixel-exact.
     for y in 0..h {
         let row = &mut out[y * w..(y + 1) * w];
