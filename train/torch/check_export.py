@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
 """Check an exported model against the PyTorch network it came from, through the product.
 
-Runs `tmnet-lite reconstruct --no-prune --stages 1` on a fixed input (a GT cloud for a TMNet-AE
-run, view 0 for an image run) and compares the stage-1 vertices with the run's eval-mode forward
-pass. Prints the largest vertex difference; exits 1 above the tolerance.
+Runs `tmnet-lite reconstruct --no-prune --stages S` on a fixed input (a GT cloud for a TMNet-AE
+run, view 0 for an image run) and compares the vertices with the run's eval-mode forward pass:
+stage 1's `deform1(V0)`, or with `--stages 2` also stage 2's `V1 + deform2(V1)` (a `deform2` run). Prints the largest vertex difference; exits 1 above the tolerance.
 
-  python3 train/torch/check_export.py --run RUN --model X.tmw --data DATASET [--cli tmnet-lite]
+  python3 train/torch/check_export.py --run RUN --model X.tmw --data DATASET [--cli tmnet-lite] [--stages 2]
 """
 import argparse
 import json
@@ -34,6 +34,7 @@ def main():
     ap.add_argument("--cli", default="tmnet-lite")
     ap.add_argument("--shape", type=int, default=0, help="index into the val split")
     ap.add_argument("--tol", type=float, default=1e-4)
+    ap.add_argument("--stages", type=int, default=1, choices=(1, 2))
     a = ap.parse_args()
     run = os.path.expanduser(a.run)
     if os.path.isdir(run):
@@ -53,7 +54,7 @@ def main():
     sv, _ = T.load_sphere()
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "m.obj")
-        cmd = [a.cli, "reconstruct", "-m", a.model, "--no-prune", "--stages", "1", "-o", out, "-q"]
+        cmd = [a.cli, "reconstruct", "-m", a.model, "--no-prune", "--stages", str(a.stages), "-o", out, "-q"]
         with torch.no_grad():
             if cfg["stage"] == "ae":
                 cloud = ds.fixed_cloud(a.shape, cfg["input_points"])
@@ -75,14 +76,17 @@ def main():
                 px = np.asarray(Image.open(seen).convert("RGB")).transpose(2, 0, 1).copy()
                 z = model.resnet(torch.from_numpy(px).float().div(255.0).unsqueeze(0))
                 cmd = None
-            v1 = model.heads["deform1"](torch.from_numpy(sv).unsqueeze(0), z)[0].numpy()
+            v1 = model.heads["deform1"](torch.from_numpy(sv).unsqueeze(0), z)
+            if a.stages == 2:
+                v1 = v1 + model.heads["deform2"](v1, z)
+            v1 = v1[0].numpy()
         if cmd is not None:
             subprocess.run(cmd, check=True)
         got = read_obj_vertices(out)
     if got.shape != v1.shape:
         sys.exit(f"vertex count {got.shape} vs {v1.shape}")
     err = float(np.abs(got - v1).max())
-    print(f"stage-1 vertices: max |core - torch| = {err:.3e} over {len(v1)} vertices (tolerance {a.tol:g})")
+    print(f"stage-{a.stages} vertices: max |core - torch| = {err:.3e} over {len(v1)} vertices (tolerance {a.tol:g})")
     sys.exit(0 if err <= a.tol else 1)
 
 

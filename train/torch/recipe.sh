@@ -13,6 +13,12 @@
 # Measured in session 12 (docs/training.md, "End-to-end fine-tune"): 660 steps improved the
 # deformation by 2.5 % and left the full model 3.6 % worse, so it is off by default.
 #
+# Stage 2 (D2_STEPS set, session 13): the authors' subnet 2 on the frozen stage 1. Stage 1 is pruned
+# as the core prunes it (estimate1, max e^2 > tau1 / 10, the authors' cleanup), deform2 learns
+# V2 = V1 + deform2([V1 ; z]) on the Chamfer loss of the kept surface's samples, then estimate2
+# (started from estimate1) learns the distances of V2's kept surface (E2_STEPS); the export is then
+# a true two-stage model.
+#
 # Every phase stops at a global step, so running the script again after any interruption resumes the
 # phase that was running (each phase resumes from <run>/state.pt) and skips the finished ones.
 #
@@ -20,7 +26,10 @@
 #
 # Environment: TMNET_WEIGHTS (default: tmnet-weights on PATH), LT_STEPS="A,B,C" (phase ends, default
 # 1800,2800,3300), LT_LR="1e-3,3e-4,1e-4", EST_STEPS="A,B" (default 600,1200), EST_LR="1e-3,3e-4",
-# FT_STEPS="A,B" (unset: no fine-tune; e.g. 900,1350), FT_LR="1e-4,3e-5", THREADS (default 2).
+# FT_STEPS="A,B" (unset: no fine-tune; e.g. 900,1350), FT_LR="1e-4,3e-5", D2_STEPS="A,B" (unset: no
+# trained stage 2; e.g. 1500,2000), D2_LR="3e-4,1e-4", E2_STEPS="A,B" (default 600,1200), E2_LR
+# (default EST_LR), TAU (the thresholds stage 2 trains and exports with, default 0.1,0.05), THREADS
+# (default 2).
 set -euo pipefail
 D=${1:?dataset directory}
 R=${2:?run root}
@@ -65,6 +74,31 @@ es() { # phase end-step lr
 }
 es "$e1" "$el1"
 es "$e2" "$el2"
+
+TAU=${TAU:-0.1,0.05}
+if [ -n "${D2_STEPS:-}" ]; then
+    IFS=, read -r d1 d2 <<< "$D2_STEPS"
+    IFS=, read -r dl1 dl2 <<< "${D2_LR:-3e-4,1e-4}"
+    IFS=, read -r g1 g2 <<< "${E2_STEPS:-600,1200}"
+    IFS=, read -r gl1 gl2 <<< "${E2_LR:-$el1,$el2}"
+    D2="$R/d2-$(basename "$ES")"
+    E2="$R/e2-$(basename "$ES")"
+    d2() { # phase end-step lr
+        python3 "$P" deform2 --data "$D" --run "$D2" --init "$ES" --batch 16 --tau "$TAU" \
+            --lr "$2" --steps "$1" --val-every 100 --threads "$TH" 2>&1 | tee -a "$D2.log"
+    }
+    e2() { # phase end-step lr
+        python3 "$P" estimate2 --data "$D" --run "$E2" --init "$D2" --batch 16 --tau "$TAU" \
+            --lr "$2" --steps "$1" --threads "$TH" 2>&1 | tee -a "$E2.log"
+    }
+    d2 "$d1" "$dl1"
+    d2 "$d2" "$dl2"
+    e2 "$g1" "$gl1"
+    e2 "$g2" "$gl2"
+    python3 "$P" export --run "$E2" --out "$E2.safetensors" --stages 2 --tau "$TAU"
+    "$W" convert "$E2.safetensors" -o "$E2.tmw" --dtype f16
+    echo "two-stage model: $E2.tmw (choose tau on validation, docs/training.md)"
+fi
 
 python3 "$P" export --run "$IMG" --out "$IMG-d1.safetensors" --heads deform1 --name "tmnet-lite-$(basename "$IMG")-deform1"
 "$W" convert "$IMG-d1.safetensors" -o "$IMG-d1.tmw" --dtype f16

@@ -9,6 +9,11 @@ Stages (each resumes from its run directory after any interruption: `state.pt` i
             matching); targets are computed once per shape from a fixed cloud.
   finetune  image -> ResNet-18 -> deform1, end to end on the vertex Chamfer loss (+ edge), the AE's
             decoder as the start.
+  estimate  estimate1 on the frozen image model: per-sample distance of stage 1's surface to the truth.
+  deform2   the authors' subnet 2 on the frozen stage 1: stage 1 is pruned as the core prunes it
+            (estimate1 on area-weighted samples, max e^2 > tau1/10, the authors' cleanup), then
+            V2 = V1 + deform2([V1 ; z]) learns on the Chamfer loss of the kept surface's samples.
+  estimate2 estimate2 (started from estimate1) on the kept surface of V2.
   export    writes safetensors with canonical names (batch norm folded) and the model metadata, for
             `tmnet-weights convert X.safetensors -o X.tmw` (docs/weights-tool.md).
 
@@ -329,6 +334,84 @@ def sample_surface(v, faces, n, gen=None):
     return wa * g(a) + wb * g(b) + wc * g(c)
 
 
+def sample_surface_alive(v, faces, alive, n, gen=None):
+    """sample_surface on the live faces only (alive [B,F] bool): dead faces get weight 0."""
+    a, b, c = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
+    with torch.no_grad():
+        area = torch.linalg.norm(torch.cross(b - a, c - a, dim=2), dim=2) * alive.float() + 1e-30 * alive.float()
+        fid = torch.multinomial(area, n, replacement=True, generator=gen)
+        r1 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
+        r2 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
+        s = r1.sqrt()
+        wa, wb, wc = 1 - s, s * (1 - r2), s * r2
+    g = lambda t: torch.gather(t, 1, fid.unsqueeze(2).expand(-1, -1, 3))
+    return wa * g(a) + wb * g(b) + wc * g(c), fid
+
+
+def cleanup_np(faces, alive):
+    """core::topology::prune::cleanup, one pass: faces on a pinch vertex (more than two boundary-edge
+    ends), then faces on a vertex used once counting removed rows as [0, 0, 0]."""
+    alive = alive.copy()
+    live = faces[alive]
+    if len(live):
+        e = np.sort(np.concatenate([live[:, [0, 1]], live[:, [1, 2]], live[:, [2, 0]]]), axis=1)
+        u, cnt = np.unique(e, axis=0, return_counts=True)
+        ends = np.bincount(u[cnt == 1].ravel(), minlength=int(faces.max()) + 1)
+        pinch = ends > 2
+        if pinch.any():
+            alive &= ~pinch[faces].any(axis=1)
+    entries = np.where(alive[:, None], faces, 0)
+    uses = np.bincount(entries.ravel(), minlength=int(faces.max()) + 1)
+    single = uses == 1
+    if single.any():
+        alive &= ~single[faces].any(axis=1)
+    return alive
+
+
+def face_errors(shape, fid, e):
+    """core::topology::prune::face_errors on a batch: per face max(0, max e^2 of its samples); a NaN
+    estimate makes its face +inf (always pruned)."""
+    sq = torch.nan_to_num(e * e, nan=float("inf"))
+    return torch.zeros(shape, device=e.device).scatter_reduce(1, fid, sq, reduce="amax")
+
+
+def prune_like_core(head, v, z, faces, faces_np, alive, tau, n, gen=None, chunk=4):
+    """The core's estimate-and-prune step on a batch (no gradient): n area-weighted samples of the
+    live surface, the estimator's error per sample, per face the max e^2, faces over tau / 10
+    removed, then the cleanup. Returns the new alive mask [B,F] (an item that would lose every
+    face keeps its previous mask: the core refuses such a mesh)."""
+    with torch.no_grad():
+        smp, fid = sample_surface_alive(v, faces, alive, n, gen)
+        e = torch.cat([head(smp[i:i + chunk], z[i:i + chunk])[..., 0] for i in range(0, v.shape[0], chunk)])
+        ferr = face_errors(alive.shape, fid, e)
+        cut = alive & ~(ferr > tau / 10.0)
+        out = []
+        for i, a in enumerate(cut.cpu().numpy()):
+            c = cleanup_np(faces_np, a)
+            out.append(c if c.any() else alive[i].cpu().numpy())
+        return torch.from_numpy(np.stack(out)).to(v.device)
+
+
+def edge_loss_alive(v, edges, edge_face, alive):
+    """Edge loss over the edges of live faces (edge_face [E,2]: the two faces of each edge)."""
+    live = alive[:, edge_face[:, 0]] | alive[:, edge_face[:, 1]]
+    e = v[:, edges[:, 0]] - v[:, edges[:, 1]]
+    w = live.float()
+    return ((e ** 2).sum(2) * w).sum() / w.sum().clamp(min=1)
+
+
+def edge_faces(faces, edges):
+    """For each edge of mesh_edges(faces), the (up to) two faces that contain it."""
+    index = {(int(a), int(b)): i for i, (a, b) in enumerate(edges)}
+    out = np.full((len(edges), 2), -1, np.int64)
+    for f, tri in enumerate(faces):
+        for a, b in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
+            k = index[(int(min(a, b)), int(max(a, b)))]
+            out[k, 0 if out[k, 0] < 0 else 1] = f
+    out[out[:, 1] < 0, 1] = out[out[:, 1] < 0, 0]
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # Runs
 # ------------------------------------------------------------------------------------------------
@@ -409,7 +492,37 @@ def evaluate(model, stage, ds, sphere, cfg, dev, limit=64, faces=None):
     return 1000.0 * tot / max(k, 1), 1000.0 * stot / max(k, 1)
 
 
-ENCODER = {"ae": "points", "latent": "both", "finetune": "image", "estimate": "image"}
+ENCODER = {"ae": "points", "latent": "both", "finetune": "image", "estimate": "image", "deform2": "image",
+           "estimate2": "image"}
+
+
+def evaluate_stage2(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
+    """Stage 2 on `limit` evenly spread validation shapes (view 0), pruned as the core prunes (fixed
+    generator): Chamfer (x1000) of 10 000 samples of the kept surface to the GT points, with the
+    stage-1 positions and with V2 = V1 + deform2."""
+    model.eval()
+    gen = torch.Generator(device=dev).manual_seed(7)
+    tau1 = float(str(cfg.get("tau", "0.1,0.05")).split(",")[0])
+    t1 = t2 = 0.0
+    ids_all = spaced(len(ds), limit)
+    with torch.no_grad():
+        for s in range(0, len(ids_all), 16):
+            ids = ids_all[s:s + 16]
+            gt = torch.stack([ds.fixed_cloud(i, cfg["gt_points"], seed=7) for i in ids]).to(dev)
+            z = model.resnet(batch_images(ds, [(i, 0) for i in ids], dev))
+            v1 = model.heads["deform1"](sphere.expand(len(ids), -1, -1), z)
+            alive = torch.ones(len(ids), faces.shape[0], dtype=torch.bool, device=dev)
+            alive = prune_like_core(model.heads["estimate1"], v1, z, faces, faces_np, alive, tau1,
+                                    cfg.get("prune_samples", 10000), gen)
+            v2 = v1 + model.heads["deform2"](v1, z)
+            s1, _ = sample_surface_alive(v1, faces, alive, 10000, gen)
+            s2, _ = sample_surface_alive(v2, faces, alive, 10000, gen)
+            for j in range(len(ids)):
+                t1 += float(chamfer(s1[j:j + 1], gt[j:j + 1]))
+                t2 += float(chamfer(s2[j:j + 1], gt[j:j + 1]))
+    model.train()
+    k = max(len(ids_all), 1)
+    return 1000.0 * t1 / k, 1000.0 * t2 / k
 
 
 def build_model(cfg):
@@ -563,7 +676,7 @@ def cmd_train(args):
                    input_points=args.input_points, gt_points=args.gt_points, samples=args.samples,
                    w_edge=args.w_edge, w_sample=args.w_sample, input_size=args.input_size,
                    categories=args.categories, seed=args.seed, init=args.init, max_views=args.max_views,
-                   aug=args.aug, est_fourier=args.est_fourier)
+                   aug=args.aug, est_fourier=args.est_fourier, tau=args.tau, prune_samples=args.prune_samples)
         if args.init:
             # Architecture from the run or model file this one starts from.
             cfg["latent"], cfg["widths"], cfg["input_size"], f = init_arch(args.init)
@@ -577,8 +690,11 @@ def cmd_train(args):
     sv, sf = load_sphere()
     sphere = torch.from_numpy(sv).to(dev).unsqueeze(0)
     faces = torch.from_numpy(sf).to(dev)
-    edges = torch.from_numpy(mesh_edges(sf)).to(dev)
+    edges_np = mesh_edges(sf)
+    edges = torch.from_numpy(edges_np).to(dev)
     stage = cfg["stage"]
+    edge_face = torch.from_numpy(edge_faces(sf, edges_np)).to(dev) if stage == "deform2" else None
+    tau1 = float(str(cfg.get("tau", "0.1,0.05")).split(",")[0])
     model = build_model(cfg).to(dev)
     state_path = os.path.join(run, "state.pt")
     step = 0
@@ -589,6 +705,9 @@ def cmd_train(args):
         step = st["step"]
     elif cfg["init"]:
         init_from(model, cfg["init"], dev)
+        if stage == "estimate2":
+            # The authors alias estimate2 to estimate1 at the start of subnet 2: start from it.
+            model.heads["estimate2"].load_state_dict(model.heads["estimate1"].state_dict())
     if stage == "ae":
         params = list(model.pointnet.parameters()) + list(model.heads["deform1"].parameters())
     elif stage == "latent":
@@ -596,6 +715,8 @@ def cmd_train(args):
     elif stage == "finetune":
         params = [{"params": list(model.resnet.parameters())},
                   {"params": list(model.heads["deform1"].parameters()), "lr_scale": args.head_lr_scale}]
+    elif stage in ("deform2", "estimate2"):
+        params = list(model.heads[stage].parameters())
     else:
         params = list(model.heads["estimate1"].parameters())
     opt = torch.optim.Adam(params, lr=args.lr)
@@ -612,7 +733,10 @@ def cmd_train(args):
                                  for s in range(0, len(train), 32)])
         print(f"latent targets: {tuple(targets.shape)}, mean {float(targets.mean()):.4f}, "
               f"std {float(targets.std()):.4f}", flush=True)
-    frozen = {"estimate": [model.resnet, model.heads["deform1"]]}.get(stage, [])
+    frozen = {"estimate": [model.resnet, model.heads["deform1"]],
+              "deform2": [model.resnet, model.heads["deform1"], model.heads["estimate1"]],
+              "estimate2": [model.resnet, model.heads["deform1"], model.heads["estimate1"],
+                            model.heads["deform2"]]}.get(stage, [])
     trees = {}
     gen = torch.Generator().manual_seed(cfg["seed"] * 7919 + step)
     stop = []
@@ -657,6 +781,27 @@ def cmd_train(args):
         if stage == "latent":
             loss = F.mse_loss(z, targets[ids])
             terms["mse"] = float(loss.detach())
+        elif stage in ("deform2", "estimate2"):
+            with torch.no_grad():
+                v1 = model.heads["deform1"](sphere.expand(bsz, -1, -1), z)
+                alive = torch.ones(bsz, faces.shape[0], dtype=torch.bool, device=dev)
+                alive = prune_like_core(model.heads["estimate1"], v1, z, faces, sf, alive, tau1,
+                                        cfg.get("prune_samples", 10000))
+            if stage == "deform2":
+                v2 = v1 + model.heads["deform2"](v1, z)
+                smp, _ = sample_surface_alive(v2, faces, alive, cfg["samples"])
+                scd = chamfer(smp, gt)
+                loss = scd + cfg["w_edge"] * edge_loss_alive(v2, edges, edge_face, alive)
+                terms["scd"] = float(scd.detach())
+                terms["kept"] = float(alive.float().mean())
+            else:
+                with torch.no_grad():
+                    v2 = v1 + model.heads["deform2"](v1, z)
+                    smp, _ = sample_surface_alive(v2, faces, alive, cfg["samples"])
+                    target = true_distance(smp, train, ids, trees)
+                e = model.heads["estimate2"](smp, z)[..., 0]
+                loss = F.mse_loss(e, target)
+                terms["err"] = float(loss.detach())
         elif stage == "estimate":
             with torch.no_grad():
                 v1 = model.heads["deform1"](sphere.expand(bsz, -1, -1), z)
@@ -684,7 +829,13 @@ def cmd_train(args):
         if step % args.print_every == 0:
             print(f"step {step} loss {float(loss.detach()):.5f} " + " ".join(f"{k} {v:.5f}" for k, v in terms.items())
                   + f" {dt:.2f}s/step", flush=True)
-        if step % args.val_every == 0 and stage != "estimate":
+        if step % args.val_every == 0 and stage == "deform2":
+            v1c, v2c = evaluate_stage2(model, val, sphere, faces, sf, cfg, dev)
+            train_mode()
+            with open(os.path.join(run, "val.csv"), "a") as f:
+                f.write(f"{step},{v1c:.4f},{v2c:.4f}\n")
+            print(f"step {step} val pruned-surface CD x1000: stage 1 {v1c:.3f}, stage 2 {v2c:.3f}", flush=True)
+        elif step % args.val_every == 0 and stage not in ("estimate", "estimate2"):
             v, vs = evaluate(model, stage, val, sphere, cfg, dev, faces=faces)
             train_mode()
             with open(os.path.join(run, "val.csv"), "a") as f:
@@ -761,7 +912,7 @@ def cmd_export(args):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    for name in ("ae", "latent", "finetune", "estimate"):
+    for name in ("ae", "latent", "finetune", "estimate", "deform2", "estimate2"):
         p = sub.add_parser(name)
         p.add_argument("--run", required=True)
         p.add_argument("--data")
@@ -780,6 +931,9 @@ def main():
         p.add_argument("--aug", type=float, default=0.0, help="image jitter strength (0: none; 1: scale +-15 %%, shift +-5 %%, gains)")
         p.add_argument("--est-fourier", type=int, default=0, help="estimate: Fourier octaves of the estimator input")
         p.add_argument("--categories", default="")
+        p.add_argument("--tau", default="0.1,0.05", help="deform2/estimate2: the thresholds the core prunes with")
+        p.add_argument("--prune-samples", type=int, default=10000,
+                       help="deform2/estimate2: samples of stage 1's estimate (the exported num_samples)")
         p.add_argument("--seed", type=int, default=6185)
         p.add_argument("--lr", type=float, default=1e-3)
         p.add_argument("--head-lr-scale", type=float, default=0.1)
