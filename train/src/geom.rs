@@ -6,6 +6,7 @@
 //! authors' dense formulations.
 
 use rand::Rng;
+use tmnet_lite::topology as topo;
 
 /// Undirected edges with their (up to two) incident faces' opposite vertices.
 #[derive(Debug, Clone)]
@@ -230,86 +231,72 @@ pub fn sample_stretch(v: &[[f32; 3]], template: &[[f32; 3]], corners: &[[u32; 3]
 }
 
 // ---------------------------------------------------------------------------------------------
-// Pruning and boundaries (authors' `utils.py:70-102,209-255`)
+// Pruning and boundaries: the core's own (`tmnet_lite::topology`), on face lists
 // ---------------------------------------------------------------------------------------------
 
-/// Boundary edges (used by exactly one face) of `faces`.
+// The trainer keeps each stage's live faces as a list (an ordered subsequence of the template's
+// faces); the core works on the template's face array with an `alive` mask, where removed rows
+// matter (its cleanup counts them as `[0, 0, 0]`, as the authors' code does). These wrappers convert
+// and call the core, so the model trains on the pruning it ships with (issue #24).
+
+/// Boundary edges (used by exactly one face) of `faces`, sorted: `tmnet_lite::topology::boundary_edges`.
 pub fn boundary_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
-    let mut count: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::with_capacity(faces.len() * 2);
-    for f in faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
-        }
-    }
-    let mut e: Vec<[u32; 2]> = count.into_iter().filter(|&(_, c)| c == 1).map(|((a, b), _)| [a, b]).collect();
-    e.sort_unstable();
-    e
+    topo::boundary_edges(faces, &vec![true; faces.len()])
 }
 
-/// Threshold + cleanup: drop face f if `max_{s in f} e_s^2 > tau / 10` (faces without samples
-/// are kept), then drop every face touching a vertex on more than two boundary edges, then every
-/// face that is the only face of one of its vertices. Returns the kept faces.
-pub fn prune(faces: &[[u32; 3]], sample_face: &[u32], err: &[f32], tau: f32) -> Vec<[u32; 3]> {
-    let mut face_err = vec![0f32; faces.len()];
-    for (&f, &e) in sample_face.iter().zip(err) {
-        let f = f as usize;
-        face_err[f] = face_err[f].max(e * e);
+/// Each face of `kept` as its row in `template`. `kept` must be an ordered subsequence of
+/// `template` (what the template itself and every [`prune`] result are).
+fn template_rows(template: &[[u32; 3]], kept: &[[u32; 3]]) -> Vec<usize> {
+    let mut rows = Vec::with_capacity(kept.len());
+    let mut j = 0;
+    for f in kept {
+        while j < template.len() && template[j] != *f {
+            j += 1;
+        }
+        assert!(j < template.len(), "pruned faces must be an ordered subsequence of the template's faces");
+        rows.push(j);
+        j += 1;
     }
-    let thr = tau / 10.0;
-    let kept: Vec<[u32; 3]> = faces.iter().zip(&face_err).filter(|(_, &e)| e <= thr).map(|(f, _)| *f).collect();
-    cleanup(&kept)
+    rows
 }
 
-/// The authors' single-pass cleanup of a pruned face list.
-pub fn cleanup(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
-    let be = boundary_edges(faces);
-    let mut bcount: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
-    for e in &be {
-        *bcount.entry(e[0]).or_insert(0) += 1;
-        *bcount.entry(e[1]).or_insert(0) += 1;
+/// The core's `estimate_and_prune` step on face lists: `kept` the live faces (an ordered
+/// subsequence of `template`), `sample_face[s]` the row in `kept` of sample `s`, `err` its unsquared
+/// error. Per face the max `e^2` (NaN: always pruned), faces over `tau / 10` removed, then the authors'
+/// single-pass cleanup over the template's face array. Returns the live faces after the step.
+pub fn prune(template: &[[u32; 3]], kept: &[[u32; 3]], sample_face: &[u32], err: &[f32], tau: f32) -> Vec<[u32; 3]> {
+    let rows = template_rows(template, kept);
+    let mut alive = vec![false; template.len()];
+    for &r in &rows {
+        alive[r] = true;
     }
-    let mut alive: Vec<bool> = faces.iter().map(|f| !f.iter().any(|v| bcount.get(v).copied().unwrap_or(0) > 2)).collect();
-    let mut uses: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
-    for (f, &a) in faces.iter().zip(&alive) {
-        if a {
-            for v in f {
-                *uses.entry(*v).or_insert(0) += 1;
-            }
-        }
-    }
-    for (f, a) in faces.iter().zip(alive.iter_mut()) {
-        if *a && f.iter().any(|v| uses.get(v).copied().unwrap_or(0) == 1) {
-            *a = false;
-        }
-    }
-    faces.iter().zip(&alive).filter(|(_, &a)| a).map(|(f, _)| *f).collect()
+    // A sample of a face outside `kept` maps to an index the core ignores.
+    let on_template: Vec<u32> = sample_face.iter().map(|&f| rows.get(f as usize).map_or(u32::MAX, |&r| r as u32)).collect();
+    let face_err = topo::face_errors(template.len(), &on_template, err);
+    topo::prune(&mut alive, &face_err, tau);
+    topo::cleanup(template, &mut alive);
+    live(template, &alive)
 }
 
-/// Boundary triples `(v, a, b)`: boundary vertex v with neighbours a, b along boundary edges
-/// (a vertex with 4 boundary edges yields several triples; the last one wins when written back,
-/// as in the authors' scatter). One triple per vertex is returned.
+/// The core's cleanup (`tmnet_lite::topology::cleanup`) of the live faces `kept` of `template`.
+pub fn cleanup(template: &[[u32; 3]], kept: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let mut alive = vec![false; template.len()];
+    for r in template_rows(template, kept) {
+        alive[r] = true;
+    }
+    topo::cleanup(template, &mut alive);
+    live(template, &alive)
+}
+
+fn live(template: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 3]> {
+    template.iter().zip(alive).filter(|(_, &a)| a).map(|(f, _)| *f).collect()
+}
+
+/// Boundary triples `(v, a, b)` of `faces` for the refinement stage: the core's
+/// `tmnet_lite::topology::boundary_pairs` (ascending; a vertex with several triples writes the
+/// last one, as in the authors' scatter).
 pub fn boundary_pairs(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
-    let be = boundary_edges(faces);
-    let mut dir: Vec<(u32, u32)> = Vec::with_capacity(be.len() * 2);
-    for e in &be {
-        dir.push((e[0], e[1]));
-        dir.push((e[1], e[0]));
-    }
-    dir.sort_unstable();
-    let mut out: Vec<[u32; 3]> = Vec::new();
-    let n = dir.len();
-    for i in 0..n {
-        let j = (i + 1) % n;
-        if j != i && dir[i].0 == dir[j].0 {
-            let t = [dir[i].0, dir[i].1, dir[j].1];
-            match out.last_mut() {
-                Some(last) if last[0] == t[0] => *last = t,
-                _ => out.push(t),
-            }
-        }
-    }
-    out
+    topo::boundary_pairs(faces, &vec![true; faces.len()])
 }
 
 /// Random subset of `k` indices out of `n` (with replacement when k > n).
@@ -360,9 +347,46 @@ mod tests {
         let mut rng = rand::rngs::SmallRng::seed_from_u64(2);
         let s = sample_surface(&t.positions, &t.faces, 10000, &mut rng);
         let err: Vec<f32> = s.points.iter().map(|p| if p[1] > 0.8 { 0.5 } else { 0.0 }).collect();
-        let f1 = prune(&t.faces, &s.face, &err, 0.1);
+        let f1 = prune(&t.faces, &t.faces, &s.face, &err, 0.1);
         assert!(f1.len() < t.faces.len() && f1.len() > 4000);
         let pairs = boundary_pairs(&f1);
         assert!(!pairs.is_empty());
+    }
+
+    /// Two stages of pruning on face lists give exactly the core's masks (template array, `alive`,
+    /// removed rows counted by the cleanup), NaN estimates included, on random error fields.
+    #[test]
+    fn prune_on_face_lists_is_the_cores_prune() {
+        let t = tmnet_lite::mesh::template::sphere2562();
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(3);
+        for case in 0..12 {
+            let mut alive = vec![true; t.faces.len()];
+            let mut kept = t.faces.clone();
+            for stage in 0..2 {
+                let s = sample_surface(&t.positions, &kept, 3000, &mut rng);
+                // Blobs of large error plus scattered faces, some NaN.
+                let c = [rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0];
+                let err: Vec<f32> = s.points.iter().map(|p| {
+                    let r: f32 = rng.random();
+                    if r < 0.01 * case as f32 / 4.0 { f32::NAN } else if sq(*p, c) < 0.3 || r > 0.97 { 0.2 } else { 0.05 * r }
+                }).collect();
+                let tau = [0.1, 0.05][stage];
+                let next = prune(&t.faces, &kept, &s.face, &err, tau);
+                // The core, on the template's rows.
+                let rows = template_rows(&t.faces, &kept);
+                let sf: Vec<u32> = s.face.iter().map(|&f| rows[f as usize] as u32).collect();
+                let fe = topo::face_errors(t.faces.len(), &sf, &err);
+                topo::prune(&mut alive, &fe, tau);
+                topo::cleanup(&t.faces, &mut alive);
+                assert_eq!(next, live(&t.faces, &alive), "case {case}, stage {}", stage + 1);
+                for (f, e) in s.face.iter().zip(&err) {
+                    if e.is_nan() {
+                        assert!(!next.contains(&kept[*f as usize]), "a NaN estimate prunes its face");
+                    }
+                }
+                assert!(next.len() < kept.len(), "case {case}: something is pruned");
+                kept = next;
+            }
+        }
     }
 }

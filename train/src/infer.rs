@@ -126,7 +126,7 @@ pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: 
     let smp: Vec<geom::Samples> = (0..b).map(|i| geom::sample_surface(&out[i].v1, &geo.f, samples, &mut rngs[i])).collect();
     let e1 = est(HeadId::Estimate1, &out.iter().map(|o| &o.v1[..]).collect::<Vec<_>>(), &smp);
     for i in 0..b {
-        out[i].f1 = crate::steps::prune_with(&out[i].v1, &geo.f, &smp[i], &e1[i], tau[0]);
+        out[i].f1 = crate::steps::prune_with(&out[i].v1, &geo.f, &geo.f, &smp[i], &e1[i], tau[0]);
     }
     let d2 = model.head(HeadId::Deform2);
     let v1_3: Tensor<3> = v1t.clone().reshape([b, n, 3]);
@@ -142,7 +142,7 @@ pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: 
     }
     let e2 = est(HeadId::Estimate2, &out.iter().map(|o| &o.v2[..]).collect::<Vec<_>>(), &smp);
     for i in 0..b {
-        out[i].f2 = crate::steps::prune_with(&out[i].v2, &out[i].f1, &smp[i], &e2[i], tau[1]);
+        out[i].f2 = crate::steps::prune_with(&out[i].v2, &geo.f, &out[i].f1, &smp[i], &e2[i], tau[1]);
     }
     if stages < 3 {
         return out;
@@ -241,11 +241,13 @@ mod tests {
             assert!(if lifted { (d - 0.5).abs() < 1e-3 } else { d < 3e-3 }, "sample {k}: distance {d}, lifted {lifted}");
         }
         // A face goes when its largest squared estimate exceeds tau / 10: 0.25 > tau / 10 > 1e-5.
-        // The authors' cleanup then also drops each strip's two corner faces (a vertex of one face).
-        let kept = crate::steps::prune_with(&v, &f, &smp, &e[0], 0.1);
-        assert_eq!(kept, geom::cleanup(&f[..flat]), "the flat strip stays, the lifted one goes");
-        assert_eq!(kept.len(), flat - 2);
-        let kept = crate::steps::prune_with(&v, &f, &smp, &e[0], 10.0);
-        assert_eq!(kept, geom::cleanup(&f), "nothing is pruned above the lifted strip's squared distance x 10");
+        // The authors' cleanup then also drops the flat strip's last face (its corner vertex 62 is in
+        // no other face) but keeps the first, on vertex 0: removed rows count as [0, 0, 0] (the core's rule).
+        let kept = crate::steps::prune_with(&v, &f, &f, &smp, &e[0], 0.1);
+        assert_eq!(kept, geom::cleanup(&f, &f[..flat]), "the flat strip stays, the lifted one goes");
+        assert_eq!(kept.len(), flat - 1);
+        assert!(kept.contains(&f[0]) && !kept.contains(&f[flat - 1]));
+        let kept = crate::steps::prune_with(&v, &f, &f, &smp, &e[0], 10.0);
+        assert_eq!(kept, geom::cleanup(&f, &f), "nothing is pruned above the lifted strip's squared distance x 10");
     }
 }

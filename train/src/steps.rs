@@ -213,10 +213,11 @@ pub fn estimate(model: &TmNet, head: HeadId, z: Tensor<2>, samples: &[Vec<[f32; 
     e.chunks(n).map(|c| c.to_vec()).collect()
 }
 
-/// Prune `faces` with per-sample errors of `n` samples drawn on (`v`, `faces`); keeps the input
-/// when pruning would leave fewer than 16 faces.
-pub fn prune_with(v: &[[f32; 3]], faces: &[[u32; 3]], samples: &geom::Samples, err: &[f32], tau: f32) -> Vec<[u32; 3]> {
-    let kept = geom::prune(faces, &samples.face, err, tau);
+/// Prune the live faces `faces` of `template` as the core does ([`geom::prune`]) with per-sample
+/// errors of samples drawn on (`v`, `faces`); keeps the input when pruning would leave fewer than
+/// 16 faces.
+pub fn prune_with(v: &[[f32; 3]], template: &[[u32; 3]], faces: &[[u32; 3]], samples: &geom::Samples, err: &[f32], tau: f32) -> Vec<[u32; 3]> {
+    let kept = geom::prune(template, faces, &samples.face, err, tau);
     if kept.len() < 16 {
         let _ = v;
         faces.to_vec()
@@ -349,11 +350,11 @@ fn prune_stage1_seeded(frozen: &TmNet, fr: &[Arc<Frozen>], geo: &Geo, cfg: &RunC
     let pts: Vec<Vec<[f32; 3]>> = smp.iter().map(|s| s.points.clone()).collect();
     let st: Vec<Vec<f32>> = (0..bsz).map(|b| stretch_for(&cfg.arch, &fr[b].v1, &geo.v, &smp[b])).collect();
     let e = estimate(frozen, HeadId::Estimate1, z, &pts, &st, dev);
-    (0..bsz).map(|b| prune_with(&fr[b].v1, &geo.f, &smp[b], &e[b], cfg.tau[0])).collect()
+    (0..bsz).map(|b| prune_with(&fr[b].v1, &geo.f, &geo.f, &smp[b], &e[b], cfg.tau[0])).collect()
 }
 
 /// Per-item stage-2 pruning starting from `f1`.
-fn prune_stage2(frozen: &TmNet, fr: &[Arc<Frozen>], f1: &[Vec<[u32; 3]>], template: &[[f32; 3]], cfg: &RunConfig, step: usize, dev: &Device) -> Vec<Vec<[u32; 3]>> {
+fn prune_stage2(frozen: &TmNet, fr: &[Arc<Frozen>], f1: &[Vec<[u32; 3]>], geo: &Geo, cfg: &RunConfig, step: usize, dev: &Device) -> Vec<Vec<[u32; 3]>> {
     let bsz = fr.len();
     let smp: Vec<geom::Samples> = (0..bsz)
         .into_par_iter()
@@ -362,10 +363,10 @@ fn prune_stage2(frozen: &TmNet, fr: &[Arc<Frozen>], f1: &[Vec<[u32; 3]>], templa
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, fr[0].z.len(), dev);
     let pts: Vec<Vec<[f32; 3]>> = smp.iter().map(|s| if s.points.is_empty() { vec![[0.0; 3]; cfg.prune_samples] } else { s.points.clone() }).collect();
     let st: Vec<Vec<f32>> = (0..bsz)
-        .map(|b| if smp[b].points.is_empty() { vec![0.0; if cfg.arch.est_stretch { cfg.prune_samples } else { 0 }] } else { stretch_for(&cfg.arch, fr[b].v2.as_ref().expect("v2"), template, &smp[b]) })
+        .map(|b| if smp[b].points.is_empty() { vec![0.0; if cfg.arch.est_stretch { cfg.prune_samples } else { 0 }] } else { stretch_for(&cfg.arch, fr[b].v2.as_ref().expect("v2"), &geo.v, &smp[b]) })
         .collect();
     let e = estimate(frozen, HeadId::Estimate2, z, &pts, &st, dev);
-    (0..bsz).map(|b| if smp[b].points.is_empty() { f1[b].clone() } else { prune_with(fr[b].v2.as_ref().unwrap(), &f1[b], &smp[b], &e[b], cfg.tau[1]) }).collect()
+    (0..bsz).map(|b| if smp[b].points.is_empty() { f1[b].clone() } else { prune_with(fr[b].v2.as_ref().unwrap(), &geo.f, &f1[b], &smp[b], &e[b], cfg.tau[1]) }).collect()
 }
 
 /// Differentiable samples `sum_k w_k v[c_k]` for fixed corners/weights (rows of `v`).
@@ -536,7 +537,7 @@ pub fn subnet3(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     let bsz = fr.len();
     let n = geo.n();
     let f1 = prune_stage1(frozen, fr, geo, cfg, batch.step, plain);
-    let f2 = prune_stage2(frozen, fr, &f1, &geo.v, cfg, batch.step, plain);
+    let f2 = prune_stage2(frozen, fr, &f1, geo, cfg, batch.step, plain);
     let l = fr[0].z.len();
     let z = t2(fr.iter().flat_map(|f| f.z.iter().copied()).collect(), bsz, l, dev);
     let v2c: Vec<[f32; 3]> = fr.iter().flat_map(|f| f.v2.as_ref().expect("v2").iter().copied()).collect();
