@@ -4,7 +4,8 @@
 # and the latent targets; ResNet-18 learns to regress those latents from images (three learning-rate
 # phases); the stage-1 error estimator then learns on the frozen deformation (two learning-rate
 # phases); the result is exported as a two-stage model (stage 2's estimator starts from stage 1's,
-# as in the authors' code). This is how the shipped default was made (sessions 11-12).
+# as in the authors' code). This is how the shipped default was made (sessions 11-13; session 13
+# added stage 2: `D2_STEPS=1031,1500 E2_STEPS=600,600` reproduces its schedule).
 #
 # Optional (FT_STEPS set): between the two, ResNet-18 and the deformation decoder are fine-tuned
 # end to end on the Chamfer loss of the vertices and of surface samples, batch norm frozen to its
