@@ -322,23 +322,16 @@ def edge_loss(v, edges):
 
 def sample_surface(v, faces, n, gen=None):
     """Area-weighted samples on the mesh (v [B,V,3]): differentiable in v, areas fixed."""
-    a, b, c = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
-    with torch.no_grad():
-        area = torch.linalg.norm(torch.cross(b - a, c - a, dim=2), dim=2) + 1e-12
-        fid = torch.multinomial(area, n, replacement=True, generator=gen)
-        r1 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
-        r2 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
-        s = r1.sqrt()
-        wa, wb, wc = 1 - s, s * (1 - r2), s * r2
-    g = lambda t: torch.gather(t, 1, fid.unsqueeze(2).expand(-1, -1, 3))
-    return wa * g(a) + wb * g(b) + wc * g(c)
+    return sample_surface_alive(v, faces, None, n, gen)[0]
 
 
 def sample_surface_alive(v, faces, alive, n, gen=None):
-    """sample_surface on the live faces only (alive [B,F] bool): dead faces get weight 0."""
+    """sample_surface on the live faces only (alive [B,F] bool, or None for every face): dead faces
+    get weight 0. Returns the samples and each sample's face."""
     a, b, c = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
     with torch.no_grad():
-        area = torch.linalg.norm(torch.cross(b - a, c - a, dim=2), dim=2) * alive.float() + 1e-30 * alive.float()
+        area = torch.linalg.norm(torch.cross(b - a, c - a, dim=2), dim=2)
+        area = area + 1e-12 if alive is None else (area + 1e-30) * alive.float()
         fid = torch.multinomial(area, n, replacement=True, generator=gen)
         r1 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
         r2 = torch.rand(v.shape[0], n, 1, device=v.device, generator=gen)
