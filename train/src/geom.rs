@@ -266,10 +266,7 @@ fn template_rows(template: &[[u32; 3]], kept: &[[u32; 3]]) -> Vec<usize> {
 /// single-pass cleanup over the template's face array. Returns the live faces after the step.
 pub fn prune(template: &[[u32; 3]], kept: &[[u32; 3]], sample_face: &[u32], err: &[f32], tau: f32) -> Vec<[u32; 3]> {
     let rows = template_rows(template, kept);
-    let mut alive = vec![false; template.len()];
-    for &r in &rows {
-        alive[r] = true;
-    }
+    let mut alive = alive_of(template, &rows);
     // A sample of a face outside `kept` maps to an index the core ignores.
     let on_template: Vec<u32> = sample_face.iter().map(|&f| rows.get(f as usize).map_or(u32::MAX, |&r| r as u32)).collect();
     let face_err = topo::face_errors(template.len(), &on_template, err);
@@ -280,12 +277,18 @@ pub fn prune(template: &[[u32; 3]], kept: &[[u32; 3]], sample_face: &[u32], err:
 
 /// The core's cleanup (`tmnet_lite::topology::cleanup`) of the live faces `kept` of `template`.
 pub fn cleanup(template: &[[u32; 3]], kept: &[[u32; 3]]) -> Vec<[u32; 3]> {
-    let mut alive = vec![false; template.len()];
-    for r in template_rows(template, kept) {
-        alive[r] = true;
-    }
+    let mut alive = alive_of(template, &template_rows(template, kept));
     topo::cleanup(template, &mut alive);
     live(template, &alive)
+}
+
+/// The `alive` mask over `template` with exactly `rows` live.
+fn alive_of(template: &[[u32; 3]], rows: &[usize]) -> Vec<bool> {
+    let mut alive = vec![false; template.len()];
+    for &r in rows {
+        alive[r] = true;
+    }
+    alive
 }
 
 fn live(template: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 3]> {

@@ -23,10 +23,12 @@ def main():
     ok = True
 
     def run(err, tau=0.1):
-        # prune_like_core's threshold and cleanup, with the per-face errors given.
-        alive = np.ones(len(f), bool)
-        cut = alive & ~(torch.from_numpy(err) > tau / 10.0).numpy()
-        return cut, T.cleanup_np(f, cut)
+        # prune_like_core's threshold and cleanup (T.prune_faces), with the per-face errors given;
+        # the count after the threshold alone is the same rule without the cleanup.
+        alive = torch.ones(1, len(f), dtype=torch.bool)
+        ferr = torch.from_numpy(err).unsqueeze(0)
+        cut = (~(ferr > tau / 10.0))[0].numpy()
+        return cut, T.prune_faces(ferr, alive, tau, f)[0].numpy()
 
     # A: faces with centroid z > 0.6 get error^2 0.02 > tau / 10.
     err = np.where(centroid[:, 2] > 0.6, 0.02, 0.0).astype(np.float32)

@@ -84,18 +84,18 @@ if [ -n "${D2_STEPS:-}" ]; then
     IFS=, read -r gl1 gl2 <<< "${E2_LR:-$el1,$el2}"
     D2="$R/d2-$(basename "$ES")"
     E2="$R/e2-$(basename "$ES")"
-    d2() { # phase end-step lr
+    deform2_phase() { # end-step lr
         python3 "$P" deform2 --data "$D" --run "$D2" --init "$ES" --batch 16 --tau "$TAU" \
             --lr "$2" --steps "$1" --val-every 100 --threads "$TH" 2>&1 | tee -a "$D2.log"
     }
-    e2() { # phase end-step lr
+    estimate2_phase() { # end-step lr
         python3 "$P" estimate2 --data "$D" --run "$E2" --init "$D2" --batch 16 --tau "$TAU" \
             --lr "$2" --steps "$1" --threads "$TH" 2>&1 | tee -a "$E2.log"
     }
-    d2 "$d1" "$dl1"
-    d2 "$d2" "$dl2"
-    e2 "$g1" "$gl1"
-    e2 "$g2" "$gl2"
+    deform2_phase "$d1" "$dl1"
+    deform2_phase "$d2" "$dl2"
+    estimate2_phase "$g1" "$gl1"
+    estimate2_phase "$g2" "$gl2"
     python3 "$P" export --run "$E2" --out "$E2.safetensors" --stages 2 --tau "$TAU"
     "$W" convert "$E2.safetensors" -o "$E2.tmw" --dtype f16
     echo "two-stage model: $E2.tmw (choose tau on validation, docs/training.md)"

@@ -376,13 +376,16 @@ def prune_like_core(head, v, z, faces, faces_np, alive, tau, n, gen=None, chunk=
     with torch.no_grad():
         smp, fid = sample_surface_alive(v, faces, alive, n, gen)
         e = torch.cat([head(smp[i:i + chunk], z[i:i + chunk])[..., 0] for i in range(0, v.shape[0], chunk)])
-        ferr = face_errors(alive.shape, fid, e)
-        cut = alive & ~(ferr > tau / 10.0)
-        out = []
-        for i, a in enumerate(cut.cpu().numpy()):
-            c = cleanup_np(faces_np, a)
-            out.append(c if c.any() else alive[i].cpu().numpy())
-        return torch.from_numpy(np.stack(out)).to(v.device)
+        cut = prune_faces(face_errors(alive.shape, fid, e), alive, tau, faces_np)
+        keep_all = ~cut.any(dim=1, keepdim=True)
+        return torch.where(keep_all, alive, cut)
+
+
+def prune_faces(face_err, alive, tau, faces_np):
+    """core::topology::prune::{prune, cleanup} on a batch: live faces with face_err > tau / 10 go,
+    then each item's cleanup. face_err, alive [B,F]; returns the new alive mask."""
+    cut = (alive & ~(face_err > tau / 10.0)).cpu().numpy()
+    return torch.from_numpy(np.stack([cleanup_np(faces_np, a) for a in cut])).to(alive.device)
 
 
 def edge_loss_alive(v, edges, edge_face, alive):
