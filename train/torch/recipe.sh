@@ -30,7 +30,8 @@
 # FT_STEPS="A,B" (unset: no fine-tune; e.g. 900,1350), FT_LR="1e-4,3e-5", D2_STEPS="A,B" (unset: no
 # trained stage 2; e.g. 1500,2000), D2_LR="3e-4,1e-4", E2_STEPS="A,B" (default 600,1200), E2_LR
 # (default EST_LR), TAU (the thresholds stage 2 trains and exports with, default 0.1,0.05), THREADS
-# (default 2).
+# (default 2); R3_STEPS=N (with D2_STEPS: the boundary refinement, the authors' subnet 3, N steps
+# at R3_LR, default 1e-4, loss weights R3_WB / R3_WD, default the authors' 0.5 / 0.2).
 set -euo pipefail
 D=${1:?dataset directory}
 R=${2:?run root}
@@ -99,6 +100,15 @@ if [ -n "${D2_STEPS:-}" ]; then
     python3 "$P" export --run "$E2" --out "$E2.safetensors" --stages 2 --tau "$TAU"
     "$W" convert "$E2.safetensors" -o "$E2.tmw" --dtype f16
     echo "two-stage model: $E2.tmw (choose tau on validation, docs/training.md)"
+    if [ -n "${R3_STEPS:-}" ]; then
+        R3="$R/r3-$(basename "$ES")"
+        python3 "$P" refine --data "$D" --run "$R3" --init "$E2" --batch 16 --tau "$TAU" \
+            --w-boundary "${R3_WB:-0.5}" --w-disp "${R3_WD:-0.2}" --lr "${R3_LR:-1e-4}" --steps "$R3_STEPS" \
+            --val-every 100 --threads "$TH" 2>&1 | tee -a "$R3.log"
+        python3 "$P" export --run "$R3" --out "$R3.safetensors" --stages 3 --tau "$TAU"
+        "$W" convert "$R3.safetensors" -o "$R3.tmw" --dtype f16
+        echo "three-stage model: $R3.tmw (compare with $E2.tmw on validation)"
+    fi
 fi
 
 python3 "$P" export --run "$IMG" --out "$IMG-d1.safetensors" --heads deform1 --name "tmnet-lite-$(basename "$IMG")-deform1"

@@ -13,7 +13,13 @@ Stages (each resumes from its run directory after any interruption: `state.pt` i
   deform2   the authors' subnet 2 on the frozen stage 1: stage 1 is pruned as the core prunes it
             (estimate1 on area-weighted samples, max e^2 > tau1/10, the authors' cleanup), then
             V2 = V1 + deform2([V1 ; z]) learns on the Chamfer loss of the kept surface's samples.
-  estimate2 estimate2 (started from estimate1) on the kept surface of V2.
+  estimate2 estimate2 (started from estimate1, or with --keep-estimate2 from the init's own) on the
+            kept surface of V2.
+  refine    the authors' subnet 3 on the frozen stages 1-2: both prunes as the core prunes, then each
+            open-boundary vertex of the kept faces moves by alpha u1 + beta u2 in the plane of its two
+            boundary edges ((alpha, beta) = tanh(refine([p_v ; z])), core::topology::refine); loss =
+            Chamfer of the kept surface's samples + w_boundary L_boundary + w_disp L_disp
+            (train_subnet3.py).
   export    writes safetensors with canonical names (batch norm folded) and the model metadata, for
             `tmnet-weights convert X.safetensors -o X.tmw` (docs/weights-tool.md).
 
@@ -408,6 +414,74 @@ def edge_faces(faces, edges):
     return out
 
 
+def boundary_pairs_np(faces, alive, last_only=True):
+    """core::topology::boundary::boundary_pairs (rows (v, a, b), v ascending); with last_only only
+    the last pair of each vertex, the one core::topology::refine::apply writes."""
+    live = faces[alive]
+    if not len(live):
+        return np.zeros((0, 3), np.int64)
+    e = np.sort(np.concatenate([live[:, [0, 1]], live[:, [1, 2]], live[:, [2, 0]]]), axis=1)
+    u, cnt = np.unique(e, axis=0, return_counts=True)
+    b = u[cnt == 1]
+    if not len(b):
+        return np.zeros((0, 3), np.int64)
+    d = np.concatenate([b, b[:, ::-1]])
+    d = d[np.lexsort((d[:, 1], d[:, 0]))]
+    same = d[:-1, 0] == d[1:, 0]
+    pairs = np.stack([d[:-1, 0][same], d[:-1, 1][same], d[1:, 1][same]], axis=1)
+    if not len(pairs) or not last_only:
+        return pairs.astype(np.int64).reshape(-1, 3)
+    last = np.r_[pairs[1:, 0] != pairs[:-1, 0], True]
+    return pairs[last]
+
+
+def edge_unit(frm, to):
+    """core::topology::refine::edge_unit: (to - frm) / ||(to - frm) + 1e-6|| (1e-6 per component)."""
+    d = to - frm
+    return d / torch.linalg.norm(d + 1e-6, dim=-1, keepdim=True)
+
+
+def refine_batch(head, v, z, faces_np, alive):
+    """Stage 3 on a batch: V3 = V2 with every boundary vertex of the live faces moved by
+    alpha u1 + beta u2 (u1, u2 the unit vectors to its two boundary neighbours, no gradient;
+    (alpha, beta) = refine([p_v ; z])). Returns V3, the pairs [B,P,3] (padded with 0) and their
+    mask [B,P]."""
+    al = alive.cpu().numpy()
+    per = [boundary_pairs_np(faces_np, a) for a in al]
+    p = max(1, max(len(x) for x in per))
+    pairs = np.zeros((len(per), p, 3), np.int64)
+    mask = np.zeros((len(per), p), bool)
+    for i, x in enumerate(per):
+        pairs[i, :len(x)] = x
+        mask[i, :len(x)] = True
+    pairs = torch.from_numpy(pairs).to(v.device)
+    mask = torch.from_numpy(mask).to(v.device)
+    pv, pa, pb = (gather_pts(v, pairs[..., k]) for k in range(3))
+    with torch.no_grad():
+        u1, u2 = edge_unit(pv, pa), edge_unit(pv, pb)
+    ab = head(pv.detach(), z)
+    disp = (ab[..., :1] * u1 + ab[..., 1:] * u2) * mask.unsqueeze(2).float()
+    # v is unique per item, so adding the displacements is the core's "write in pair order".
+    v3 = v + torch.zeros_like(v).scatter_add(1, pairs[..., :1].expand(-1, -1, 3), disp)
+    return v3, pairs, mask
+
+
+def boundary_loss(v3, pairs, mask):
+    """The authors' L_boundary on the refined positions: per pair ||n(v - a) + n(v - b)||_1 with
+    n(x) = x / ||x + 1e-6|| (wants a, v, b on a line), mean over pairs."""
+    pv, pa, pb = (gather_pts(v3, pairs[..., k]) for k in range(3))
+    t = (edge_unit(pa, pv) + edge_unit(pb, pv)).abs().sum(2)
+    w = mask.float()
+    return (t * w).sum() / w.sum().clamp(min=1)
+
+
+def disp_loss(v3, v, pairs, mask):
+    """The authors' L_disp: mean |p' - p| (L1, per coordinate) over the boundary vertices."""
+    d = (gather_pts(v3, pairs[..., 0]) - gather_pts(v, pairs[..., 0])).abs()
+    w = mask.float().unsqueeze(2).expand_as(d)
+    return (d * w).sum() / w.sum().clamp(min=1)
+
+
 # ------------------------------------------------------------------------------------------------
 # Runs
 # ------------------------------------------------------------------------------------------------
@@ -489,7 +563,7 @@ def evaluate(model, stage, ds, sphere, cfg, dev, limit=64, faces=None):
 
 
 ENCODER = {"ae": "points", "latent": "both", "finetune": "image", "estimate": "image", "deform2": "image",
-           "estimate2": "image"}
+           "estimate2": "image", "refine": "image"}
 
 
 def evaluate_stage2(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
@@ -519,6 +593,45 @@ def evaluate_stage2(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
     model.train()
     k = max(len(ids_all), 1)
     return 1000.0 * t1 / k, 1000.0 * t2 / k
+
+
+def evaluate_stage3(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
+    """Stage 3 on `limit` evenly spread validation shapes (view 0), both prunes as the core prunes
+    (fixed generator): Chamfer (x1000) of 10 000 samples of the surface stage 2 keeps to the GT
+    points, with V2 and with the refined V3."""
+    model.eval()
+    gen = torch.Generator(device=dev).manual_seed(7)
+    tau1, tau2 = (float(t) for t in str(cfg.get("tau", "0.1,0.05")).split(",")[:2])
+    ns = cfg.get("prune_samples", 10000)
+    t2 = t3 = 0.0
+    ids_all = spaced(len(ds), limit)
+    with torch.no_grad():
+        for s in range(0, len(ids_all), 16):
+            ids = ids_all[s:s + 16]
+            gt = torch.stack([ds.fixed_cloud(i, cfg["gt_points"], seed=7) for i in ids]).to(dev)
+            z = model.resnet(batch_images(ds, [(i, 0) for i in ids], dev))
+            v2, alive = stage2_pruned(model, sphere, faces, faces_np, z, tau1, tau2, ns, gen)
+            v3, _, _ = refine_batch(model.heads["refine"], v2, z, faces_np, alive)
+            s2, _ = sample_surface_alive(v2, faces, alive, 10000, gen)
+            s3, _ = sample_surface_alive(v3, faces, alive, 10000, gen)
+            for j in range(len(ids)):
+                t2 += float(chamfer(s2[j:j + 1], gt[j:j + 1]))
+                t3 += float(chamfer(s3[j:j + 1], gt[j:j + 1]))
+    model.train()
+    k = max(len(ids_all), 1)
+    return 1000.0 * t2 / k, 1000.0 * t3 / k
+
+
+def stage2_pruned(model, sphere, faces, faces_np, z, tau1, tau2, n, gen=None):
+    """Stages 1 and 2 with both prunes, as the core runs them (no gradient): V2 and the mask of the
+    faces the second prune keeps."""
+    with torch.no_grad():
+        v1 = model.heads["deform1"](sphere.expand(z.shape[0], -1, -1), z)
+        alive = torch.ones(z.shape[0], faces.shape[0], dtype=torch.bool, device=z.device)
+        alive = prune_like_core(model.heads["estimate1"], v1, z, faces, faces_np, alive, tau1, n, gen)
+        v2 = v1 + model.heads["deform2"](v1, z)
+        alive = prune_like_core(model.heads["estimate2"], v2, z, faces, faces_np, alive, tau2, n, gen)
+    return v2, alive
 
 
 def build_model(cfg):
@@ -701,7 +814,7 @@ def cmd_train(args):
         step = st["step"]
     elif cfg["init"]:
         init_from(model, cfg["init"], dev)
-        if stage == "estimate2":
+        if stage == "estimate2" and not args.keep_estimate2:
             # The authors alias estimate2 to estimate1 at the start of subnet 2: start from it.
             model.heads["estimate2"].load_state_dict(model.heads["estimate1"].state_dict())
     if stage == "ae":
@@ -711,7 +824,7 @@ def cmd_train(args):
     elif stage == "finetune":
         params = [{"params": list(model.resnet.parameters())},
                   {"params": list(model.heads["deform1"].parameters()), "lr_scale": args.head_lr_scale}]
-    elif stage in ("deform2", "estimate2"):
+    elif stage in ("deform2", "estimate2", "refine"):
         params = list(model.heads[stage].parameters())
     else:
         params = list(model.heads["estimate1"].parameters())
@@ -732,7 +845,9 @@ def cmd_train(args):
     frozen = {"estimate": [model.resnet, model.heads["deform1"]],
               "deform2": [model.resnet, model.heads["deform1"], model.heads["estimate1"]],
               "estimate2": [model.resnet, model.heads["deform1"], model.heads["estimate1"],
-                            model.heads["deform2"]]}.get(stage, [])
+                            model.heads["deform2"]],
+              "refine": [model.resnet, model.heads["deform1"], model.heads["estimate1"],
+                         model.heads["deform2"], model.heads["estimate2"]]}.get(stage, [])
     trees = {}
     gen = torch.Generator().manual_seed(cfg["seed"] * 7919 + step)
     stop = []
@@ -777,6 +892,16 @@ def cmd_train(args):
         if stage == "latent":
             loss = F.mse_loss(z, targets[ids])
             terms["mse"] = float(loss.detach())
+        elif stage == "refine":
+            tau2 = float(str(cfg.get("tau", "0.1,0.05")).split(",")[1])
+            v2, alive = stage2_pruned(model, sphere, faces, sf, z, tau1, tau2, cfg.get("prune_samples", 10000))
+            v3, pairs, pmask = refine_batch(model.heads["refine"], v2, z, sf, alive)
+            smp, _ = sample_surface_alive(v3, faces, alive, cfg["samples"])
+            scd = chamfer(smp, gt)
+            lb, ld = boundary_loss(v3, pairs, pmask), disp_loss(v3, v2, pairs, pmask)
+            loss = scd + args.w_boundary * lb + args.w_disp * ld
+            terms.update(scd=float(scd.detach()), bnd=float(lb.detach()), disp=float(ld.detach()),
+                         pairs=float(pmask.float().sum(1).mean()))
         elif stage in ("deform2", "estimate2"):
             with torch.no_grad():
                 v1 = model.heads["deform1"](sphere.expand(bsz, -1, -1), z)
@@ -831,6 +956,12 @@ def cmd_train(args):
             with open(os.path.join(run, "val.csv"), "a") as f:
                 f.write(f"{step},{v1c:.4f},{v2c:.4f}\n")
             print(f"step {step} val pruned-surface CD x1000: stage 1 {v1c:.3f}, stage 2 {v2c:.3f}", flush=True)
+        elif step % args.val_every == 0 and stage == "refine":
+            v2c, v3c = evaluate_stage3(model, val, sphere, faces, sf, cfg, dev)
+            train_mode()
+            with open(os.path.join(run, "val.csv"), "a") as f:
+                f.write(f"{step},{v2c:.4f},{v3c:.4f}\n")
+            print(f"step {step} val stage-2 kept-surface CD x1000: V2 {v2c:.3f}, refined V3 {v3c:.3f}", flush=True)
         elif step % args.val_every == 0 and stage not in ("estimate", "estimate2"):
             v, vs = evaluate(model, stage, val, sphere, cfg, dev, faces=faces)
             train_mode()
@@ -908,7 +1039,7 @@ def cmd_export(args):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    for name in ("ae", "latent", "finetune", "estimate", "deform2", "estimate2"):
+    for name in ("ae", "latent", "finetune", "estimate", "deform2", "estimate2", "refine"):
         p = sub.add_parser(name)
         p.add_argument("--run", required=True)
         p.add_argument("--data")
@@ -930,6 +1061,11 @@ def main():
         p.add_argument("--tau", default="0.1,0.05", help="deform2/estimate2: the thresholds the core prunes with")
         p.add_argument("--prune-samples", type=int, default=10000,
                        help="deform2/estimate2: samples of stage 1's estimate (the exported num_samples)")
+        p.add_argument("--keep-estimate2", action="store_true",
+                       help="estimate2: start from the init's own estimate2 (a committed two-stage model), "
+                       "not from its estimate1")
+        p.add_argument("--w-boundary", type=float, default=0.5, help="refine: weight of L_boundary (authors: 0.5)")
+        p.add_argument("--w-disp", type=float, default=0.2, help="refine: weight of L_disp (authors: 0.2)")
         p.add_argument("--seed", type=int, default=6185)
         p.add_argument("--lr", type=float, default=1e-3)
         p.add_argument("--head-lr-scale", type=float, default=0.1)
