@@ -139,6 +139,12 @@ typedef enum tmnet_result {
      */
     TMNET_RESULT_INVALID_PROMPT = 112,
     /**
+     * An allocation failed (a memory cap or `ulimit -v`, a small heap): the message says what was
+     * being allocated and how many bytes. The library and its handles stay usable; a smaller
+     * image, point cloud, sample count or model may succeed.
+     */
+    TMNET_RESULT_OUT_OF_MEMORY = 113,
+    /**
      * An engine error of a kind this version of the C API does not know yet.
      */
     TMNET_RESULT_OTHER = 199,
@@ -510,7 +516,8 @@ enum tmnet_result tmnet_framing_options_default(struct tmnet_framing_options *ou
  *
  * Errors: `NULL_ARGUMENT` (`data`, `out_engine`), `INVALID_ARGUMENT` (options not initialised),
  * `FORMAT`, `UNSUPPORTED_VERSION`, `CHECKSUM`, `MISSING_TENSOR`, `SHAPE_MISMATCH`, `CONFIG`,
- * `LIMIT_EXCEEDED` (the weights), `INVALID_OPTIONS` (threads, isa).
+ * `LIMIT_EXCEEDED` (the weights), `INVALID_OPTIONS` (threads, isa), `OUT_OF_MEMORY` (the copy
+ * of the weights or a converted or packed tensor could not be allocated).
  *
  * Thread safety: may be called from any thread, concurrently with any other call.
  *
@@ -606,7 +613,8 @@ enum tmnet_result tmnet_engine_stages(const struct tmnet_engine *engine,
  * `INVALID_ARGUMENT` (options not initialised, unknown `image->format`), `INVALID_IMAGE`
  * (zero size, short buffer, stride smaller than a row), `INVALID_MASK` (a fully transparent
  * image), `LIMIT_EXCEEDED` (more than 2^26 pixels), `INVALID_OPTIONS` (stages, tau, num_samples,
- * min_samples_per_face out of range).
+ * min_samples_per_face out of range), `OUT_OF_MEMORY` (a buffer of the framing, the encoder or a
+ * stage could not be allocated; the engine stays usable).
  *
  * Thread safety: may be called from any number of threads at once on the same engine.
  *
@@ -667,7 +675,8 @@ enum tmnet_result tmnet_engine_reconstruct_framed(const struct tmnet_engine *eng
  * (unknown `image->format`), `INVALID_IMAGE`, `LIMIT_EXCEEDED` (more than 2^26 pixels),
  * `INVALID_PROMPT` (a box outside the image, of zero or negative size or with a non-finite
  * coordinate; strokes of the wrong length or with a value other than 0, 1, 2),
- * `BUFFER_TOO_SMALL` (`out_mask_len` < `width * height`).
+ * `BUFFER_TOO_SMALL` (`out_mask_len` < `width * height`), `OUT_OF_MEMORY` (a buffer of the cut
+ * could not be allocated).
  *
  * Thread safety: may be called from any number of threads at once.
  *
@@ -871,7 +880,8 @@ enum tmnet_result tmnet_mesh_mask_source(const struct tmnet_mesh *mesh,
  * Write the size in bytes of the mesh encoded as `format` to `*out_size` (the `dst_len`
  * `tmnet_mesh_write_buffer` needs). The mesh is encoded to measure it.
  *
- * Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`.
+ * Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`, `OUT_OF_MEMORY` (the encoding
+ * could not be allocated).
  *
  * Thread safety: may be called from any thread, concurrently with any other call.
  *
@@ -888,7 +898,8 @@ enum tmnet_result tmnet_mesh_write_size(const struct tmnet_mesh *mesh,
  * write the number of bytes to `*out_written`. If `dst_len` is less than
  * `tmnet_mesh_write_size`, the result is `TMNET_RESULT_BUFFER_TOO_SMALL` and nothing is written.
  *
- * Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`, `BUFFER_TOO_SMALL`.
+ * Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`, `BUFFER_TOO_SMALL`,
+ * `OUT_OF_MEMORY`.
  *
  * Thread safety: may be called from any thread, concurrently with any other call.
  *
@@ -910,7 +921,8 @@ enum tmnet_result tmnet_mesh_write_buffer(const struct tmnet_mesh *mesh,
  * never a partial one. On failure `path` is untouched and the temporary file removed.
  *
  * Errors: `NULL_ARGUMENT`, `INVALID_HANDLE`, `INVALID_ARGUMENT` (unknown format, empty path or a
- * path that names no file), `DEGENERATE_MESH`, `IO` (the message has the path and the OS error).
+ * path that names no file), `DEGENERATE_MESH`, `IO` (the message has the path and the OS error),
+ * `OUT_OF_MEMORY` (the encoding could not be allocated).
  *
  * Thread safety: may be called from any thread, concurrently with any other call (two calls
  * writing the same path leave one of the two complete files).

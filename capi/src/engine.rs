@@ -265,7 +265,8 @@ fn publish_engine(engine: Engine<'static>, out: *mut *mut tmnet_engine) -> FfiRe
 ///
 /// Errors: `NULL_ARGUMENT` (`data`, `out_engine`), `INVALID_ARGUMENT` (options not initialised),
 /// `FORMAT`, `UNSUPPORTED_VERSION`, `CHECKSUM`, `MISSING_TENSOR`, `SHAPE_MISMATCH`, `CONFIG`,
-/// `LIMIT_EXCEEDED` (the weights), `INVALID_OPTIONS` (threads, isa).
+/// `LIMIT_EXCEEDED` (the weights), `INVALID_OPTIONS` (threads, isa), `OUT_OF_MEMORY` (the copy
+/// of the weights or a converted or packed tensor could not be allocated).
 ///
 /// Thread safety: may be called from any thread, concurrently with any other call.
 ///
@@ -286,7 +287,14 @@ pub unsafe extern "C" fn tmnet_engine_new_from_memory(
         let out = ffi::out_ptr(out_engine, "out_engine")?;
         // Safety: `options` is NULL or a valid options struct (the caller's contract).
         let opts = unsafe { engine_options(options)? };
-        publish_engine(Engine::new(Weights::from_vec(bytes.to_vec())?, opts)?, out)
+        // The copy the engine owns; an allocator that refuses it is OUT_OF_MEMORY, as in the engine.
+        let mut copy = Vec::new();
+        if copy.try_reserve_exact(bytes.len()).is_err() {
+            let what = format!("out of memory: {} bytes for the copy of the weights", bytes.len());
+            return Err(tmnet_lite::Error::new(tmnet_lite::ErrorKind::OutOfMemory, what).into());
+        }
+        copy.extend_from_slice(bytes);
+        publish_engine(Engine::new(Weights::from_vec(copy)?, opts)?, out)
     })
 }
 
@@ -475,7 +483,8 @@ unsafe fn framing_options(p: *const tmnet_framing_options, engine: &Engine<'_>) 
 /// `INVALID_ARGUMENT` (options not initialised, unknown `image->format`), `INVALID_IMAGE`
 /// (zero size, short buffer, stride smaller than a row), `INVALID_MASK` (a fully transparent
 /// image), `LIMIT_EXCEEDED` (more than 2^26 pixels), `INVALID_OPTIONS` (stages, tau, num_samples,
-/// min_samples_per_face out of range).
+/// min_samples_per_face out of range), `OUT_OF_MEMORY` (a buffer of the framing, the encoder or a
+/// stage could not be allocated; the engine stays usable).
 ///
 /// Thread safety: may be called from any number of threads at once on the same engine.
 ///
@@ -587,7 +596,8 @@ unsafe fn prompt<'a>(bx: *const tmnet_box, strokes: *const u8, strokes_len: usiz
 /// (unknown `image->format`), `INVALID_IMAGE`, `LIMIT_EXCEEDED` (more than 2^26 pixels),
 /// `INVALID_PROMPT` (a box outside the image, of zero or negative size or with a non-finite
 /// coordinate; strokes of the wrong length or with a value other than 0, 1, 2),
-/// `BUFFER_TOO_SMALL` (`out_mask_len` < `width * height`).
+/// `BUFFER_TOO_SMALL` (`out_mask_len` < `width * height`), `OUT_OF_MEMORY` (a buffer of the cut
+/// could not be allocated).
 ///
 /// Thread safety: may be called from any number of threads at once.
 ///

@@ -399,10 +399,10 @@ pub unsafe extern "C" fn tmnet_mesh_mask_source(mesh: *const tmnet_mesh, out_sou
 }
 
 fn encode(mesh: &Mesh, format: tmnet_mesh_format) -> FfiResult<Vec<u8>> {
-    let write: fn(&Mesh) -> Vec<u8> = match format {
-        TMNET_MESH_FORMAT_OBJ => obj::write,
-        TMNET_MESH_FORMAT_PLY => ply::write_binary,
-        TMNET_MESH_FORMAT_PLY_ASCII => ply::write_ascii,
+    let write: fn(&Mesh) -> tmnet_lite::Result<Vec<u8>> = match format {
+        TMNET_MESH_FORMAT_OBJ => obj::try_write,
+        TMNET_MESH_FORMAT_PLY => ply::try_write_binary,
+        TMNET_MESH_FORMAT_PLY_ASCII => ply::try_write_ascii,
         other => {
             return Err(invalid(format!(
                 "format {other} is not a tmnet_mesh_format (OBJ = 0, PLY = 1, PLY_ASCII = 2)"
@@ -410,13 +410,14 @@ fn encode(mesh: &Mesh, format: tmnet_mesh_format) -> FfiResult<Vec<u8>> {
         }
     };
     mesh.validate()?;
-    Ok(write(mesh))
+    Ok(write(mesh)?)
 }
 
 /// Write the size in bytes of the mesh encoded as `format` to `*out_size` (the `dst_len`
 /// `tmnet_mesh_write_buffer` needs). The mesh is encoded to measure it.
 ///
-/// Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`.
+/// Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`, `OUT_OF_MEMORY` (the encoding
+/// could not be allocated).
 ///
 /// Thread safety: may be called from any thread, concurrently with any other call.
 ///
@@ -439,7 +440,8 @@ pub unsafe extern "C" fn tmnet_mesh_write_size(mesh: *const tmnet_mesh, format: 
 /// write the number of bytes to `*out_written`. If `dst_len` is less than
 /// `tmnet_mesh_write_size`, the result is `TMNET_RESULT_BUFFER_TOO_SMALL` and nothing is written.
 ///
-/// Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`, `BUFFER_TOO_SMALL`.
+/// Errors: `INVALID_ARGUMENT` (unknown format), `DEGENERATE_MESH`, `BUFFER_TOO_SMALL`,
+/// `OUT_OF_MEMORY`.
 ///
 /// Thread safety: may be called from any thread, concurrently with any other call.
 ///
@@ -509,7 +511,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> FfiResult {
 /// never a partial one. On failure `path` is untouched and the temporary file removed.
 ///
 /// Errors: `NULL_ARGUMENT`, `INVALID_HANDLE`, `INVALID_ARGUMENT` (unknown format, empty path or a
-/// path that names no file), `DEGENERATE_MESH`, `IO` (the message has the path and the OS error).
+/// path that names no file), `DEGENERATE_MESH`, `IO` (the message has the path and the OS error),
+/// `OUT_OF_MEMORY` (the encoding could not be allocated).
 ///
 /// Thread safety: may be called from any thread, concurrently with any other call (two calls
 /// writing the same path leave one of the two complete files).

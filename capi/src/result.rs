@@ -61,6 +61,10 @@ pub enum tmnet_result {
     /// The segmentation prompt is unusable: a box outside the image, of zero or negative size or
     /// with a non-finite coordinate; strokes of the wrong length or with a value other than 0, 1, 2.
     InvalidPrompt = 112,
+    /// An allocation failed (a memory cap or `ulimit -v`, a small heap): the message says what was
+    /// being allocated and how many bytes. The library and its handles stay usable; a smaller
+    /// image, point cloud, sample count or model may succeed.
+    OutOfMemory = 113,
     /// An engine error of a kind this version of the C API does not know yet.
     Other = 199,
 }
@@ -68,7 +72,7 @@ pub enum tmnet_result {
 impl tmnet_result {
     /// Every code, in numeric order. (A function, not an associated const, so that cbindgen does
     /// not export it.)
-    pub fn all() -> [tmnet_result; 21] {
+    pub fn all() -> [tmnet_result; 22] {
         [
             tmnet_result::Ok,
             tmnet_result::NullArgument,
@@ -90,6 +94,7 @@ impl tmnet_result {
             tmnet_result::LimitExceeded,
             tmnet_result::InvalidMask,
             tmnet_result::InvalidPrompt,
+            tmnet_result::OutOfMemory,
             tmnet_result::Other,
         ]
     }
@@ -111,6 +116,7 @@ impl tmnet_result {
             K::LimitExceeded => tmnet_result::LimitExceeded,
             K::InvalidMask => tmnet_result::InvalidMask,
             K::InvalidPrompt => tmnet_result::InvalidPrompt,
+            K::OutOfMemory => tmnet_result::OutOfMemory,
             _ => tmnet_result::Other,
         }
     }
@@ -143,6 +149,7 @@ impl tmnet_result {
             tmnet_result::LimitExceeded => c"a limit on untrusted input was exceeded",
             tmnet_result::InvalidMask => c"the framing mask is invalid or empty",
             tmnet_result::InvalidPrompt => c"the segmentation box or strokes are invalid",
+            tmnet_result::OutOfMemory => c"out of memory: an allocation failed",
             tmnet_result::Other => c"engine error",
         }
     }
@@ -212,4 +219,49 @@ pub unsafe extern "C" fn tmnet_last_error_message(buf: *mut c_char, len: usize, 
             Ok(())
         })
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_engine_error_kind_has_its_own_code() {
+        use tmnet_lite::ErrorKind as K;
+        let kinds = [
+            (K::Format, 100),
+            (K::UnsupportedVersion, 101),
+            (K::Checksum, 102),
+            (K::MissingTensor, 103),
+            (K::ShapeMismatch, 104),
+            (K::Config, 105),
+            (K::InvalidImage, 106),
+            (K::InvalidOptions, 107),
+            (K::InvalidPoints, 108),
+            (K::DegenerateMesh, 109),
+            (K::LimitExceeded, 110),
+            (K::InvalidMask, 111),
+            (K::InvalidPrompt, 112),
+            (K::OutOfMemory, 113),
+        ];
+        for (kind, code) in kinds {
+            let r = tmnet_result::from_kind(kind);
+            assert_eq!(r as c_int, code, "{kind:?}");
+            assert_eq!(tmnet_result::from_code(code), Some(r));
+            assert_ne!(r, tmnet_result::Other, "{kind:?}");
+        }
+    }
+
+    #[test]
+    fn an_allocation_failure_maps_to_out_of_memory_with_its_message() {
+        let e = tmnet_lite::Error::new(tmnet_lite::ErrorKind::OutOfMemory, "out of memory: 67108864 bytes for the encoder's conv1 output");
+        let f = Failure::from(e);
+        assert_eq!(f.code, tmnet_result::OutOfMemory);
+        assert_eq!(f.code as c_int, 113);
+        assert!(f.message.contains("out-of-memory error: out of memory: 67108864 bytes"), "{}", f.message);
+        assert_eq!(tmnet_result::OutOfMemory.message().to_str().unwrap(), "out of memory: an allocation failed");
+        // Safety: the function returns a static NUL-terminated string.
+        let msg = unsafe { std::ffi::CStr::from_ptr(tmnet_result_message(113)) };
+        assert_eq!(msg, tmnet_result::OutOfMemory.message());
+    }
 }

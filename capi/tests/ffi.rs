@@ -632,6 +632,7 @@ fn result_codes_are_stable() {
         (tmnet_result::LimitExceeded, 110),
         (tmnet_result::InvalidMask, 111),
         (tmnet_result::InvalidPrompt, 112),
+        (tmnet_result::OutOfMemory, 113),
         (tmnet_result::Other, 199),
     ];
     assert_eq!(expected.len(), tmnet_result::all().len());

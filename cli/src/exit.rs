@@ -19,6 +19,10 @@ pub enum Code {
     Model = 5,
     /// An output file could not be written (nothing is left behind).
     Output = 6,
+    /// Out of memory: the engine could not allocate a buffer for this input and model (the core's
+    /// `ErrorKind::OutOfMemory`; the message says what and how many bytes). A smaller input, fewer
+    /// samples or more memory may succeed.
+    Memory = 7,
 }
 
 impl Code {
@@ -32,6 +36,7 @@ impl Code {
             Code::Limit => "limit",
             Code::Model => "model",
             Code::Output => "output",
+            Code::Memory => "memory",
         }
     }
 }
@@ -72,6 +77,7 @@ pub fn core_code(e: &tmnet_lite::Error) -> Code {
         K::InvalidImage | K::InvalidMask => Code::Input,
         K::LimitExceeded => Code::Limit,
         K::InvalidOptions | K::InvalidPrompt => Code::Usage,
+        K::OutOfMemory => Code::Memory,
         _ => Code::Failure,
     }
 }
@@ -79,4 +85,20 @@ pub fn core_code(e: &tmnet_lite::Error) -> Code {
 pub fn from_core(e: tmnet_lite::Error, ctx: impl fmt::Display) -> CliError {
     let code = core_code(&e);
     CliError { code, error: anyhow::Error::new(e).context(ctx.to_string()) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tmnet_lite::{Error, ErrorKind};
+
+    #[test]
+    fn an_allocation_failure_exits_with_the_memory_code() {
+        let e = Error::new(ErrorKind::OutOfMemory, "out of memory: 1048576 bytes for the model input");
+        assert_eq!(core_code(&e), Code::Memory);
+        assert_eq!((Code::Memory as i32, Code::Memory.name()), (7, "memory"));
+        let c = from_core(e, "chair.png");
+        assert_eq!(c.code, Code::Memory);
+        assert!(c.to_string().contains("out of memory: 1048576 bytes"), "{c}");
+    }
 }

@@ -3,7 +3,7 @@
 use alloc::vec::Vec;
 
 use crate::config::{names, EncoderKind, ModelConfig, TemplateKind};
-use crate::error::{bail, err, Result};
+use crate::error::{bail, err, try_collect, Result};
 use crate::format::Weights;
 use crate::kernels::{Act, Ctx, Scratch};
 use crate::nn::{self, PointNet, ResNet18, Store};
@@ -379,7 +379,7 @@ impl<'w> Engine<'w> {
         }
         let st = Store::new(&self.weights);
         let bias = h.latent_bias(&st, &self.ctx, latent)?;
-        Ok(h.forward_rows(&st, &self.ctx, s, &bias, rows))
+        h.try_forward_rows(&st, &self.ctx, s, &bias, rows).map_err(|e| e.context(format_args!("head {}", head.name())))
     }
 
     /// Reconstruct a mesh from an image.
@@ -420,8 +420,8 @@ fn load_template(w: &Weights<'_>) -> Result<Template> {
         bail!(Config, "embedded template has out-of-range face indices or non-finite vertices");
     }
     Ok(Template {
-        positions: pv.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-        faces: fv.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        positions: try_collect(pv.chunks_exact(3).map(|c| [c[0], c[1], c[2]]), "the embedded template's vertices")?,
+        faces: try_collect(fv.chunks_exact(3).map(|c| [c[0], c[1], c[2]]), "the embedded template's faces")?,
     })
 }
 

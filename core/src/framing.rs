@@ -38,12 +38,11 @@
 //! [`ErrorKind::InvalidOptions`]: crate::ErrorKind::InvalidOptions
 //! [`ErrorKind::LimitExceeded`]: crate::ErrorKind::LimitExceeded
 
-use alloc::vec;
 use alloc::vec::Vec;
 use core::fmt;
 
 use crate::config::ModelConfig;
-use crate::error::{bail, Result};
+use crate::error::{bail, try_collect, try_push, try_to_vec, try_vec, try_with_capacity, Result};
 use crate::preprocess::{ImageView, PixelFormat};
 use crate::segment;
 
@@ -234,18 +233,18 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
                 bail!(InvalidMask, "the mask has {} values, the {w}x{h} image needs one per pixel ({n_px})", m.len());
             }
             let v: Vec<f32> = match m {
-                MaskView::U8(m) => m.iter().map(|&v| v as f32 / 255.0).collect(),
+                MaskView::U8(m) => try_collect(m.iter().map(|&v| v as f32 / 255.0), MASK)?,
                 MaskView::F32(m) => {
                     if let Some(i) = m.iter().position(|v| !v.is_finite()) {
                         bail!(InvalidMask, "mask value {} at pixel ({}, {}) is not finite", m[i], i % w as usize, i / w as usize);
                     }
-                    m.to_vec()
+                    try_to_vec(m, MASK)?
                 }
             };
             (v, MaskSource::Given)
         }
         None if src.has_alpha() => {
-            let mut v = Vec::with_capacity(n_px);
+            let mut v = try_with_capacity(n_px, MASK)?;
             for y in 0..h {
                 for x in 0..w {
                     v.push(src.px(x, y)[3] as f32 / 255.0);
@@ -254,7 +253,7 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
             (v, MaskSource::Alpha)
         }
         None => {
-            let (m, background, threshold) = border_mask(&src);
+            let (m, background, threshold) = border_mask(&src)?;
             warnings.push(FramingWarning::BorderEstimate { background, threshold });
             (m, MaskSource::BorderEstimate)
         }
@@ -264,7 +263,7 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
     let covered = area as f64 / (w as f64 * h as f64);
     if source == MaskSource::BorderEstimate && (bb.is_none() || covered > 0.95) {
         warnings.push(if bb.is_none() { FramingWarning::NoObjectFound } else { FramingWarning::ObjectCoversImage });
-        mask = vec![1.0; n_px];
+        mask = try_vec(n_px, 1.0, MASK)?;
         source = MaskSource::None;
         bb = None;
         area = n_px as u64;
@@ -289,7 +288,7 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
     let (iw, ih) = (ix1.saturating_sub(ix0), iy1.saturating_sub(iy0));
     let bg = opts.background;
     let (partw, parth) = (iw.max(1), ih.max(1));
-    let mut part = vec![0u8; partw as usize * parth as usize * 3];
+    let mut part = try_vec(partw as usize * parth as usize * 3, 0u8, "the framing's composited crop")?;
     for y in iy0..iy1 {
         for x in ix0..ix1 {
             let p = src.px(x, y);
@@ -305,8 +304,8 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
     let scale = n as f32 / side;
     let pw = (libm::roundf(iw as f32 * scale) as u32).clamp(1, n);
     let ph = (libm::roundf(ih as f32 * scale) as u32).clamp(1, n);
-    let part = resize_triangle(&part, 3, partw, parth, pw, ph);
-    let mut out = Vec::with_capacity(n as usize * n as usize * 3);
+    let part = resize_triangle(&part, 3, partw, parth, pw, ph)?;
+    let mut out = try_with_capacity(n as usize * n as usize * 3, "the framed image")?;
     for _ in 0..n as usize * n as usize {
         out.extend_from_slice(&bg);
     }
@@ -355,8 +354,11 @@ pub fn resize_mask(mask: &[u8], w: u32, h: u32, out_w: u32, out_h: u32) -> Resul
     if mask.len() != pixels {
         bail!(InvalidMask, "the mask has {} values, a {w}x{h} mask has {pixels}", mask.len());
     }
-    Ok(resize_triangle(mask, 1, w, h, out_w, out_h))
+    resize_triangle(mask, 1, w, h, out_w, out_h)
 }
+
+/// What the framing's mask buffers are called in an out-of-memory error.
+const MASK: &str = "the framing's mask";
 
 /// Pixels of a validated [`ImageView`], read in place (no copy of the image).
 struct Source<'a> {
@@ -388,10 +390,13 @@ impl<'a> Source<'a> {
 /// Estimate the background from the border: the per-channel median colour of a thin frame of
 /// pixels, and a distance threshold from the spread of the border's colours. Returns the mask
 /// (0 / 1, cleaned), the colour and the threshold.
-fn border_mask(img: &Source<'_>) -> (Vec<f32>, [u8; 3], f32) {
+fn border_mask(img: &Source<'_>) -> Result<(Vec<f32>, [u8; 3], f32)> {
     let (w, h) = (img.w, img.h);
     let band = (w.min(h) / 50).max(1);
-    let mut border: Vec<[u8; 3]> = Vec::new();
+    // The frame's pixels: all but the inner rectangle (columns band..w - band, rows likewise).
+    let inner = |n: u32| (n - band.min(n)).saturating_sub(band) as usize;
+    let framed = w as usize * h as usize - inner(w) * inner(h);
+    let mut border: Vec<[u8; 3]> = try_with_capacity(framed, "the framing's border sample")?;
     for y in 0..h {
         for x in 0..w {
             if x < band || y < band || x >= w - band.min(w) || y >= h - band.min(h) {
@@ -400,9 +405,10 @@ fn border_mask(img: &Source<'_>) -> (Vec<f32>, [u8; 3], f32) {
             }
         }
     }
+    debug_assert_eq!(border.len(), framed, "the frame's pixel count");
     let mut bg = [0u8; 3];
     for (c, slot) in bg.iter_mut().enumerate() {
-        let mut v: Vec<u8> = border.iter().map(|p| p[c]).collect();
+        let mut v: Vec<u8> = try_collect(border.iter().map(|p| p[c]), "the framing's border sample")?;
         v.sort_unstable();
         *slot = v[v.len() / 2];
     }
@@ -413,26 +419,29 @@ fn border_mask(img: &Source<'_>) -> (Vec<f32>, [u8; 3], f32) {
         };
         libm::sqrtf(sq(0) + sq(1) + sq(2))
     };
-    let mut bd: Vec<f32> = border.iter().map(|p| dist(p)).collect();
+    let mut bd: Vec<f32> = try_collect(border.iter().map(|p| dist(p)), "the framing's border sample")?;
     drop(border);
-    bd.sort_by(|a, b| a.total_cmp(b));
+    // Unstable: it sorts in place without a buffer, and values equal under `total_cmp` have the
+    // same bits, so the order is that of a stable sort.
+    bd.sort_unstable_by(|a, b| a.total_cmp(b));
     let p90 = bd[(bd.len() * 9 / 10).min(bd.len() - 1)];
     let threshold = (p90 * 1.5 + 12.0).clamp(24.0, 120.0);
-    let mut fg = Vec::with_capacity(w as usize * h as usize);
+    let mut fg = try_with_capacity(w as usize * h as usize, MASK)?;
     for y in 0..h {
         for x in 0..w {
             fg.push(dist(img.px(x, y)) > threshold);
         }
     }
-    clean_mask(&mut fg, w as usize, h as usize);
-    (fg.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect(), bg, threshold)
+    clean_mask(&mut fg, w as usize, h as usize)?;
+    Ok((try_collect(fg.iter().map(|&b| if b { 1.0 } else { 0.0 }), MASK)?, bg, threshold))
 }
 
 /// Label the 4-connected components of the pixels equal to `value`; returns (labels, sizes,
 /// touches-border).
-fn components(m: &[bool], w: usize, h: usize, value: bool) -> (Vec<u32>, Vec<usize>, Vec<bool>) {
+fn components(m: &[bool], w: usize, h: usize, value: bool) -> Result<(Vec<u32>, Vec<usize>, Vec<bool>)> {
     const NONE: u32 = u32::MAX;
-    let mut label = vec![NONE; m.len()];
+    const WHAT: &str = "the framing's mask components";
+    let mut label = try_vec(m.len(), NONE, WHAT)?;
     let mut sizes = Vec::new();
     let mut border = Vec::new();
     let mut stack = Vec::new();
@@ -443,56 +452,58 @@ fn components(m: &[bool], w: usize, h: usize, value: bool) -> (Vec<u32>, Vec<usi
         let id = sizes.len() as u32;
         let (mut n, mut touches) = (0usize, false);
         label[start] = id;
-        stack.push(start);
+        try_push(&mut stack, start, WHAT)?;
         while let Some(i) = stack.pop() {
             n += 1;
             let (x, y) = (i % w, i / w);
             if x == 0 || y == 0 || x == w - 1 || y == h - 1 {
                 touches = true;
             }
-            let mut visit = |j: usize| {
+            let mut visit = |j: usize| -> Result<()> {
                 if m[j] == value && label[j] == NONE {
                     label[j] = id;
-                    stack.push(j);
+                    try_push(&mut stack, j, WHAT)?;
                 }
+                Ok(())
             };
             if x > 0 {
-                visit(i - 1);
+                visit(i - 1)?;
             }
             if x + 1 < w {
-                visit(i + 1);
+                visit(i + 1)?;
             }
             if y > 0 {
-                visit(i - w);
+                visit(i - w)?;
             }
             if y + 1 < h {
-                visit(i + w);
+                visit(i + w)?;
             }
         }
-        sizes.push(n);
-        border.push(touches);
+        try_push(&mut sizes, n, WHAT)?;
+        try_push(&mut border, touches, WHAT)?;
     }
-    (label, sizes, border)
+    Ok((label, sizes, border))
 }
 
 /// Drop foreground specks (< 0.5 % of the largest component) and fill small enclosed holes
 /// (< 0.5 % of the foreground). Large holes stay: they are the topology the model should see.
-fn clean_mask(fg: &mut [bool], w: usize, h: usize) {
-    let (label, sizes, _) = components(fg, w, h, true);
-    let Some(&largest) = sizes.iter().max() else { return };
-    let keep: Vec<bool> = sizes.iter().map(|&s| s * 200 >= largest).collect();
+fn clean_mask(fg: &mut [bool], w: usize, h: usize) -> Result<()> {
+    let (label, sizes, _) = components(fg, w, h, true)?;
+    let Some(&largest) = sizes.iter().max() else { return Ok(()) };
+    let keep: Vec<bool> = try_collect(sizes.iter().map(|&s| s * 200 >= largest), "the framing's mask components")?;
     for (p, &l) in fg.iter_mut().zip(&label) {
         if *p && !keep[l as usize] {
             *p = false;
         }
     }
     let area = fg.iter().filter(|&&b| b).count();
-    let (label, sizes, border) = components(fg, w, h, false);
+    let (label, sizes, border) = components(fg, w, h, false)?;
     for (p, &l) in fg.iter_mut().zip(&label) {
         if !*p && !border[l as usize] && sizes[l as usize] * 200 < area {
             *p = true;
         }
     }
+    Ok(())
 }
 
 /// Bounding box (x0, y0, x1, y1 exclusive) of the mask values >= 0.5.
@@ -514,39 +525,39 @@ fn bbox(mask: &[f32], w: u32, h: u32) -> Option<[u32; 4]> {
 /// The weights of one output sample of a triangle-filter pass: the first input index and the
 /// normalised weights, exactly as the `image` crate computes them (`f32`, `floor`/`ceil` bounds,
 /// weights divided by their sum).
-fn triangle_taps(in_size: u32, out_size: u32) -> Vec<(u32, Vec<f32>)> {
+fn triangle_taps(in_size: u32, out_size: u32) -> Result<Vec<(u32, Vec<f32>)>> {
+    const WHAT: &str = "the framing's resampling weights";
     let ratio = in_size as f32 / out_size as f32;
     let sratio = if ratio < 1.0 { 1.0 } else { ratio };
     // The triangle's support is 1: `support * sratio`.
     let support = sratio;
     let last = in_size as i64 - 1;
-    (0..out_size)
-        .map(|o| {
-            let centre = (o as f32 + 0.5) * ratio;
-            let left = clamp_i64(libm::floorf(centre - support) as i64, 0, last);
-            let right = clamp_i64(libm::ceilf(centre + support) as i64, left + 1, in_size as i64);
-            // The kernel's 0 is the centre of a pixel: go back to the pixel's left edge.
-            let centre = centre - 0.5;
-            let mut ws: Vec<f32> = (left..right)
-                .map(|i| {
-                    let t = ((i as f32 - centre) / sratio).abs();
-                    if t < 1.0 {
-                        1.0 - t
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            let mut sum = 0.0f32;
-            for &v in &ws {
-                sum += v;
+    let mut taps = try_with_capacity(out_size as usize, WHAT)?;
+    for o in 0..out_size {
+        let centre = (o as f32 + 0.5) * ratio;
+        let left = clamp_i64(libm::floorf(centre - support) as i64, 0, last);
+        let right = clamp_i64(libm::ceilf(centre + support) as i64, left + 1, in_size as i64);
+        // The kernel's 0 is the centre of a pixel: go back to the pixel's left edge.
+        let centre = centre - 0.5;
+        let mut ws: Vec<f32> = try_with_capacity((right - left) as usize, WHAT)?;
+        ws.extend((left..right).map(|i| {
+            let t = ((i as f32 - centre) / sratio).abs();
+            if t < 1.0 {
+                1.0 - t
+            } else {
+                0.0
             }
-            for v in ws.iter_mut() {
-                *v /= sum;
-            }
-            (left as u32, ws)
-        })
-        .collect()
+        }));
+        let mut sum = 0.0f32;
+        for &v in &ws {
+            sum += v;
+        }
+        for v in ws.iter_mut() {
+            *v /= sum;
+        }
+        taps.push((left as u32, ws));
+    }
+    Ok(taps)
 }
 
 /// `a` clamped to `[min, max]` as the `image` crate does it (`min` wins when `min > max`; never
@@ -565,14 +576,14 @@ fn clamp_i64(a: i64, min: i64, max: i64) -> i64 {
 /// then rows, each output clamped to [0, 255] and rounded half away from zero. Bit-identical to
 /// `image::imageops::resize(.., FilterType::Triangle)` (0.25) on 8-bit images; an unchanged size
 /// is a copy. `w`, `h`, `out_w`, `out_h` must be positive and `src` hold `w * h * c` bytes.
-fn resize_triangle(src: &[u8], c: usize, w: u32, h: u32, out_w: u32, out_h: u32) -> Vec<u8> {
+fn resize_triangle(src: &[u8], c: usize, w: u32, h: u32, out_w: u32, out_h: u32) -> Result<Vec<u8>> {
     if (w, h) == (out_w, out_h) {
-        return src.to_vec();
+        return try_to_vec(src, "the framing's resampled image");
     }
     let (w, oh_, ow_) = (w as usize, out_h as usize, out_w as usize);
     // Vertical pass: w x out_h, f32, unrounded.
-    let mut tmp = vec![0f32; w * oh_ * c];
-    for (oy, (left, ws)) in triangle_taps(h, out_h).iter().enumerate() {
+    let mut tmp = try_vec(w * oh_ * c, 0f32, "the framing's resampling pass")?;
+    for (oy, (left, ws)) in triangle_taps(h, out_h)?.iter().enumerate() {
         let left = *left as usize;
         for x in 0..w {
             for ch in 0..c {
@@ -585,8 +596,8 @@ fn resize_triangle(src: &[u8], c: usize, w: u32, h: u32, out_w: u32, out_h: u32)
         }
     }
     // Horizontal pass: out_w x out_h, rounded to u8.
-    let mut out = vec![0u8; ow_ * oh_ * c];
-    for (ox, (left, ws)) in triangle_taps(w as u32, out_w).iter().enumerate() {
+    let mut out = try_vec(ow_ * oh_ * c, 0u8, "the framing's resampled image")?;
+    for (ox, (left, ws)) in triangle_taps(w as u32, out_w)?.iter().enumerate() {
         let left = *left as usize;
         for y in 0..oh_ {
             for ch in 0..c {
@@ -605,7 +616,7 @@ fn resize_triangle(src: &[u8], c: usize, w: u32, h: u32, out_w: u32, out_h: u32)
             }
         }
     }
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -775,7 +786,7 @@ mod tests {
         }
         m[5 * 100 + 5] = true; // speck
         m[25 * 100 + 25] = false; // pin hole
-        clean_mask(&mut m, 100, 100);
+        clean_mask(&mut m, 100, 100).unwrap();
         assert!(!m[505]);
         assert!(m[25 * 100 + 25]);
         assert!(!m[50 * 100 + 50], "the large hole is kept");
@@ -784,9 +795,9 @@ mod tests {
     #[test]
     fn triangle_resize_keeps_constants_and_copies_the_same_size() {
         let px = [37u8, 200, 3].repeat(13 * 7);
-        assert_eq!(resize_triangle(&px, 3, 13, 7, 13, 7), px);
+        assert_eq!(resize_triangle(&px, 3, 13, 7, 13, 7).unwrap(), px);
         for (ow, oh) in [(1, 1), (5, 3), (26, 14), (13, 30)] {
-            let r = resize_triangle(&px, 3, 13, 7, ow, oh);
+            let r = resize_triangle(&px, 3, 13, 7, ow, oh).unwrap();
             assert_eq!(r.len(), (ow * oh * 3) as usize);
             assert!(r.chunks(3).all(|p| p == [37, 200, 3]), "{ow}x{oh}");
         }

@@ -6,28 +6,30 @@
 //!
 //! The crate is `#![no_std]` + `alloc` when built without the default `std` feature.
 //!
-//! Modules, lowest first, and the modules of this crate each one uses (`grep 'crate::'` outside
-//! comments and tests):
+//! Modules, lowest first, and the modules of this crate each one uses outside comments and tests
+//! (`grep -v '^\s*//' | grep -o 'crate::[a-z_]*'`):
 //!
 //! | module | uses |
 //! |---|---|
 //! | [`error`] | nothing |
 //! | [`simd`] | nothing: ISA detection and vector types |
-//! | [`kernels`] | `simd` |
+//! | [`kernels`] | `error` (fallible scratch and prepared weights), `simd` |
 //! | [`format`] | `error` |
 //! | [`config`] | `error`, `format` |
 //! | [`preprocess`] | `config`, `error` |
-//! | [`framing`] | `config`, `error`, `preprocess` |
-//! | [`mesh`], [`topology`] | `config` (topology), `error`, and each other: a mesh's boundary loops are topology's, topology works on the mesh's edge keys |
+//! | [`mesh`] | `error`: the mesh, its edges and boundary loops, OBJ/PLY |
+//! | [`topology`] | `config`, `error`, `mesh`: sampling, pruning, cleanup, boundary pairs, refinement |
 //! | [`nn`] | `config`, `error`, `format`, `kernels`, `simd` |
-//! | [`pipeline`] | `config`, `engine`, `error`, `kernels`, `mesh`, `simd`, `topology` |
+//! | [`segment`] | `error`, `preprocess`, `framing` (its mask type), `topology` (the RNG, in tests) |
+//! | [`framing`] | `config`, `error`, `preprocess`, `segment` (a box prompt's cut) |
+//! | [`pipeline`] | `config`, `engine` (the `Head` names only), `error`, `kernels`, `mesh`, `simd`, `topology` |
 //! | [`engine`] | `config`, `error`, `format`, `kernels`, `mesh`, `nn`, `pipeline`, `preprocess`, `simd` |
 //!
 //! [`format`], [`preprocess`], [`framing`], [`mesh`] and [`topology`] do not depend on the SIMD
-//! layer. [`pipeline`] and [`engine`] depend on each other: `pipeline::run` takes the [`Engine`]
-//! and calls its heads. Every front end (the CLI, the wasm bindings, the C API) calls
-//! [`framing::frame`] and then [`Engine::reconstruct`] on the framed pixels, so one photo gives one
-//! mesh everywhere.
+//! layer. The stages (`pipeline::run`) take a [`pipeline::Model`] (the heads, the template, the clock),
+//! which [`Engine`] implements, so the stages do not read the engine's fields. Every front end (the
+//! CLI, the wasm bindings, the C API) calls [`framing::frame`] (or [`framing::frame_prompt`] with a
+//! box) and then [`Engine::reconstruct`] on the framed pixels, so one photo gives one mesh everywhere.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_debug_implementations)]
 

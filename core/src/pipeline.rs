@@ -8,12 +8,11 @@
 //!
 //! Sampling uses the seeded stream of `docs/sampling.md`, so one input and one seed give one mesh.
 
-use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::config::ModelConfig;
 use crate::engine::Head;
-use crate::error::{bail, Result};
+use crate::error::{bail, try_collect, try_vec, Result};
 use crate::kernels::Scratch;
 use crate::mesh::Mesh;
 use crate::simd::Isa;
@@ -184,8 +183,8 @@ pub(crate) fn run<M: Model + ?Sized>(engine: &M, z: &[f32], opts: &ReconstructOp
     let mut scratch = Scratch::default();
     let (v0, faces) = engine.template();
     let nf = faces.len();
-    let mut alive = vec![true; nf];
-    let mut face_stage = vec![0u8; nf];
+    let mut alive = try_vec(nf, true, "the per-face masks")?;
+    let mut face_stage = try_vec(nf, 0u8, "the per-face masks")?;
     let mut face_errors: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
     let mut kept: Vec<StageMesh> = Vec::new();
     let keep = |kept: &mut Vec<StageMesh>, kind, pos: &[[f32; 3]], alive: &[bool]| -> Result<()> {
@@ -205,7 +204,8 @@ pub(crate) fn run<M: Model + ?Sized>(engine: &M, z: &[f32], opts: &ReconstructOp
 
     // Stage 1: absolute deformation of the template.
     let out = engine.run_head(Head::Deform1, z, v0, &mut scratch)?;
-    let mut pos: Vec<[f32; 3]> = out.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let mut pos: Vec<[f32; 3]> = try_collect(out.chunks_exact(3).map(|c| [c[0], c[1], c[2]]), "the deformed vertices")?;
+    drop(out);
     lap!(t.deform1_ms);
     keep(&mut kept, StageKind::Stage1, &pos, &alive)?;
 
@@ -303,12 +303,12 @@ pub fn estimate_and_prune(
         // Richer estimator inputs: each sample's row also carries its face's log stretch and/or
         // Fourier features of its position (`topology::features`).
         let stretch: Vec<f32> = if input.stretch {
-            let per_face = stretch::face_stretches(positions, template, faces);
-            samples.face.iter().map(|&f| per_face[f as usize]).collect()
+            let per_face = stretch::try_face_stretches(positions, template, faces)?;
+            try_collect(samples.face.iter().map(|&f| per_face[f as usize]), "the samples' stretch")?
         } else {
             Vec::new()
         };
-        let rows = features::estimator_rows(input, &samples.points, &stretch);
+        let rows = features::try_estimator_rows(input, &samples.points, &stretch)?;
         engine.run_head_rows(head, z, &rows, scratch)
     })
 }
@@ -349,10 +349,11 @@ pub fn prune_on_errors(
         bail!(InvalidOptions, "{} errors for {} samples: one per sample", e.len(), samples.len());
     }
     let c2 = engine.now();
-    let face_errors = prune::face_errors(faces.len(), &samples.face, &e);
+    let face_errors = prune::try_face_errors(faces.len(), &samples.face, &e)?;
+    drop((samples, e));
     let before = alive.iter().filter(|&&a| a).count();
     prune::prune(alive, &face_errors, tau);
-    prune::cleanup(faces, alive);
+    prune::try_cleanup(faces, alive)?;
     let after = alive.iter().filter(|&&a| a).count();
     if after == 0 && before > 0 {
         // The authors' code would go on with an empty mesh; an empty OBJ is no answer.
@@ -371,21 +372,21 @@ pub fn prune_on_errors(
 /// Stage 2's deformation: `V2 = V1 + deform2([V1 ; z])` for every template vertex.
 pub fn deform2(engine: &(impl Model + ?Sized), z: &[f32], v1: &[[f32; 3]], scratch: &mut Scratch) -> Result<Vec<[f32; 3]>> {
     let off = engine.run_head(Head::Deform2, z, v1, scratch)?;
-    Ok(v1.iter().zip(off.chunks_exact(3)).map(|(p, d)| [p[0] + d[0], p[1] + d[1], p[2] + d[2]]).collect())
+    try_collect(v1.iter().zip(off.chunks_exact(3)).map(|(p, d)| [p[0] + d[0], p[1] + d[1], p[2] + d[2]]), "the stage-2 vertices")
 }
 
 /// Stage 3: move every open-boundary vertex of the live faces by `alpha u1 + beta u2` in the plane
 /// of its two boundary edges. Returns the number of vertices moved.
 pub fn refine_boundary(engine: &(impl Model + ?Sized), z: &[f32], positions: &mut [[f32; 3]], alive: &[bool], scratch: &mut Scratch) -> Result<usize> {
-    let pairs = boundary::boundary_pairs(engine.template().1, alive);
+    let pairs = boundary::try_boundary_pairs(engine.template().1, alive)?;
     if pairs.is_empty() {
         return Ok(0);
     }
-    let inputs = refine::boundary_refine_inputs(positions, &pairs);
+    let inputs = refine::try_boundary_refine_inputs(positions, &pairs)?;
     let ab = engine.run_head(Head::Refine, z, &inputs, scratch)?;
-    let ab: Vec<[f32; 2]> = ab.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    refine::apply(positions, &pairs, &ab);
-    let mut moved: Vec<u32> = pairs.iter().map(|p| p[0]).collect();
+    let ab: Vec<[f32; 2]> = try_collect(ab.chunks_exact(2).map(|c| [c[0], c[1]]), "the refinement's outputs")?;
+    refine::try_apply(positions, &pairs, &ab)?;
+    let mut moved: Vec<u32> = try_collect(pairs.iter().map(|p| p[0]), "the refined vertex list")?;
     moved.sort_unstable();
     moved.dedup();
     Ok(moved.len())

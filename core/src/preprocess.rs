@@ -11,11 +11,10 @@
 //! ([`AlphaMode::Straight`], the authors'). [`AlphaMode::Composite`] blends them onto the background
 //! instead, for models trained that way.
 
-use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::config::ModelConfig;
-use crate::error::{bail, Result};
+use crate::error::{bail, expect_alloc, try_to_vec, try_vec, try_with_capacity, Result};
 
 /// Most pixels an input image may have (64 Mpx); larger inputs are rejected before any allocation.
 pub const MAX_PIXELS: usize = 1 << 26;
@@ -89,7 +88,7 @@ impl<'a> ImageView<'a> {
     pub fn to_rgba(&self) -> Result<Vec<u8>> {
         self.validate()?;
         let c = self.format.channels();
-        let mut out = Vec::with_capacity(self.width * self.height * 4);
+        let mut out = try_with_capacity(self.width * self.height * 4, "an RGBA copy of the image")?;
         for y in 0..self.height {
             let row = &self.data[y * self.stride..y * self.stride + self.width * c];
             for px in row.chunks_exact(c) {
@@ -120,14 +119,17 @@ fn muldiv255(a: u32, b: u32) -> u8 {
 
 /// Pillow's fixed-point coefficients for a triangle (bilinear) filter: for each output index the first
 /// input index and the integer weights.
-fn coeffs(in_size: usize, out_size: usize) -> (Vec<(usize, usize)>, usize, Vec<i32>) {
+/// Per output index `(first input index, taps)`, the kernel size, and the `out_size x ksize` weights.
+type Coeffs = (Vec<(usize, usize)>, usize, Vec<i32>);
+
+fn coeffs(in_size: usize, out_size: usize) -> Result<Coeffs> {
     let scale = in_size as f64 / out_size as f64;
     let filterscale = scale.max(1.0);
     let support = filterscale; // triangle support 1.0
     let ksize = (libm::ceil(support) as usize) * 2 + 1;
-    let mut bounds = Vec::with_capacity(out_size);
-    let mut kk = vec![0i32; out_size * ksize];
-    let mut k = vec![0f64; ksize];
+    let mut bounds = try_with_capacity(out_size, "the resize's filter bounds")?;
+    let mut kk = try_vec(out_size * ksize, 0i32, "the resize's filter weights")?;
+    let mut k = try_vec(ksize, 0f64, "the resize's filter taps")?;
     for xx in 0..out_size {
         let center = (xx as f64 + 0.5) * scale;
         let ss = 1.0 / filterscale;
@@ -148,7 +150,7 @@ fn coeffs(in_size: usize, out_size: usize) -> (Vec<(usize, usize)>, usize, Vec<i
         }
         bounds.push((xmin, n));
     }
-    (bounds, ksize, kk)
+    Ok((bounds, ksize, kk))
 }
 
 #[inline]
@@ -157,9 +159,9 @@ fn clip8(v: i32) -> u8 {
 }
 
 /// One separable pass over 4-channel rows. `horizontal` resamples within rows.
-fn pass(src: &[u8], w: usize, h: usize, out_w: usize, out_h: usize, horizontal: bool) -> Vec<u8> {
-    let (bounds, ksize, kk) = if horizontal { coeffs(w, out_w) } else { coeffs(h, out_h) };
-    let mut dst = vec![0u8; out_w * out_h * 4];
+fn pass(src: &[u8], w: usize, h: usize, out_w: usize, out_h: usize, horizontal: bool) -> Result<Vec<u8>> {
+    let (bounds, ksize, kk) = if horizontal { coeffs(w, out_w)? } else { coeffs(h, out_h)? };
+    let mut dst = try_vec(out_w * out_h * 4, 0u8, "the resized image")?;
     for y in 0..out_h {
         for x in 0..out_w {
             let (o, (start, n)) = if horizontal { (x, bounds[x]) } else { (y, bounds[y]) };
@@ -177,15 +179,22 @@ fn pass(src: &[u8], w: usize, h: usize, out_w: usize, out_h: usize, horizontal: 
             }
         }
     }
-    dst
+    Ok(dst)
 }
 
 /// Resize packed RGBA8 like Pillow's `Image.resize(size, BILINEAR)` (premultiplied, fixed point).
+/// Panics when a buffer cannot be allocated (the engine's preprocessing returns an
+/// [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error instead).
 pub fn resize_rgba_pil(rgba: &[u8], w: usize, h: usize, out_w: usize, out_h: usize) -> Vec<u8> {
+    expect_alloc(try_resize_rgba_pil(rgba, w, h, out_w, out_h))
+}
+
+/// [`resize_rgba_pil`] with fallible allocation.
+fn try_resize_rgba_pil(rgba: &[u8], w: usize, h: usize, out_w: usize, out_h: usize) -> Result<Vec<u8>> {
     if w == out_w && h == out_h {
-        return rgba.to_vec();
+        return try_to_vec(rgba, "a copy of the image");
     }
-    let mut pre: Vec<u8> = Vec::with_capacity(rgba.len());
+    let mut pre: Vec<u8> = try_with_capacity(rgba.len(), "the premultiplied image")?;
     for px in rgba.chunks_exact(4) {
         let a = px[3] as u32;
         pre.extend_from_slice(&[muldiv255(px[0] as u32, a), muldiv255(px[1] as u32, a), muldiv255(px[2] as u32, a), px[3]]);
@@ -193,11 +202,11 @@ pub fn resize_rgba_pil(rgba: &[u8], w: usize, h: usize, out_w: usize, out_h: usi
     let mut cur = pre;
     let (mut cw, ch) = (w, h);
     if out_w != w {
-        cur = pass(&cur, cw, ch, out_w, ch, true);
+        cur = pass(&cur, cw, ch, out_w, ch, true)?;
         cw = out_w;
     }
     if out_h != h {
-        cur = pass(&cur, cw, ch, cw, out_h, false);
+        cur = pass(&cur, cw, ch, cw, out_h, false)?;
     }
     for px in cur.chunks_exact_mut(4) {
         let a = px[3] as u32;
@@ -207,7 +216,7 @@ pub fn resize_rgba_pil(rgba: &[u8], w: usize, h: usize, out_w: usize, out_h: usi
             }
         }
     }
-    cur
+    Ok(cur)
 }
 
 /// The model input for `image`: CHW f32 of `size x size`, background and normalization from `cfg`.
@@ -221,9 +230,10 @@ pub fn image_to_tensor_with(image: &ImageView<'_>, size: usize, cfg: &ModelConfi
         bail!(InvalidOptions, "model input size {} is out of range 1..=4096", size);
     }
     let rgba = image.to_rgba()?;
-    let r = resize_rgba_pil(&rgba, image.width, image.height, size, size);
+    let r = try_resize_rgba_pil(&rgba, image.width, image.height, size, size)?;
+    drop(rgba);
     let plane = size * size;
-    let mut out = vec![0f32; 3 * plane];
+    let mut out = try_vec(3 * plane, 0f32, "the model input")?;
     let bg = cfg.background;
     for (i, px) in r.chunks_exact(4).enumerate() {
         let a = px[3];

@@ -8,7 +8,8 @@
 //! as the CLI and the C API frame them, so one photo gives one mesh in every front end. Bad input
 //! never traps: it raises a JavaScript `Error` whose `name` is `"TmnetError"`, whose `message` is
 //! the core's message and whose `kind` is the core's
-//! [`ErrorKind::as_str`](tmnet_lite::ErrorKind::as_str) (`"format"`, `"invalid-image"`, ...).
+//! [`ErrorKind::as_str`](tmnet_lite::ErrorKind::as_str) (`"format"`, `"invalid-image"`, ...;
+//! `"out-of-memory"` when wasm memory cannot grow for a buffer of the core).
 //!
 //! ```js
 //! import init, { Reconstructor, isSimdBuild } from "./pkg/simd/tmnet_lite_wasm.js";

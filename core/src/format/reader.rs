@@ -5,7 +5,7 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use super::{checksum64, limits, DType, ALIGN, HEADER_LEN, MAGIC, VERSION_MAJOR};
-use crate::error::{bail, err, Result};
+use crate::error::{bail, err, oom, try_collect, try_with_capacity, Result};
 
 /// A metadata value.
 #[derive(Debug, Clone, PartialEq)]
@@ -163,16 +163,15 @@ impl<'w> TensorView<'w> {
             return Ok(Cow::Borrowed(s));
         }
         let b = self.bytes;
+        let name = &self.info.name;
         let v: Vec<f32> = match self.info.dtype {
-            DType::F32 => b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
-            DType::F16 => b
-                .chunks_exact(2)
-                .map(|c| half::f16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32())
-                .collect(),
-            DType::BF16 => b
-                .chunks_exact(2)
-                .map(|c| half::bf16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32())
-                .collect(),
+            DType::F32 => try_collect(b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])), format_args!("tensor '{name}' converted to f32"))?,
+            DType::F16 => {
+                try_collect(b.chunks_exact(2).map(|c| half::f16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32()), format_args!("tensor '{name}' converted to f32"))?
+            }
+            DType::BF16 => {
+                try_collect(b.chunks_exact(2).map(|c| half::bf16::from_bits(u16::from_le_bytes([c[0], c[1]])).to_f32()), format_args!("tensor '{name}' converted to f32"))?
+            }
             other => bail!(ShapeMismatch, "tensor '{}' has dtype {}, expected a float type", self.info.name, other.name()),
         };
         Ok(Cow::Owned(v))
@@ -183,7 +182,7 @@ impl<'w> TensorView<'w> {
         if self.info.dtype != DType::U32 {
             bail!(ShapeMismatch, "tensor '{}' has dtype {}, expected u32", self.info.name, self.info.dtype.name());
         }
-        Ok(self.bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+        try_collect(self.bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])), format_args!("tensor '{}'", self.info.name))
     }
 
     /// The data as i8 values (dtype i8).
@@ -191,7 +190,7 @@ impl<'w> TensorView<'w> {
         if self.info.dtype != DType::I8 {
             bail!(ShapeMismatch, "tensor '{}' has dtype {}, expected i8", self.info.name, self.info.dtype.name());
         }
-        Ok(self.bytes.iter().map(|&b| b as i8).collect())
+        try_collect(self.bytes.iter().map(|&b| b as i8), format_args!("tensor '{}'", self.info.name))
     }
 }
 
@@ -321,7 +320,7 @@ impl<'a> Weights<'a> {
         let scale_name = alloc::format!("{name}.scale");
         let s = self.expect(&scale_name, &[rows])?.to_f32()?;
         let per_row = q.len().checked_div(rows).unwrap_or(0);
-        Ok(Cow::Owned(q.iter().enumerate().map(|(i, &v)| v as f32 * s[i / per_row.max(1)]).collect()))
+        Ok(Cow::Owned(try_collect(q.iter().enumerate().map(|(i, &v)| v as f32 * s[i / per_row.max(1)]), format_args!("tensor '{name}' dequantized to f32"))?))
     }
 }
 
@@ -393,16 +392,20 @@ fn parse(file: &[u8]) -> Result<Parsed> {
                     bail!(LimitExceeded, "metadata '{}' string of {} bytes exceeds the limit", key, n);
                 }
                 let b = c.take(n)?;
-                MetaValue::Str(core::str::from_utf8(b).map_err(|_| err!(Format, "metadata '{}' is not UTF-8", key))?.into())
+                let text = core::str::from_utf8(b).map_err(|_| err!(Format, "metadata '{}' is not UTF-8", key))?;
+                let mut v = String::new();
+                v.try_reserve_exact(text.len()).map_err(|_| oom(text.len(), &format_args!("metadata '{key}'")))?;
+                v.push_str(text);
+                MetaValue::Str(v)
             }
             3 | 4 => {
                 let n = c.count(limits::MAX_META_VALUE / 4, 4, "metadata array")?;
                 let b = c.take(n * 4)?;
                 let it = b.chunks_exact(4).map(|x| u32::from_le_bytes([x[0], x[1], x[2], x[3]]));
                 if tag == 3 {
-                    MetaValue::U32s(it.collect())
+                    MetaValue::U32s(try_collect(it, format_args!("metadata '{key}'"))?)
                 } else {
-                    MetaValue::F32s(it.map(f32::from_bits).collect())
+                    MetaValue::F32s(try_collect(it.map(f32::from_bits), format_args!("metadata '{key}'"))?)
                 }
             }
             t => bail!(Format, "metadata '{}' has unknown value type {}", key, t),
@@ -423,7 +426,7 @@ fn parse(file: &[u8]) -> Result<Parsed> {
     if tensor_count.saturating_mul(21) > tsec.len() {
         bail!(Format, "tensor count {} cannot fit in the {}-byte table", tensor_count, tsec.len());
     }
-    let mut tensors: Vec<TensorInfo> = Vec::with_capacity(tensor_count);
+    let mut tensors: Vec<TensorInfo> = try_with_capacity(tensor_count, "the tensor table")?;
     for i in 0..tensor_count {
         let name = c.name()?;
         let tag = c.u8()?;
@@ -460,7 +463,7 @@ fn parse(file: &[u8]) -> Result<Parsed> {
         tensors.push(TensorInfo { name, dtype, shape, offset: offset as usize, len: len as usize });
     }
     // Data regions must not overlap each other.
-    let mut spans: Vec<(usize, usize, usize)> = tensors.iter().enumerate().map(|(i, t)| (t.offset, t.offset + t.len, i)).collect();
+    let mut spans: Vec<(usize, usize, usize)> = try_collect(tensors.iter().enumerate().map(|(i, t)| (t.offset, t.offset + t.len, i)), "the tensor spans")?;
     spans.sort_unstable();
     for w in spans.windows(2) {
         if w[0].1 > w[1].0 {

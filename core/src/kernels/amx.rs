@@ -62,9 +62,9 @@ fn k_tiles(k: usize) -> usize {
 
 /// Rounds row-major `a` (`m x k`, row stride `lda`, already checked) to bf16 and packs it in
 /// AMX tiles (see the module docs).
-pub(super) fn pack_a(m: usize, k: usize, a: &[f32], lda: usize) -> Vec<u32> {
+pub(super) fn pack_a(m: usize, k: usize, a: &[f32], lda: usize) -> crate::error::Result<Vec<u32>> {
     let kt = k_tiles(k);
-    let mut data = alloc::vec![0u32; m.div_ceil(TM) * kt * TILE_WORDS];
+    let mut data = crate::error::try_vec(m.div_ceil(TM) * kt * TILE_WORDS, 0u32, "a packed AMX weight matrix")?;
     for i in 0..m {
         let row = &a[i * lda..][..k];
         let band = (i / TM) * kt * TILE_WORDS + (i % TM) * TP;
@@ -72,7 +72,21 @@ pub(super) fn pack_a(m: usize, k: usize, a: &[f32], lda: usize) -> Vec<u32> {
             data[band + (p / TP) * TILE_WORDS + p % TP] = pair(row, p);
         }
     }
-    data
+    Ok(data)
+}
+
+/// The N block of [`block`] for columns `n0..n1`, and the packed B it takes (words).
+fn block_sizes(g: &Args, (n0, n1): (usize, usize)) -> (usize, usize) {
+    let band = k_tiles(g.k) * TILE_WORDS;
+    // N block: an even number of column tiles whose packed B fits B_BLOCK_WORDS.
+    let tiles_fit = (B_BLOCK_WORDS / band.max(1)).max(2) & !1;
+    let nc_max = (tiles_fit * TN).min((n1 - n0).div_ceil(BN) * BN);
+    (nc_max, nc_max.div_ceil(TN) * band)
+}
+
+/// Words (floats) [`gemm_block`] takes from its packing buffer for columns `cols`.
+pub(super) fn block_pack_len(g: &Args, cols: (usize, usize)) -> usize {
+    block_sizes(g, cols).1
 }
 
 /// A 32 x 32 f32 block, 64-byte aligned (the accumulator tiles stored for the epilogue).
@@ -203,11 +217,9 @@ unsafe fn block(t: AmxBf16, s: Avx512Bf16, buf: &mut AlignedBuf, g: &Args, (m0, 
     let f: Avx512 = s.f32();
     let kt = k_tiles(g.k);
     let band = kt * TILE_WORDS;
-    // N block: an even number of column tiles whose packed B fits B_BLOCK_WORDS.
-    let tiles_fit = (B_BLOCK_WORDS / band.max(1)).max(2) & !1;
-    let nc_max = (tiles_fit * TN).min((n1 - n0).div_ceil(BN) * BN);
+    let (nc_max, pack_len) = block_sizes(g, (n0, n1));
     // Pairs and floats have the same size and alignment: the f32 scratch holds the pairs.
-    let pack = buf.get(nc_max.div_ceil(TN) * band).as_mut_ptr() as *mut u32;
+    let pack = buf.get(pack_len).as_mut_ptr() as *mut u32;
     let mut cb = CBlock([0.0; BM * BN]);
     let cp = cb.0.as_mut_ptr();
     let cfg = TileConfig::full();

@@ -33,6 +33,7 @@ use alloc::vec::Vec;
 
 use super::gemm::{check_operands, k_block, plan_split, run_parts, store_acc, EpiRaw, GemmProblem, Split, Tile, ACC_MAX, C_BLOCK_FLOATS};
 use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Scratch};
+use crate::error::{expect_alloc, try_vec, Result};
 use super::amx;
 use crate::simd::{AmxBf16, Avx512, Avx512Bf16, Bf16Op, Simd};
 
@@ -139,27 +140,37 @@ pub(super) fn pair(row: &[f32], p: usize) -> u32 {
 impl Bf16Matrix {
     /// Rounds row-major `a` (`m x k`, row stride `lda`) to bf16 and packs it for the kernel of
     /// [`Bf16Kernel::detect`], or `None` when this host cannot run a bf16 kernel
-    /// ([`crate::simd::bf16_available`]). Panics when `a` is too short or `lda < k`.
+    /// ([`crate::simd::bf16_available`]). Panics when `a` is too short or `lda < k`, and when the
+    /// packed matrix cannot be allocated ([`Bf16Matrix::try_with_kernel`] returns that as an
+    /// error).
     pub fn new(m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
         Self::with_kernel(Bf16Kernel::detect()?, m, k, a, lda)
     }
 
     /// [`Bf16Matrix::new`] for a given kernel, or `None` when this process cannot run it.
     pub fn with_kernel(kernel: Bf16Kernel, m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
+        expect_alloc(Self::try_with_kernel(kernel, m, k, a, lda))
+    }
+
+    /// [`Bf16Matrix::with_kernel`], with an
+    /// [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error when the packed matrix
+    /// cannot be allocated (`Ok(None)`: this process cannot run the kernel).
+    pub fn try_with_kernel(kernel: Bf16Kernel, m: usize, k: usize, a: &[f32], lda: usize) -> Result<Option<Self>> {
         let kern = match kernel {
-            Bf16Kernel::Avx512Bf16 => Kern::Avx(Avx512Bf16::try_new()?),
-            Bf16Kernel::AmxBf16 => Kern::Amx(AmxBf16::try_new()?),
+            Bf16Kernel::Avx512Bf16 => Avx512Bf16::try_new().map(Kern::Avx),
+            Bf16Kernel::AmxBf16 => AmxBf16::try_new().map(Kern::Amx),
         };
+        let Some(kern) = kern else { return Ok(None) };
         assert!(lda >= k, "tmnet-lite Bf16Matrix: lda ({lda}) < k ({k})");
         if m > 0 && k > 0 {
             check_len("a", a.len(), (m - 1) * lda + k);
         }
         if let Kern::Amx(_) = kern {
-            return Some(Bf16Matrix { kern, m, k, data: amx::pack_a(m, k, a, lda) });
+            return Ok(Some(Bf16Matrix { kern, m, k, data: amx::pack_a(m, k, a, lda)? }));
         }
         let kp = k.div_ceil(2);
         let m_pad = m.div_ceil(MR) * MR;
-        let mut data = alloc::vec![0u32; m_pad * kp];
+        let mut data = try_vec(m_pad * kp, 0u32, "a packed bf16 weight matrix")?;
         let kcp = k_block(KCP, kp);
         let mut pc = 0;
         while pc < kp {
@@ -175,7 +186,7 @@ impl Bf16Matrix {
             }
             pc += kcb;
         }
-        Some(Bf16Matrix { kern, m, k, data })
+        Ok(Some(Bf16Matrix { kern, m, k, data }))
     }
 
     /// The kernel this matrix is packed for.
@@ -372,9 +383,7 @@ unsafe fn micro_kernel<const R: usize, const V: usize>(s: Avx512Bf16, t: &BTile)
 /// `g` describes valid memory for the whole problem, and no other thread accesses the part of C
 /// in these rows and columns.
 unsafe fn gemm_block(s: Avx512Bf16, buf: &mut AlignedBuf, g: &Args, (m0, m1): (usize, usize), (n0, n1): (usize, usize)) {
-    let kcp_max = k_block(KCP, g.kp);
-    let nc_fit = (C_BLOCK_FLOATS / (m1 - m0).max(1)) / NR * NR;
-    let nc_max = NC.min(nc_fit.max(NR)).min((n1 - n0).div_ceil(NR) * NR);
+    let (kcp_max, nc_max) = block_sizes(g, (m0, m1), (n0, n1));
     let m_pad = g.m.div_ceil(MR) * MR;
     // Pairs and floats have the same size and alignment: the f32 scratch holds the pairs.
     let pack = buf.get(kcp_max * nc_max).as_mut_ptr() as *mut u32;
@@ -432,6 +441,25 @@ unsafe fn gemm_block(s: Avx512Bf16, buf: &mut AlignedBuf, g: &Args, (m0, m1): (u
     }
 }
 
+/// The K block (pairs) and N block of [`gemm_block`] for one part.
+fn block_sizes(g: &Args, (m0, m1): (usize, usize), (n0, n1): (usize, usize)) -> (usize, usize) {
+    let kcp_max = k_block(KCP, g.kp);
+    let nc_fit = (C_BLOCK_FLOATS / (m1 - m0).max(1)) / NR * NR;
+    let nc_max = NC.min(nc_fit.max(NR)).min((n1 - n0).div_ceil(NR) * NR);
+    (kcp_max, nc_max)
+}
+
+/// Floats (pairs) [`run_block`] takes from its packing buffer for a part.
+fn block_pack_len(kern: Kern, g: &Args, rows: (usize, usize), cols: (usize, usize)) -> usize {
+    match kern {
+        Kern::Avx(_) => {
+            let (kcp_max, nc_max) = block_sizes(g, rows, cols);
+            kcp_max * nc_max
+        }
+        Kern::Amx(_) => amx::block_pack_len(g, cols),
+    }
+}
+
 /// The loop nest of `kern` on a part of the problem.
 ///
 /// # Safety
@@ -451,7 +479,7 @@ unsafe fn run_block(kern: Kern, buf: &mut AlignedBuf, g: &Args, rows: (usize, us
 ///
 /// # Safety
 /// `g` describes valid memory for the whole problem, `g.a` packed for `s`.
-unsafe fn gemm_split(s: Kern, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Args) {
+unsafe fn gemm_split(s: Kern, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Args) -> Result<()> {
     let (mr, nr, threads) = match s {
         Kern::Avx(_) => (MR, NR, threads),
         // AMX does the work of a small problem in less time than a worker takes to start (and to
@@ -464,7 +492,7 @@ unsafe fn gemm_split(s: Kern, threads: usize, pack: &mut Vec<AlignedBuf>, g: &Ar
     };
     // Safety: `run_block` writes only the rows/columns it is given and the parts are disjoint;
     // `g` describes the whole problem with A packed for `s` (forwarded contract).
-    unsafe { run_parts(pack, g, &ranges, by_n, |buf, g, rows, cols| run_block(s, buf, g, rows, cols)) }
+    unsafe { run_parts(pack, g, &ranges, by_n, |g, rows, cols| block_pack_len(s, g, rows, cols), |buf, g, rows, cols| run_block(s, buf, g, rows, cols)) }
 }
 
 impl GemmProblem for Args {
@@ -477,12 +505,20 @@ impl GemmProblem for Args {
 /// `a`; B is rounded to bf16 (nearest even) as it is packed, products accumulate in f32 and the
 /// epilogue runs in f32. `k == 0` gives `act(bias + residual)`.
 ///
-/// Panics when a slice is too short for its shape and stride.
+/// Panics when a slice is too short for its shape and stride, and when the scratch cannot grow
+/// ([`try_gemm_bf16`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_bf16(ctx: &Ctx, s: &mut Scratch, a: &Bf16Matrix, n: usize, b: &[f32], ldb: usize, c: &mut [f32], ldc: usize, epi: Epilogue) {
+    expect_alloc(try_gemm_bf16(ctx, s, a, n, b, ldb, c, ldc, epi))
+}
+
+/// [`gemm_bf16`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error (and
+/// C untouched) when the scratch's packing buffers cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_gemm_bf16(ctx: &Ctx, s: &mut Scratch, a: &Bf16Matrix, n: usize, b: &[f32], ldb: usize, c: &mut [f32], ldc: usize, epi: Epilogue) -> Result<()> {
     let (m, k) = (a.m, a.k);
     if m == 0 || n == 0 {
-        return;
+        return Ok(());
     }
     check_operands("gemm_bf16", (m, n, k), b.len(), ldb, c.len(), ldc, &epi);
     let g = Args {

@@ -20,6 +20,7 @@ use super::gemm::{
 use super::winograd::{self, WinogradWeights};
 use super::par::{self, SendPtr};
 use super::{check_len, Act, ConvShape, Ctx, Narrow, Scratch};
+use crate::error::{expect_alloc, try_reserve, try_vec, Result};
 use alloc::vec::Vec;
 
 use crate::simd::{Isa, Simd, SimdOp};
@@ -29,8 +30,9 @@ use crate::simd::{Isa, Simd, SimdOp};
 /// and ReLU when asked. `out` is `c_out x oh x ow`.
 ///
 /// Panics when a slice is shorter than the shape needs, `stride == 0`, or the kernel is larger
-/// than the padded input. For weights used more than once, [`ConvWeights`] +
-/// [`conv2d_prepared`] is faster (packed weights; Winograd for 3x3 stride 1).
+/// than the padded input, and when the scratch cannot grow ([`try_conv2d`] returns that as an
+/// error). For weights used more than once, [`ConvWeights`] + [`conv2d_prepared`] is faster
+/// (packed weights; Winograd for 3x3 stride 1).
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d(
     ctx: &Ctx,
@@ -43,6 +45,23 @@ pub fn conv2d(
     relu: bool,
     out: &mut [f32],
 ) {
+    expect_alloc(try_conv2d(ctx, s, input, shape, weight, bias, residual, relu, out))
+}
+
+/// [`conv2d`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error (`out`
+/// not fully written) when the scratch (phase copy, offsets, packing) cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_conv2d(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    input: &[f32],
+    shape: ConvShape,
+    weight: &[f32],
+    bias: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
+    out: &mut [f32],
+) -> Result<()> {
     check_conv(shape, input, bias, residual, out);
     check_len("weight", weight.len(), shape.c_out * shape.c_in * shape.kh * shape.kw);
     let k = shape.c_in * shape.kh * shape.kw;
@@ -69,6 +88,23 @@ pub fn conv2d_narrow(
     relu: bool,
     out: &mut [f32],
 ) {
+    expect_alloc(try_conv2d_narrow(ctx, s, input, shape, weight, bias, residual, relu, out))
+}
+
+/// [`conv2d_narrow`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error
+/// when the scratch cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_conv2d_narrow(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    input: &[f32],
+    shape: ConvShape,
+    weight: Narrow<'_>,
+    bias: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
+    out: &mut [f32],
+) -> Result<()> {
     check_conv(shape, input, bias, residual, out);
     let k = shape.c_in * shape.kh * shape.kw;
     check_len("weight", weight.len(), shape.c_out * k);
@@ -148,7 +184,9 @@ impl ConvWeights {
     /// Prepares `weight` (`c_out x c_in x kh x kw`, OIHW) for the kernels of `isa`. The
     /// algorithm is chosen for the input size `shape.h x shape.w` (Winograd F(2x2,3x3) for
     /// 3x3 stride-1 pad-1 with enough 2x2 tiles, a transposed GEMM for small outputs, the
-    /// packed GEMM otherwise); any input size may follow. Panics when `weight` is too short.
+    /// packed GEMM otherwise); any input size may follow. Panics when `weight` is too short, and
+    /// when the prepared weights cannot be allocated ([`ConvWeights::try_new`] returns that as an
+    /// error).
     pub fn new(isa: Isa, shape: ConvShape, weight: &[f32]) -> Self {
         Self::with_algorithm(isa, shape, weight, ConvAlgo::Auto)
     }
@@ -156,6 +194,19 @@ impl ConvWeights {
     /// As [`ConvWeights::new`] with the algorithm forced (`Winograd` on a shape other than
     /// 3x3 stride-1 pad-1 falls back to `Gemm`).
     pub fn with_algorithm(isa: Isa, shape: ConvShape, weight: &[f32], algo: ConvAlgo) -> Self {
+        expect_alloc(Self::try_with_algorithm(isa, shape, weight, algo))
+    }
+
+    /// [`ConvWeights::new`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory)
+    /// error when the prepared weights cannot be allocated.
+    pub fn try_new(isa: Isa, shape: ConvShape, weight: &[f32]) -> Result<Self> {
+        Self::try_with_algorithm(isa, shape, weight, ConvAlgo::Auto)
+    }
+
+    /// [`ConvWeights::with_algorithm`], with an
+    /// [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error when the prepared weights
+    /// cannot be allocated.
+    pub fn try_with_algorithm(isa: Isa, shape: ConvShape, weight: &[f32], algo: ConvAlgo) -> Result<Self> {
         let ConvShape { c_in, c_out, kh, kw, stride, pad, .. } = shape;
         let k = c_in * kh * kw;
         check_len("weight", weight.len(), c_out * k);
@@ -166,15 +217,15 @@ impl ConvWeights {
             a => a,
         };
         let kind = match algo {
-            ConvAlgo::Winograd => WeightsKind::Winograd(WinogradWeights::new(isa, c_out, c_in, weight)),
+            ConvAlgo::Winograd => WeightsKind::Winograd(WinogradWeights::new(isa, c_out, c_in, weight)?),
             ConvAlgo::GemmT => {
-                let mut wt = alloc::vec![0.0; packed_b_len(isa, k, c_out)];
+                let mut wt = try_vec(packed_b_len(isa, k, c_out), 0.0, "a convolution's packed transposed weights")?;
                 pack_b(isa, k, c_out, |p, co| weight[co * k + p], &mut wt);
                 WeightsKind::GemmT { isa, wt }
             }
-            _ => WeightsKind::Gemm(PackedMatrix::new(isa, c_out, k, weight, k)),
+            _ => WeightsKind::Gemm(PackedMatrix::try_new(isa, c_out, k, weight, k)?),
         };
-        ConvWeights { c_in, c_out, kh, kw, stride, pad, kind }
+        Ok(ConvWeights { c_in, c_out, kh, kw, stride, pad, kind })
     }
 
     /// `"winograd-f2x2-3x3"`, `"gemm"` or `"gemm-t"` (transposed, for small outputs).
@@ -214,7 +265,7 @@ impl ConvWeights {
 /// [`conv2d`] with prepared weights. Runs on the ISA the weights were prepared for.
 ///
 /// Panics when `shape` does not match the weights ([`ConvWeights::fits`]) or a slice is too
-/// short.
+/// short, and when the scratch cannot grow ([`try_conv2d_prepared`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d_prepared(
     ctx: &Ctx,
@@ -227,10 +278,27 @@ pub fn conv2d_prepared(
     relu: bool,
     out: &mut [f32],
 ) {
+    expect_alloc(try_conv2d_prepared(ctx, s, input, shape, weights, bias, residual, relu, out))
+}
+
+/// [`conv2d_prepared`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error
+/// when the scratch (phase copy, Winograd buffers, packing) cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_conv2d_prepared(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    input: &[f32],
+    shape: ConvShape,
+    weights: &ConvWeights,
+    bias: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
+    out: &mut [f32],
+) -> Result<()> {
     assert!(weights.fits(&shape), "tmnet-lite conv2d_prepared: shape {shape:?} does not match the prepared weights");
     check_conv(shape, input, bias, residual, out);
     if shape.out_h() == 0 || shape.out_w() == 0 || shape.c_out == 0 {
-        return;
+        return Ok(());
     }
     match &weights.kind {
         WeightsKind::Winograd(ww) => winograd::conv3x3(ctx, s, input, shape, ww, bias, residual, relu, out),
@@ -285,12 +353,12 @@ unsafe fn conv_gemm(
     residual: Option<&[f32]>,
     relu: bool,
     out: &mut [f32],
-) {
+) -> Result<()> {
     let ConvShape { c_in, h, w, c_out, kh, kw, stride, pad } = shape;
     let (oh, ow) = (shape.out_h(), shape.out_w());
     let k = c_in * kh * kw;
     if c_out == 0 || oh == 0 || ow == 0 {
-        return;
+        return Ok(());
     }
     let act = if relu { Act::Relu } else { Act::None };
     let bias_ptr = if bias.is_empty() { core::ptr::null() } else { bias.as_ptr() };
@@ -311,11 +379,10 @@ unsafe fn conv_gemm(
         };
         // Safety: lengths checked above (input c_in x hw, weight c_out x c_in, out/residual
         // c_out x hw); `out` is borrowed mutably.
-        unsafe { gemm_raw(isa, threads, &mut s.pack, &g) };
-        return;
+        return unsafe { gemm_raw(isa, threads, &mut s.pack, &g) };
     }
 
-    let PhaseGrid { wq, buf_len } = build_phases(isa, threads, s, input, shape);
+    let PhaseGrid { wq, buf_len } = build_phases(isa, threads, s, input, shape)?;
     let phases = s.conv_in.get(buf_len);
     let g = GemmArgs {
         m: c_out,
@@ -332,7 +399,7 @@ unsafe fn conv_gemm(
     // Safety: every B element read is at offs[p] + oy * wq + ox with oy < oh, ox < ow, inside
     // `buf_len` (by construction in `build_phases`), and `k` offsets were pushed; A holds the
     // c_out x k weights; `out` is exclusively borrowed; bias/residual lengths were checked.
-    unsafe { gemm_raw(isa, threads, &mut s.pack, &g) };
+    unsafe { gemm_raw(isa, threads, &mut s.pack, &g) }
 }
 
 /// Geometry of the phase copy made by [`build_phases`].
@@ -345,8 +412,8 @@ struct PhaseGrid {
 
 /// Fills `s.conv_in` with the stride phases of the padded input (the planes split over up to
 /// `threads` threads) and `s.offsets` with the phase-grid offset of each im2col row
-/// `(ci, ky, kx)`.
-fn build_phases(isa: Isa, threads: usize, s: &mut Scratch, input: &[f32], shape: ConvShape) -> PhaseGrid {
+/// `(ci, ky, kx)`. Fails (with nothing written) when either cannot grow.
+fn build_phases(isa: Isa, threads: usize, s: &mut Scratch, input: &[f32], shape: ConvShape) -> Result<PhaseGrid> {
     let ConvShape { c_in, h, w, kh, kw, stride: st, pad, .. } = shape;
     let (hp, wp) = (h + 2 * pad, w + 2 * pad);
     let (hq, wq) = (hp.div_ceil(st), wp.div_ceil(st));
@@ -355,7 +422,7 @@ fn build_phases(isa: Isa, threads: usize, s: &mut Scratch, input: &[f32], shape:
     let n_grid = shape.out_h() * wq;
     let offsets = &mut s.offsets;
     offsets.clear();
-    offsets.reserve(c_in * kh * kw);
+    try_reserve(offsets, c_in * kh * kw, "the convolution's im2col row offsets")?;
     let mut max_off = 0;
     for ci in 0..c_in {
         for ky in 0..kh {
@@ -370,6 +437,7 @@ fn build_phases(isa: Isa, threads: usize, s: &mut Scratch, input: &[f32], shape:
     // Columns past `ow` of the last output row read a little past their plane; keep those reads
     // inside the buffer (they feed only dropped columns).
     let buf_len = (c_in * py_n * px_n * plane).max(max_off + n_grid);
+    s.conv_in.reserve(buf_len, "the convolution's phase copy of its input")?;
     let dst = s.conv_in.get(buf_len);
     let planes = c_in * py_n * px_n;
     let used = planes * plane;
@@ -378,7 +446,7 @@ fn build_phases(isa: Isa, threads: usize, s: &mut Scratch, input: &[f32], shape:
     par::run_split_mut(dst, planes, plane, parts, |(p0, p1), dst| {
         with_kernel!(isa, |tok| tok.vectorize(FillPhases { input, shape, py_n, px_n, hq, wq, planes: (p0, p1), dst }));
     });
-    PhaseGrid { wq, buf_len }
+    Ok(PhaseGrid { wq, buf_len })
 }
 
 /// Phase-copy floats below which another thread costs more than it saves.
@@ -405,14 +473,15 @@ unsafe fn conv_gemm_t(
     residual: Option<&[f32]>,
     relu: bool,
     out: &mut [f32],
-) {
+) -> Result<()> {
     let ConvShape { c_in, c_out, kh, kw, .. } = shape;
     let (oh, ow) = (shape.out_h(), shape.out_w());
     let k = c_in * kh * kw;
     let n_sp = oh * ow;
     let threads = ctx.thread_count();
-    let PhaseGrid { wq, buf_len } = build_phases(isa, threads, s, input, shape);
+    let PhaseGrid { wq, buf_len } = build_phases(isa, threads, s, input, shape)?;
     let panels = n_sp.div_ceil(mr);
+    s.conv_out.reserve(panels * mr * k + c_out * n_sp, "the transposed convolution's packed input and output")?;
     let packed = s.conv_out.get(panels * mr * k + c_out * n_sp);
     let (apack, cbuf) = packed.split_at_mut(panels * mr * k);
     let phases = &s.conv_in.get(buf_len)[..];
@@ -440,7 +509,7 @@ unsafe fn conv_gemm_t(
     };
     // Safety: A is `panels` packed panels of k x mr (just written), B the caller's packed W^T
     // for `isa`, C the n_sp x c_out staging buffer (disjoint from A).
-    unsafe { gemm_raw(isa, threads, &mut s.pack, &g) };
+    unsafe { gemm_raw(isa, threads, &mut s.pack, &g)? };
     // Transpose with the epilogue: out[co][j] = act(C'[j][co] + bias[co] + residual[co][j]),
     // output channels split over the threads.
     let cbuf = &cbuf[..];
@@ -457,6 +526,7 @@ unsafe fn conv_gemm_t(
             }
         }
     });
+    Ok(())
 }
 
 /// Packs im2col^T (`n_sp x k`) in the [`ASrc::Packed`] layout (panels of `mr` spatial rows, K

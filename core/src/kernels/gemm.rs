@@ -20,6 +20,7 @@
 
 use super::par::SendPtr;
 use super::{check_len, Act, AlignedBuf, Ctx, Epilogue, Narrow, Scratch};
+use crate::error::{expect_alloc, try_vec, Result};
 use alloc::vec::Vec;
 
 use crate::simd::{self, math, Isa, Simd, SimdOp, Widen};
@@ -655,6 +656,43 @@ impl GemmArgs {
 /// Floats of C one N block may cover when K takes several blocks (1 MB, half a typical L2).
 pub(super) const C_BLOCK_FLOATS: usize = 256 * 1024;
 
+/// The block sizes of [`gemm_block`] for one part, and the floats it takes from its packing buffer.
+struct BlockPlan {
+    kc_max: usize,
+    nc_max: usize,
+    /// The packed B block (0 when B is prepacked).
+    b_len: usize,
+    /// One widened A micro-panel (narrow A only).
+    a_len: usize,
+}
+
+fn block_plan<S: Kernel>(g: &GemmArgs, (m0, m1): (usize, usize), (n0, n1): (usize, usize)) -> BlockPlan {
+    let nr = S::NV * S::LANES;
+    let mr = g.mr::<S>();
+    let kc_max = k_block(S::KC, g.k);
+    // Narrow the N block when there are many rows, so that the C block (rows x NC) stays in L2
+    // between K blocks instead of going out to memory and back once per K block.
+    let nc_fit = (C_BLOCK_FLOATS / (m1 - m0).max(1)) / nr * nr;
+    let nc_max = S::NC.min(nc_fit.max(nr)).min((n1 - n0).div_ceil(nr) * nr);
+    // The packed B block, then (narrow A only) one widened A micro-panel of mr x kc.
+    let b_len = if matches!(g.b, BSrc::Prepacked { .. }) { 0 } else { kc_max * nc_max };
+    let a_len = if matches!(g.a, ASrc::Narrow { .. }) { mr * kc_max } else { 0 };
+    BlockPlan { kc_max, nc_max, b_len, a_len }
+}
+
+/// Floats [`gemm_part`] takes from its packing buffer for `rows x cols` of `g` on the kernel of
+/// `isa` (what the caller reserves before handing the part to a worker).
+pub(crate) fn part_pack_len(isa: Isa, g: &GemmArgs, rows: (usize, usize), cols: (usize, usize)) -> usize {
+    fn len<S: Kernel>(_: S, g: &GemmArgs, rows: (usize, usize), cols: (usize, usize)) -> usize {
+        let p = block_plan::<S>(g, rows, cols);
+        p.b_len + p.a_len
+    }
+    if rows.1 <= rows.0 || cols.1 <= cols.0 {
+        return 0;
+    }
+    with_kernel!(isa, |s| len(s, g, rows, cols))
+}
+
 /// Runs the blocked loop nest on rows `m0..m1` (`m0` a multiple of the panel height) and
 /// columns `n0..n1` (`n0` a multiple of NR).
 ///
@@ -671,17 +709,12 @@ unsafe fn gemm_block<S: Kernel>(
     let l = S::LANES;
     let nr = S::NV * l;
     let mr = g.mr::<S>();
-    let kc_max = k_block(S::KC, g.k);
-    // Narrow the N block when there are many rows, so that the C block (rows x NC) stays in L2
-    // between K blocks instead of going out to memory and back once per K block.
-    let nc_fit = (C_BLOCK_FLOATS / (m1 - m0).max(1)) / nr * nr;
-    let nc_max = S::NC.min(nc_fit.max(nr)).min((n1 - n0).div_ceil(nr) * nr);
+    let BlockPlan { kc_max, nc_max, b_len, a_len } = block_plan::<S>(g, (m0, m1), (n0, n1));
     let prepacked = matches!(g.b, BSrc::Prepacked { .. });
     let m_pad = g.m.div_ceil(mr) * mr;
     let n_pad = padded_n(g.n, nr, l);
-    // The packed B block, then (narrow A only) one widened A micro-panel of mr x kc.
-    let b_len = if prepacked { 0 } else { kc_max * nc_max };
-    let a_len = if matches!(g.a, ASrc::Narrow { .. }) { mr * kc_max } else { 0 };
+    // The packed B block, then (narrow A only) one widened A micro-panel of mr x kc (reserved by
+    // `run_parts` or `gemm_part`'s caller, so `get` does not allocate).
     let (pack, wide) = if b_len + a_len == 0 {
         (core::ptr::null_mut(), core::ptr::null_mut())
     } else {
@@ -809,13 +842,14 @@ pub(super) fn plan_split(m: usize, n: usize, k: usize, mr: usize, nr: usize, lan
     }
 }
 
-/// Runs a validated problem on `threads` threads.
+/// Runs a validated problem on `threads` threads. Fails only when a packing buffer cannot grow
+/// (`OutOfMemory`, before any part runs).
 ///
 /// # Safety
 /// `g` must describe valid memory for the full problem.
-pub(crate) unsafe fn gemm_raw(isa: Isa, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) {
+pub(crate) unsafe fn gemm_raw(isa: Isa, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) -> Result<()> {
     if g.m == 0 || g.n == 0 {
-        return;
+        return Ok(());
     }
     with_kernel!(isa, |s| {
         // Safety: forwarded contract.
@@ -826,7 +860,8 @@ pub(crate) unsafe fn gemm_raw(isa: Isa, threads: usize, pack: &mut Vec<AlignedBu
 /// Rows `rows.0..rows.1` (`rows.0` a multiple of the A panel height) and columns
 /// `cols.0..cols.1` (`cols.0` a multiple of NR) of a validated problem on this thread, packing
 /// into `buf`: the share of one part when the caller splits the work itself. Every element is
-/// computed as by [`gemm_raw`].
+/// computed as by [`gemm_raw`]. `buf` should hold [`part_pack_len`] floats (reserved by the
+/// caller); otherwise it grows here, infallibly.
 ///
 /// # Safety
 /// `g` must describe valid memory for the full problem, and no other thread may access that
@@ -843,20 +878,26 @@ pub(crate) unsafe fn gemm_part(isa: Isa, buf: &mut AlignedBuf, g: &GemmArgs, row
 
 /// # Safety
 /// `g` must describe valid memory for the full problem.
-unsafe fn gemm_split<S: Kernel>(s: S, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) {
+unsafe fn gemm_split<S: Kernel>(s: S, threads: usize, pack: &mut Vec<AlignedBuf>, g: &GemmArgs) -> Result<()> {
     let split = plan_split(g.m, g.n, g.k, g.mr::<S>(), S::NV * S::LANES, S::LANES, threads);
     let (ranges, by_n) = match split {
         Split::N(r) => (r, true),
         Split::M(r) => (r, false),
     };
+    let need = |g: &GemmArgs, rows, cols| {
+        let p = block_plan::<S>(g, rows, cols);
+        p.b_len + p.a_len
+    };
     // Safety: `gemm_block` writes only the rows/columns it is given and the parts are disjoint;
     // `g` describes the whole problem (forwarded contract).
-    unsafe { run_parts(pack, g, &ranges, by_n, |buf, g, rows, cols| gemm_block(s, buf, g, rows, cols)) }
+    unsafe { run_parts(pack, g, &ranges, by_n, need, |buf, g, rows, cols| gemm_block(s, buf, g, rows, cols)) }
 }
 
 /// Runs `block` on each part of C a split gives (`ranges` along N when `by_n`, else along M),
 /// part 0 on this thread and the others on the worker pool (`par`; sequentially without
-/// `std`), one packing buffer per part. Shared by the f32 and the bf16 / AMX GEMMs.
+/// `std`), one packing buffer per part. Shared by the f32 and the bf16 / AMX GEMMs. Each part's
+/// buffer is first grown (fallibly, on this thread) to the `need(g, rows, cols)` floats its
+/// block takes, so nothing allocates once the parts run; `OutOfMemory` runs none of them.
 ///
 /// # Safety
 /// `block(buf, g, rows, cols)` must be sound to run concurrently on disjoint parts of `g`'s
@@ -866,23 +907,29 @@ pub(super) unsafe fn run_parts<G: Copy + GemmProblem>(
     g: &G,
     ranges: &[(usize, usize)],
     by_n: bool,
+    need: impl Fn(&G, (usize, usize), (usize, usize)) -> usize,
     block: impl Fn(&mut AlignedBuf, &G, (usize, usize), (usize, usize)) + Copy + Send + Sync,
-) {
+) -> Result<()> {
     if pack.len() < ranges.len() {
         pack.resize_with(ranges.len(), AlignedBuf::default);
     }
     let (m, n) = g.mn();
     let part = |i: usize| if by_n { ((0, m), ranges[i]) } else { (ranges[i], (0, n)) };
+    for (i, buf) in pack[..ranges.len()].iter_mut().enumerate() {
+        let (rows, cols) = part(i);
+        buf.reserve(need(g, rows, cols), "the GEMM packing buffer")?;
+    }
     if ranges.len() == 1 {
         let (rows, cols) = part(0);
         block(&mut pack[0], g, rows, cols);
-        return;
+        return Ok(());
     }
     let gp = SendPtr(*g);
     super::par::run_mut(&mut pack[..ranges.len()], move |i, buf| {
         let (rows, cols) = part(i);
         block(buf, &gp.get(), rows, cols)
     });
+    Ok(())
 }
 
 /// A GEMM problem's output shape (for [`run_parts`]).
@@ -900,7 +947,8 @@ impl GemmProblem for GemmArgs {
 /// `C[m x n] = act(A[m x k] * B[k x n] + bias + residual)`, all row-major with the given row
 /// strides. See [`Epilogue`] for the epilogue; `k == 0` gives `act(bias + residual)`.
 ///
-/// Panics when a slice is too short for its shape and stride, or a stride is below its width.
+/// Panics when a slice is too short for its shape and stride, or a stride is below its width,
+/// and when the scratch cannot grow ([`try_gemm`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm(
     ctx: &Ctx,
@@ -916,8 +964,28 @@ pub fn gemm(
     ldc: usize,
     epi: Epilogue,
 ) {
+    expect_alloc(try_gemm(ctx, s, m, n, k, a, lda, b, ldb, c, ldc, epi))
+}
+
+/// [`gemm`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error (and C
+/// untouched) when the scratch's packing buffers cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_gemm(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    epi: Epilogue,
+) -> Result<()> {
     if m == 0 || n == 0 {
-        return;
+        return Ok(());
     }
     assert!(lda >= k, "tmnet-lite gemm: lda ({lda}) < k ({k})");
     assert!(ldb >= n, "tmnet-lite gemm: ldb ({ldb}) < n ({n})");
@@ -1005,17 +1073,24 @@ pub struct PackedMatrix {
 
 impl PackedMatrix {
     /// Packs row-major `a` (`m x k`, row stride `lda`) for the kernel of `isa` (an unavailable
-    /// ISA packs for the generic kernel). Panics when `a` is too short or `lda < k`.
+    /// ISA packs for the generic kernel). Panics when `a` is too short or `lda < k`, and when the
+    /// packed matrix cannot be allocated ([`PackedMatrix::try_new`] returns that as an error).
     pub fn new(isa: Isa, m: usize, k: usize, a: &[f32], lda: usize) -> Self {
+        expect_alloc(Self::try_new(isa, m, k, a, lda))
+    }
+
+    /// [`PackedMatrix::new`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory)
+    /// error when the packed matrix cannot be allocated.
+    pub fn try_new(isa: Isa, m: usize, k: usize, a: &[f32], lda: usize) -> Result<Self> {
         let isa = super::effective(isa);
         assert!(lda >= k, "tmnet-lite PackedMatrix: lda ({lda}) < k ({k})");
         if m > 0 && k > 0 {
             check_len("a", a.len(), (m - 1) * lda + k);
         }
         let mr = kernel_mr(isa);
-        let mut data = alloc::vec![0.0; m.div_ceil(mr) * mr * k];
+        let mut data = try_vec(m.div_ceil(mr) * mr * k, 0.0, "a packed weight matrix")?;
         pack_a(mr, kernel_kc(isa, k), m, k, a, lda, &mut data);
-        PackedMatrix { isa, mr, m, k, data }
+        Ok(PackedMatrix { isa, mr, m, k, data })
     }
 
     /// Rows (`m`).
@@ -1046,7 +1121,8 @@ impl PackedMatrix {
 /// [`gemm`] with a pre-packed A: `C[m x n] = act(A * B + bias + residual)`, `m x k` taken from
 /// `a`. Runs on the ISA `a` was packed for (so `ctx.isa` only matters when it is the same).
 ///
-/// Panics when a slice is too short for its shape and stride.
+/// Panics when a slice is too short for its shape and stride, and when the scratch cannot grow
+/// ([`try_gemm_packed`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_packed(
     ctx: &Ctx,
@@ -1059,9 +1135,26 @@ pub fn gemm_packed(
     ldc: usize,
     epi: Epilogue,
 ) {
+    expect_alloc(try_gemm_packed(ctx, s, a, n, b, ldb, c, ldc, epi))
+}
+
+/// [`gemm_packed`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error
+/// (and C untouched) when the scratch's packing buffers cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_gemm_packed(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    a: &PackedMatrix,
+    n: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    epi: Epilogue,
+) -> Result<()> {
     let (m, k) = (a.m, a.k);
     if m == 0 || n == 0 {
-        return;
+        return Ok(());
     }
     check_operands("gemm_packed", (m, n, k), b.len(), ldb, c.len(), ldc, &epi);
     let g = GemmArgs {
@@ -1087,7 +1180,8 @@ pub fn gemm_packed(
 /// nest the same, so the result is bit for bit that of [`gemm`] on the widened matrix.
 ///
 /// Panics when a slice is too short for its shape and stride (for int8, fewer than `m` scales),
-/// or a stride is below its width.
+/// or a stride is below its width, and when the scratch cannot grow ([`try_gemm_narrow`]
+/// returns that as an error).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_narrow(
     ctx: &Ctx,
@@ -1103,8 +1197,28 @@ pub fn gemm_narrow(
     ldc: usize,
     epi: Epilogue,
 ) {
+    expect_alloc(try_gemm_narrow(ctx, s, m, n, k, a, lda, b, ldb, c, ldc, epi))
+}
+
+/// [`gemm_narrow`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error
+/// (and C untouched) when the scratch's packing buffers cannot grow.
+#[allow(clippy::too_many_arguments)]
+pub fn try_gemm_narrow(
+    ctx: &Ctx,
+    s: &mut Scratch,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Narrow<'_>,
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    epi: Epilogue,
+) -> Result<()> {
     if m == 0 || n == 0 {
-        return;
+        return Ok(());
     }
     assert!(lda >= k, "tmnet-lite gemm_narrow: lda ({lda}) < k ({k})");
     if k > 0 {

@@ -29,6 +29,14 @@
 //!
 //! The functions panic (with a message naming the argument) when a slice is shorter than the
 //! shapes require; that is a caller bug, never undefined behaviour.
+//!
+//! Memory: the GEMMs and convolutions grow the [`Scratch`] they are given (packing buffers, the
+//! phase copy, Winograd buffers) and the prepared weights ([`PackedMatrix`], [`ConvWeights`])
+//! allocate once. Each `try_` variant ([`try_gemm`], [`try_conv2d_prepared`],
+//! [`PackedMatrix::try_new`], ...) reserves all of that fallibly, on the calling thread, before
+//! any work starts, and returns [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) when
+//! the allocator refuses; the engine uses those. The plain variants panic with that error's
+//! message instead (they used to abort). Nothing inside the loop nests allocates.
 
 mod act;
 #[cfg(target_arch = "x86_64")]
@@ -52,9 +60,9 @@ use crate::simd::{self, Isa};
 #[cfg(target_arch = "x86_64")]
 pub use amx::KERNEL_NAME as AMX_BF16_KERNEL_NAME;
 #[cfg(target_arch = "x86_64")]
-pub use bf16::{gemm_bf16, Bf16Kernel, Bf16Matrix, KERNEL_NAME as BF16_KERNEL_NAME};
-pub use conv::{conv2d, conv2d_narrow, conv2d_prepared, ConvAlgo, ConvWeights};
-pub use gemm::{gemm, gemm_narrow, gemm_packed, PackedMatrix};
+pub use bf16::{gemm_bf16, try_gemm_bf16, Bf16Kernel, Bf16Matrix, KERNEL_NAME as BF16_KERNEL_NAME};
+pub use conv::{conv2d, conv2d_narrow, conv2d_prepared, try_conv2d, try_conv2d_narrow, try_conv2d_prepared, ConvAlgo, ConvWeights};
+pub use gemm::{gemm, gemm_narrow, gemm_packed, try_gemm, try_gemm_narrow, try_gemm_packed, PackedMatrix};
 pub use gemv::gemv;
 pub use pool::{global_avg_pool, max_pool2d, max_pool2d_ctx};
 
@@ -273,9 +281,30 @@ struct AlignedBuf {
 }
 
 impl AlignedBuf {
-    /// A 64-byte-aligned slice of `len` floats (contents unspecified).
+    /// Floats kept beyond the usable part, so that it can start on a 64-byte boundary.
+    const PAD: usize = 16;
+
+    /// Grows the buffer (fallibly) so that [`AlignedBuf::get`] of up to `len` floats does not
+    /// allocate. Every kernel reserves its buffers this way on the calling thread before it
+    /// starts (and before it hands parts to the workers).
+    fn reserve(&mut self, len: usize, what: &str) -> crate::error::Result<()> {
+        if len == 0 {
+            // Nothing will be taken (e.g. a GEMM whose B is prepacked).
+            return Ok(());
+        }
+        let want = len.saturating_add(Self::PAD);
+        if self.data.len() < want {
+            let more = want - self.data.len();
+            crate::error::try_reserve(&mut self.data, more, what)?;
+            self.data.resize(want, 0.0);
+        }
+        Ok(())
+    }
+
+    /// A 64-byte-aligned slice of `len` floats (contents unspecified). Allocates only when the
+    /// kernel did not [`AlignedBuf::reserve`] `len` first.
     fn get(&mut self, len: usize) -> &mut [f32] {
-        const PAD: usize = 16;
+        const PAD: usize = AlignedBuf::PAD;
         if self.data.len() < len + PAD {
             self.data.resize(len + PAD, 0.0);
         }

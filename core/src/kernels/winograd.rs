@@ -12,9 +12,10 @@
 
 use alloc::vec::Vec;
 
-use super::gemm::{gemm_part, gemm_raw, kernel_kc, kernel_mr, pack_a, with_kernel, ASrc, BSrc, GemmArgs};
+use super::gemm::{gemm_part, kernel_kc, kernel_mr, pack_a, part_pack_len, with_kernel, ASrc, BSrc, GemmArgs};
 use super::par::{self, SendPtr};
 use super::{Act, AlignedBuf, ConvShape, Ctx, Scratch};
+use crate::error::{try_vec, Result};
 use crate::simd::{math, Isa, Simd, SimdOp};
 
 /// `U[xi] = G g G^T` for every (co, ci), each of the 16 `c_out x c_in` matrices packed for the
@@ -30,9 +31,9 @@ pub(crate) struct WinogradWeights {
 
 impl WinogradWeights {
     /// `weight` is `c_out x c_in x 3 x 3` (checked by the caller).
-    pub fn new(isa: Isa, c_out: usize, c_in: usize, weight: &[f32]) -> Self {
+    pub fn new(isa: Isa, c_out: usize, c_in: usize, weight: &[f32]) -> Result<Self> {
         let mr = kernel_mr(isa);
-        let mut u = alloc::vec![0.0f32; 16 * c_out * c_in];
+        let mut u = try_vec(16 * c_out * c_in, 0.0f32, "a convolution's Winograd-transformed weights")?;
         let plane = c_out * c_in;
         for co in 0..c_out {
             for ci in 0..c_in {
@@ -56,12 +57,12 @@ impl WinogradWeights {
             }
         }
         let stride = c_out.div_ceil(mr) * mr * c_in;
-        let mut data = alloc::vec![0.0f32; 16 * stride];
+        let mut data = try_vec(16 * stride, 0.0f32, "a convolution's packed Winograd weights")?;
         for xi in 0..16 {
             let dst = &mut data[xi * stride..(xi + 1) * stride];
             pack_a(mr, kernel_kc(isa, c_in), c_out, c_in, &u[xi * plane..(xi + 1) * plane], c_in, dst);
         }
-        WinogradWeights { isa, mr, stride, data }
+        Ok(WinogradWeights { isa, mr, stride, data })
     }
 
     /// Bytes of transformed weights held.
@@ -95,7 +96,37 @@ impl Geom {
     fn qh(&self) -> usize {
         2 * self.rows + 2
     }
+
+    /// Floats of the band's `Q`, `V` and `M`.
+    fn q_len(&self) -> usize {
+        self.c_in * self.qh() * 2 * self.qw
+    }
+    fn v_len(&self) -> usize {
+        16 * self.c_in * self.tiles()
+    }
+    fn m_len(&self) -> usize {
+        16 * self.c_out * self.tiles()
+    }
+
+    /// The GEMM of one `xi` (`M[xi] = U[xi] * V[xi]`) with the given base pointers.
+    fn gemm_args(&self, ww: &WinogradWeights, a: *const f32, v: *const f32, m: *mut f32) -> GemmArgs {
+        let t = self.tiles();
+        GemmArgs {
+            m: self.c_out,
+            n: t,
+            k: self.c_in,
+            a: ASrc::Packed { ptr: a, mr: ww.mr },
+            b: BSrc::Dense { ptr: v, ldb: t },
+            c: m,
+            ldc: t,
+            bias: core::ptr::null(),
+            res: core::ptr::null(),
+            act: Act::None,
+        }
+    }
 }
+
+const WHAT: &str = "the Winograd convolution's transformed input and output";
 
 /// Per-worker buffers: the band's `Q`, `V`, `M` and a GEMM packing buffer.
 #[derive(Default, Debug)]
@@ -137,7 +168,7 @@ pub(crate) fn conv3x3(
     residual: Option<&[f32]>,
     relu: bool,
     out: &mut [f32],
-) {
+) -> Result<()> {
     let (h, w) = (shape.h, shape.w);
     let (th, tw) = (h.div_ceil(2), w.div_ceil(2));
     let (c_in, c_out) = (shape.c_in, shape.c_out);
@@ -154,9 +185,29 @@ pub(crate) fn conv3x3(
         let nb = th.div_ceil(budget_rows);
         for b in 0..nb {
             let (r0, r1) = share(th, nb, b);
-            split_by_channels(threads, s, input, geom(r0, r1 - r0), ww, bias, residual, relu, out);
+            split_by_channels(threads, s, input, geom(r0, r1 - r0), ww, bias, residual, relu, out)?;
         }
-        return;
+        return Ok(());
+    }
+    // Every worker's buffers, grown here for its largest band, so the bands allocate nothing.
+    for (i, buf) in s.wino[..threads].iter_mut().enumerate() {
+        let (r0, r1) = share(th, threads, i);
+        let nb = (r1 - r0).div_ceil(budget_rows);
+        let (mut q, mut v, mut m, mut pack) = (0, 0, 0, 0);
+        for b in 0..nb {
+            let (b0, b1) = share(r1 - r0, nb, b);
+            let g = geom(r0 + b0, b1 - b0);
+            let args = g.gemm_args(ww, ww.data.as_ptr(), core::ptr::null(), core::ptr::null_mut());
+            (q, v, m) = (q.max(g.q_len()), v.max(g.v_len()), m.max(g.m_len()));
+            pack = pack.max(part_pack_len(ww.isa, &args, (0, c_out), (0, g.tiles())));
+        }
+        buf.q.reserve(q, WHAT)?;
+        buf.v.reserve(v, WHAT)?;
+        buf.m.reserve(m, WHAT)?;
+        if buf.pack.is_empty() {
+            buf.pack.push(AlignedBuf::default());
+        }
+        buf.pack[0].reserve(pack, "the GEMM packing buffer")?;
     }
     let outp = SendPtr(out.as_mut_ptr());
     par::run_mut(&mut s.wino[..threads], |i, buf| {
@@ -170,6 +221,7 @@ pub(crate) fn conv3x3(
             unsafe { band_conv(ww, input, geom(r0 + b0, b1 - b0), bias, residual, relu, o, buf) };
         }
     });
+    Ok(())
 }
 
 /// `range(i)` of `n` units cut into `parts` nearly equal contiguous ranges.
@@ -179,7 +231,8 @@ fn share(n: usize, parts: usize, i: usize) -> (usize, usize) {
 
 /// One band on `threads` threads: `Q` and the input transform split by input channel, then the
 /// 16 GEMMs and the output transform by panels of output channels (rows of the packed
-/// weights), each part with its own GEMM packing buffer.
+/// weights), each part with its own GEMM packing buffer. Every buffer is reserved before the
+/// first part runs.
 #[allow(clippy::too_many_arguments)]
 fn split_by_channels(
     threads: usize,
@@ -191,12 +244,26 @@ fn split_by_channels(
     residual: Option<&[f32]>,
     relu: bool,
     out: &mut [f32],
-) {
+) -> Result<()> {
     let isa = ww.isa;
     let t = g.tiles();
     let (qh, qw) = (g.qh(), g.qw);
     let q_ch = qh * 2 * qw;
+    let mr = ww.mr;
+    let panels = g.c_out.div_ceil(mr);
+    let pack_parts = threads.min(panels).max(1);
+    if s.pack.len() < pack_parts {
+        s.pack.resize_with(pack_parts, AlignedBuf::default);
+    }
+    let sizing = g.gemm_args(ww, ww.data.as_ptr(), core::ptr::null(), core::ptr::null_mut());
+    for (i, pack) in s.pack[..pack_parts].iter_mut().enumerate() {
+        let (p0, p1) = share(panels, pack_parts, i);
+        pack.reserve(part_pack_len(isa, &sizing, (p0 * mr, (p1 * mr).min(g.c_out)), (0, t)), "the GEMM packing buffer")?;
+    }
     let buf = &mut s.wino[0];
+    buf.q.reserve(g.q_len(), WHAT)?;
+    buf.v.reserve(g.v_len(), WHAT)?;
+    buf.m.reserve(g.m_len(), WHAT)?;
     let q = SendPtr(buf.q.get(g.c_in * q_ch).as_mut_ptr());
     let v = SendPtr(buf.v.get(16 * g.c_in * t).as_mut_ptr());
     let m = SendPtr(buf.m.get(16 * g.c_out * t).as_mut_ptr());
@@ -211,12 +278,7 @@ fn split_by_channels(
         // V holds 16 x c_in x t floats and this part writes only its channels' rows.
         with_kernel!(isa, |tok| tok.vectorize(InputTransform { q: qi, v, g, ci: (ci0, ci1) }));
     });
-    let mr = ww.mr;
-    let panels = g.c_out.div_ceil(mr);
-    let parts = threads.min(panels).max(1);
-    if s.pack.len() < parts {
-        s.pack.resize_with(parts, AlignedBuf::default);
-    }
+    let parts = pack_parts;
     let outp = SendPtr(out.as_mut_ptr());
     par::run_mut(&mut s.pack[..parts], |i, pack| {
         let (v, m, o) = (v.get(), m.get(), outp.get());
@@ -247,9 +309,11 @@ fn split_by_channels(
         let op = OutputTransform { m, g, co: rows, bias, residual, relu, out: o };
         with_kernel!(isa, |tok| tok.vectorize(op));
     });
+    Ok(())
 }
 
-/// One band: fill `Q`, input transform, 16 GEMMs, output transform.
+/// One band: fill `Q`, input transform, 16 GEMMs, output transform. `buf` was reserved for the
+/// band by [`conv3x3`] (its buffers only grow here, infallibly, if that was not done).
 ///
 /// # Safety
 /// `out` must be valid for writing output rows `2 g.ty0 .. 2 (g.ty0 + g.rows)` (clipped to `h`)
@@ -282,21 +346,11 @@ unsafe fn band_conv(
         // Safety: xi < 16 and each buffer holds 16 such blocks.
         let (a_xi, v_xi, m_xi) =
             unsafe { (ww.data.as_ptr().add(xi * ww.stride), v_ptr.add(xi * g.c_in * t), m_ptr.add(xi * g.c_out * t)) };
-        let args = GemmArgs {
-            m: g.c_out,
-            n: t,
-            k: g.c_in,
-            a: ASrc::Packed { ptr: a_xi, mr: ww.mr },
-            b: BSrc::Dense { ptr: v_xi, ldb: t },
-            c: m_xi,
-            ldc: t,
-            bias: core::ptr::null(),
-            res: core::ptr::null(),
-            act: Act::None,
-        };
+        let args = g.gemm_args(ww, a_xi, v_xi, m_xi);
         // Safety: A is a packed c_out x c_in matrix for `isa`'s kernel (mr matches), B is the
-        // c_in x t block of V, C the c_out x t block of M (disjoint from V and A).
-        unsafe { gemm_raw(isa, 1, &mut buf.pack, &args) };
+        // c_in x t block of V, C the c_out x t block of M (disjoint from V and A); the whole
+        // problem on this thread (what `gemm_raw` on one thread does).
+        unsafe { gemm_part(isa, &mut buf.pack[0], &args, (0, g.c_out), (0, t)) };
     }
     let m = buf.m.get(16 * g.c_out * t).as_ptr();
     let op = OutputTransform { m, g, co: (0, g.c_out), bias, residual, relu, out };

@@ -5,9 +5,11 @@
 
 use alloc::vec::Vec;
 
+use crate::error::{expect_alloc, try_with_capacity, Result};
+
 /// Undirected edge keys `min << 32 | max` of the three sides of every (live) face, in face order.
-pub(crate) fn edge_keys(faces: &[[u32; 3]], alive: Option<&[bool]>) -> Vec<u64> {
-    let mut out = Vec::with_capacity(faces.len() * 3);
+pub(crate) fn edge_keys(faces: &[[u32; 3]], alive: Option<&[bool]>) -> Result<Vec<u64>> {
+    let mut out = try_with_capacity(faces.len() * 3, "the mesh's edge keys")?;
     for (i, f) in faces.iter().enumerate() {
         if let Some(alive) = alive {
             if !alive.get(i).copied().unwrap_or(false) {
@@ -18,7 +20,7 @@ pub(crate) fn edge_keys(faces: &[[u32; 3]], alive: Option<&[bool]>) -> Vec<u64> 
             out.push(edge_key(a, b));
         }
     }
-    out
+    Ok(out)
 }
 
 #[inline]
@@ -33,23 +35,41 @@ pub(crate) fn edge_from_key(k: u64) -> [u32; 2] {
 }
 
 /// Undirected edges `[a, b]` (`a <= b`) used by exactly one live face, sorted ascending.
+/// Panics when the edge list cannot be allocated (the pipeline's stages return an
+/// [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error instead).
 pub fn boundary_edges(faces: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 2]> {
-    let mut keys = edge_keys(faces, Some(alive));
+    expect_alloc(try_boundary_edges(faces, alive))
+}
+
+/// [`boundary_edges`] with fallible allocation.
+pub(crate) fn try_boundary_edges(faces: &[[u32; 3]], alive: &[bool]) -> Result<Vec<[u32; 2]>> {
+    let mut keys = edge_keys(faces, Some(alive))?;
     keys.sort_unstable();
-    let mut out = Vec::new();
+    // The keys used once: counted, then collected into a list of exactly that length.
+    let n = single_keys(&keys).count();
+    let mut out = try_with_capacity(n, "the boundary edges")?;
+    out.extend(single_keys(&keys).map(edge_from_key));
+    Ok(out)
+}
+
+/// The keys that appear exactly once in the sorted `keys`, ascending.
+fn single_keys(keys: &[u64]) -> impl Iterator<Item = u64> + '_ {
     let mut i = 0;
-    while i < keys.len() {
-        let k = keys[i];
-        let mut j = i + 1;
-        while j < keys.len() && keys[j] == k {
-            j += 1;
+    core::iter::from_fn(move || {
+        while i < keys.len() {
+            let k = keys[i];
+            let mut j = i + 1;
+            while j < keys.len() && keys[j] == k {
+                j += 1;
+            }
+            let once = j - i == 1;
+            i = j;
+            if once {
+                return Some(k);
+            }
         }
-        if j - i == 1 {
-            out.push(edge_from_key(k));
-        }
-        i = j;
-    }
-    out
+        None
+    })
 }
 
 /// Number of connected components of the graph formed by the boundary edges (a closed mesh has 0;

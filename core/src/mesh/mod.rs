@@ -4,12 +4,19 @@
 //! indices each). The topology-modification stages do not delete faces from the array; they keep a
 //! per-face `alive` mask next to the template's face array (see [`crate::topology`]), and
 //! [`Mesh::compact`] / [`Mesh::from_alive`] turn that into an output mesh.
+//!
+//! Memory: [`Mesh::compact`] and the `try_` writers ([`obj::try_write`], [`ply::try_write_binary`],
+//! [`ply::try_write_ascii`], and the `_with_face_scalar` writers) return an
+//! [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error when their buffers cannot be
+//! allocated; the plain writers panic with it. The statistics (`edge_count`, `boundary_loop_count`,
+//! `euler_characteristic`, ...) and [`Mesh::from_alive`] are not on the inference path and
+//! allocate infallibly.
 #![forbid(unsafe_code)]
 
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::error::{bail, Result};
+use crate::error::{bail, expect_alloc, try_collect, try_vec, try_with_capacity, Result};
 
 pub mod edges;
 pub mod obj;
@@ -67,7 +74,7 @@ impl Mesh {
 
     /// Number of distinct undirected edges `{a, b}` of the faces (each face contributes its three sides).
     pub fn edge_count(&self) -> usize {
-        let mut e = edges::edge_keys(&self.faces, None);
+        let mut e = expect_alloc(edges::edge_keys(&self.faces, None));
         e.sort_unstable();
         e.dedup();
         e.len()
@@ -116,7 +123,8 @@ impl Mesh {
     ///
     /// Face order is kept; kept vertices keep their relative order. `alive` must have one entry per
     /// face ([`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions) otherwise); a live face with an
-    /// out-of-range index is a [`ErrorKind::DegenerateMesh`](crate::ErrorKind::DegenerateMesh) error.
+    /// out-of-range index is a [`ErrorKind::DegenerateMesh`](crate::ErrorKind::DegenerateMesh) error,
+    /// arrays that cannot be allocated an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) one.
     pub fn compact(positions: &[[f32; 3]], faces: &[[u32; 3]], alive: &[bool]) -> Result<Mesh> {
         Ok(Self::compact_with_maps(positions, faces, alive)?.mesh)
     }
@@ -142,8 +150,9 @@ impl Mesh {
         }
         let n = positions.len();
         const UNUSED: u32 = u32::MAX;
-        let mut remap = vec![UNUSED; n];
-        let mut face_ids = Vec::new();
+        const WHAT: &str = "the compacted mesh";
+        let mut remap = try_vec(n, UNUSED, WHAT)?;
+        let mut face_ids = try_with_capacity(alive.iter().filter(|&&a| a).count(), WHAT)?;
         for (i, (f, &a)) in faces.iter().zip(alive).enumerate() {
             if !a {
                 continue;
@@ -160,8 +169,9 @@ impl Mesh {
             }
             face_ids.push(i as u32);
         }
-        let mut vertex_ids = Vec::new();
-        let mut new_positions = Vec::new();
+        let used = remap.iter().filter(|&&s| s != UNUSED).count();
+        let mut vertex_ids = try_with_capacity(used, WHAT)?;
+        let mut new_positions = try_with_capacity(used, WHAT)?;
         for (v, slot) in remap.iter_mut().enumerate() {
             if *slot != UNUSED {
                 *slot = vertex_ids.len() as u32;
@@ -169,13 +179,13 @@ impl Mesh {
                 new_positions.push(positions[v]);
             }
         }
-        let new_faces = face_ids
-            .iter()
-            .map(|&i| {
+        let new_faces = try_collect(
+            face_ids.iter().map(|&i| {
                 let f = faces[i as usize];
                 [remap[f[0] as usize], remap[f[1] as usize], remap[f[2] as usize]]
-            })
-            .collect();
+            }),
+            WHAT,
+        )?;
         Ok(Compacted {
             mesh: Mesh {
                 positions: new_positions,

@@ -25,33 +25,49 @@ use alloc::string::String;
 use alloc::vec::Vec;
 use core::fmt::Write as _;
 
+use super::obj::{room, MAX_LINE};
 use super::Mesh;
-use crate::error::{bail, Result};
+use crate::error::{bail, expect_alloc, oom, try_with_capacity, Result};
 
 /// Binary little-endian PLY with `float x, y, z` vertices and `list uchar int vertex_indices` faces.
+/// Panics when the bytes cannot be allocated ([`try_write_binary`] returns that as an error).
 pub fn write_binary(mesh: &Mesh) -> Vec<u8> {
+    expect_alloc(binary(mesh, None))
+}
+
+/// ASCII PLY with the same elements and properties as [`write_binary`]. Panics when the text
+/// cannot be allocated ([`try_write_ascii`] returns that as an error).
+pub fn write_ascii(mesh: &Mesh) -> Vec<u8> {
+    expect_alloc(ascii(mesh, None))
+}
+
+/// [`write_binary`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error
+/// when the bytes cannot be allocated.
+pub fn try_write_binary(mesh: &Mesh) -> Result<Vec<u8>> {
     binary(mesh, None)
 }
 
-/// ASCII PLY with the same elements and properties as [`write_binary`].
-pub fn write_ascii(mesh: &Mesh) -> Vec<u8> {
+/// [`write_ascii`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error when
+/// the text cannot be allocated.
+pub fn try_write_ascii(mesh: &Mesh) -> Result<Vec<u8>> {
     ascii(mesh, None)
 }
 
 /// [`write_binary`] plus one `float` property per face (e.g. the predicted error), named `name`.
 ///
 /// `name` must be 1..=64 ASCII letters, digits or `_` and not `vertex_indices`; `values` must have one
-/// entry per face. Both are [`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions) errors.
-/// (MeshLab shows a face property named `quality` as face quality.)
+/// entry per face. Both are [`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions) errors;
+/// bytes that cannot be allocated are an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory)
+/// error. (MeshLab shows a face property named `quality` as face quality.)
 pub fn write_binary_with_face_scalar(mesh: &Mesh, name: &str, values: &[f32]) -> Result<Vec<u8>> {
     check_scalar(mesh, name, values)?;
-    Ok(binary(mesh, Some((name, values))))
+    binary(mesh, Some((name, values)))
 }
 
 /// [`write_ascii`] plus one `float` property per face; see [`write_binary_with_face_scalar`].
 pub fn write_ascii_with_face_scalar(mesh: &Mesh, name: &str, values: &[f32]) -> Result<Vec<u8>> {
     check_scalar(mesh, name, values)?;
-    Ok(ascii(mesh, Some((name, values))))
+    ascii(mesh, Some((name, values)))
 }
 
 fn check_scalar(mesh: &Mesh, name: &str, values: &[f32]) -> Result<()> {
@@ -92,10 +108,11 @@ fn header(mesh: &Mesh, format: &str, scalar: Option<&str>) -> String {
     h
 }
 
-fn binary(mesh: &Mesh, scalar: Option<(&str, &[f32])>) -> Vec<u8> {
+fn binary(mesh: &Mesh, scalar: Option<(&str, &[f32])>) -> Result<Vec<u8>> {
     let h = header(mesh, "binary_little_endian", scalar.map(|s| s.0));
     let per_face = 13 + if scalar.is_some() { 4 } else { 0 };
-    let mut out = Vec::with_capacity(h.len() + mesh.positions.len() * 12 + mesh.faces.len() * per_face);
+    let len = mesh.positions.len().saturating_mul(12).saturating_add(mesh.faces.len().saturating_mul(per_face)).saturating_add(h.len());
+    let mut out = try_with_capacity(len, "the PLY bytes")?;
     out.extend_from_slice(h.as_bytes());
     for p in &mesh.positions {
         for c in p {
@@ -111,21 +128,25 @@ fn binary(mesh: &Mesh, scalar: Option<(&str, &[f32])>) -> Vec<u8> {
             out.extend_from_slice(&values[i].to_le_bytes());
         }
     }
-    out
+    Ok(out)
 }
 
-fn ascii(mesh: &Mesh, scalar: Option<(&str, &[f32])>) -> Vec<u8> {
+fn ascii(mesh: &Mesh, scalar: Option<(&str, &[f32])>) -> Result<Vec<u8>> {
+    const WHAT: &str = "the PLY text";
     let mut s = header(mesh, "ascii", scalar.map(|s| s.0));
-    s.reserve(mesh.positions.len() * 36 + mesh.faces.len() * 24);
+    let guess = (mesh.positions.len() * 36 + mesh.faces.len() * 24).max(MAX_LINE);
+    s.try_reserve(guess).map_err(|_| oom(s.len().saturating_add(guess), &WHAT))?;
     for p in &mesh.positions {
+        room(&mut s, MAX_LINE, WHAT)?;
         let _ = writeln!(s, "{:?} {:?} {:?}", p[0], p[1], p[2]);
     }
     for (i, f) in mesh.faces.iter().enumerate() {
+        room(&mut s, MAX_LINE, WHAT)?;
         let _ = write!(s, "3 {} {} {}", f[0] as i32, f[1] as i32, f[2] as i32);
         if let Some((_, values)) = scalar {
             let _ = write!(s, " {:?}", values[i]);
         }
         s.push('\n');
     }
-    s.into_bytes()
+    Ok(s.into_bytes())
 }

@@ -160,7 +160,7 @@ pub fn icosphere(level: u32) -> Result<Mesh> {
     let mut faces: Vec<[u32; 3]> = ICOSAHEDRON_FACES.to_vec();
     for _ in 0..level {
         // Unique undirected edges of this level, sorted; mid[e] = midpoint index once assigned.
-        let mut keys = super::edges::edge_keys(&faces, None);
+        let mut keys = super::edges::edge_keys(&faces, None)?;
         keys.sort_unstable();
         keys.dedup();
         let mut mid = vec![u32::MAX; keys.len()];

@@ -24,7 +24,7 @@ use alloc::vec::Vec;
 
 use super::{Packing, Precision, Store, Tensor};
 use crate::config::names;
-use crate::error::{bail, Result};
+use crate::error::{bail, expect_alloc, try_to_vec, try_vec, try_with_capacity, Result};
 use crate::format::{DType, Weights};
 use crate::kernels::{self, Act, Ctx, Epilogue, PackedMatrix, Scratch};
 use crate::simd::Isa;
@@ -134,26 +134,28 @@ impl Head {
                 let (first, xyz): (W1, Option<Vec<f32>>) = match view.info.dtype {
                     DType::F16 | DType::BF16 => {
                         let bf16 = view.info.dtype == DType::BF16;
-                        let mut xyz = Vec::with_capacity(rows * pdim);
+                        let mut xyz = try_with_capacity(rows * pdim, "a head's per-point first-layer weights")?;
                         xyz.extend((0..rows * pdim).map(|i| widen(&view.bytes[((i / pdim) * cols + i % pdim) * 2..], bf16)));
                         (W1::Half { offset: view.info.offset, bf16, rows, cols }, Some(xyz))
                     }
                     _ => {
                         let t = Tensor::load(w, &wname, &[rows, cols])?;
-                        let xyz = pack.then(|| {
+                        let xyz = if pack {
                             let st = Store::new(w);
                             let all = st.get(&t);
-                            let mut xyz = Vec::with_capacity(rows * pdim);
+                            let mut xyz = try_with_capacity(rows * pdim, "a head's per-point first-layer weights")?;
                             xyz.extend((0..rows * pdim).map(|i| all[(i / pdim) * cols + i % pdim]));
-                            xyz
-                        });
+                            Some(xyz)
+                        } else {
+                            None
+                        };
                         (W1::F32(t), xyz)
                     }
                 };
                 w1 = Some(first);
                 match xyz {
                     // Only the xyz (and stretch) columns are per point (a small copy).
-                    Some(xyz) if pack => LayerW::Packed(PackedMatrix::new(isa, rows, pdim, &xyz, pdim)),
+                    Some(xyz) if pack => LayerW::Packed(PackedMatrix::try_new(isa, rows, pdim, &xyz, pdim)?),
                     Some(xyz) => LayerW::Plain { w: Some(Tensor::owned(xyz, &[rows, pdim])), k, lda: pdim },
                     None => LayerW::Plain { w: None, k, lda: cols },
                 }
@@ -162,7 +164,7 @@ impl Head {
                 bf16_layer(rows, cols, &v)?
             } else if pack {
                 let v: Cow<'_, [f32]> = w.f32(&wname, &[rows, cols])?;
-                LayerW::Packed(PackedMatrix::new(isa, rows, cols, &v, cols))
+                LayerW::Packed(PackedMatrix::try_new(isa, rows, cols, &v, cols)?)
             } else {
                 LayerW::Plain { w: Some(Tensor::load(w, &wname, &[rows, cols])?), k, lda: cols }
             };
@@ -229,7 +231,7 @@ impl Head {
         if z.len() != self.latent {
             bail!(InvalidOptions, "latent has {} values, the head expects {}", z.len(), self.latent);
         }
-        let mut bias = st.get(&self.layers[0].b).to_vec();
+        let mut bias = try_to_vec(st.get(&self.layers[0].b), "a head's per-image bias")?;
         match &self.w1 {
             W1::F32(t) => {
                 let (m, k_in) = (t.shape()[0], t.shape()[1]);
@@ -237,7 +239,7 @@ impl Head {
             }
             &W1::Half { offset, bf16, rows, cols } => {
                 // Each output is the same lane-blocked dot product as on a converted matrix.
-                let mut block = vec![0f32; HALF_ROWS.min(rows) * self.latent];
+                let mut block = try_vec(HALF_ROWS.min(rows) * self.latent, 0f32, "a block of a head's widened first-layer weights")?;
                 for r0 in (0..rows).step_by(HALF_ROWS) {
                     let n = HALF_ROWS.min(rows - r0);
                     for r in 0..n {
@@ -254,59 +256,79 @@ impl Head {
     }
 
     /// Evaluate a 3-input head at `points` with the precomputed [`Head::latent_bias`]; returns
-    /// one row of `out_dim()` values per point.
+    /// one row of `out_dim()` values per point. Panics when a buffer cannot be allocated
+    /// ([`Head::try_forward_rows`] returns that as an error).
     pub fn forward(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], points: &[[f32; 3]]) -> Vec<f32> {
         assert_eq!(self.pdim, 3, "this head takes {} values per point: use forward_rows", self.pdim);
         self.forward_rows(st, ctx, s, bias1, points.as_flattened())
     }
 
     /// Evaluate the head at `rows` (`point_dim()` values per point, row-major); returns one row of
-    /// `out_dim()` values per point.
+    /// `out_dim()` values per point. Panics when a buffer cannot be allocated
+    /// ([`Head::try_forward_rows`] returns that as an error).
     pub fn forward_rows(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], rows: &[f32]) -> Vec<f32> {
+        expect_alloc(self.try_forward_rows(st, ctx, s, bias1, rows))
+    }
+
+    /// [`Head::forward_rows`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory)
+    /// error when the output, the activations of a chunk or the scratch cannot be allocated (on
+    /// any worker thread).
+    pub fn try_forward_rows(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], rows: &[f32]) -> Result<Vec<f32>> {
         let pd = self.pdim;
         assert!(rows.len().is_multiple_of(pd), "rows of {} values", pd);
         let n_points = rows.len() / pd;
-        let mut result = vec![0f32; n_points * self.out];
+        let mut result = try_vec(n_points * self.out, 0f32, "a head's outputs")?;
         let n_chunks = n_points.div_ceil(CHUNK);
         let threads = if cfg!(feature = "std") { ctx.threads.max(1).min(n_chunks) } else { 1 };
         if threads <= 1 {
             // One worker (the kernels may still split each GEMM over ctx.threads).
-            let mut bufs = Buffers::new(self, n_points.min(CHUNK));
+            let mut bufs = Buffers::new(self, n_points.min(CHUNK))?;
             for (pts, res) in rows.chunks(CHUNK * pd).zip(result.chunks_mut(CHUNK * self.out)) {
-                self.chunk(st, ctx, s, &mut bufs, bias1, pts, res);
+                self.chunk(st, ctx, s, &mut bufs, bias1, pts, res)?;
             }
-            return result;
+            return Ok(result);
         }
         #[cfg(feature = "std")]
         {
+            use std::sync::atomic::{AtomicBool, Ordering};
             // Chunks are taken from a shared queue (the machine may be busy with other work), each
-            // run on one thread.
+            // run on one thread. A worker that cannot allocate stops the others and its error is
+            // returned (the first in thread order).
             let one = Ctx { threads: 1, ..*ctx };
             let queue = std::sync::Mutex::new(rows.chunks(CHUNK * pd).zip(result.chunks_mut(CHUNK * self.out)));
-            let work = |s: &mut Scratch| {
-                let mut bufs = Buffers::new(self, CHUNK);
-                loop {
-                    let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next();
-                    match next {
-                        Some((pts, res)) => self.chunk(st, &one, s, &mut bufs, bias1, pts, res),
-                        None => break,
+            let failed = AtomicBool::new(false);
+            let work = |s: &mut Scratch| -> Result<()> {
+                let run = |s: &mut Scratch| -> Result<()> {
+                    let mut bufs = Buffers::new(self, CHUNK)?;
+                    while !failed.load(Ordering::Relaxed) {
+                        let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next();
+                        match next {
+                            Some((pts, res)) => self.chunk(st, &one, s, &mut bufs, bias1, pts, res)?,
+                            None => break,
+                        }
                     }
+                    Ok(())
+                };
+                let r = run(s);
+                if r.is_err() {
+                    failed.store(true, Ordering::Relaxed);
                 }
+                r
             };
-            std::thread::scope(|scope| {
-                for _ in 1..threads {
-                    scope.spawn(|| work(&mut Scratch::new()));
-                }
-                work(s);
-            });
+            std::thread::scope(|scope| -> Result<()> {
+                let others: Vec<_> = (1..threads).map(|_| scope.spawn(|| work(&mut Scratch::new()))).collect();
+                let mine = work(s);
+                let theirs = others.into_iter().map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+                core::iter::once(mine).chain(theirs).collect::<Result<Vec<()>>>().map(drop)
+            })?;
         }
-        result
+        Ok(result)
     }
 
     /// One chunk of at most [`CHUNK`] points (`point_dim()` values each) through every layer;
     /// `res` gets its rows.
     #[allow(clippy::too_many_arguments)]
-    fn chunk(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bufs: &mut Buffers, bias1: &[f32], pts: &[f32], res: &mut [f32]) {
+    fn chunk(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bufs: &mut Buffers, bias1: &[f32], pts: &[f32], res: &mut [f32]) -> Result<()> {
         let pd = self.pdim;
         let n = pts.len() / pd;
         let Buffers { x, a, b } = bufs;
@@ -325,16 +347,16 @@ impl Head {
             let epi = Epilogue { bias: Some(bias), residual: None, act };
             let dst = &mut b[..m * n];
             match &l.w {
-                LayerW::Packed(p) => kernels::gemm_packed(ctx, s, p, n, src, n, dst, n, epi),
+                LayerW::Packed(p) => kernels::try_gemm_packed(ctx, s, p, n, src, n, dst, n, epi)?,
                 #[cfg(target_arch = "x86_64")]
-                LayerW::Bf16(p) => kernels::gemm_bf16(ctx, s, p, n, src, n, dst, n, epi),
+                LayerW::Bf16(p) => kernels::try_gemm_bf16(ctx, s, p, n, src, n, dst, n, epi)?,
                 LayerW::Plain { w, k, lda } => {
                     let a = match (w, &self.w1) {
                         (Some(t), _) => st.get(t),
                         (None, W1::F32(t)) => st.get(t),
                         (None, W1::Half { .. }) => unreachable!("a half-precision W1 always has its xyz columns converted"),
                     };
-                    kernels::gemm(ctx, s, m, n, *k, a, *lda, src, n, dst, n, epi)
+                    kernels::try_gemm(ctx, s, m, n, *k, a, *lda, src, n, dst, n, epi)?
                 }
             }
             core::mem::swap(a, b);
@@ -345,6 +367,7 @@ impl Head {
                 res[j * self.out + o] = a[o * n + j];
             }
         }
+        Ok(())
     }
 }
 
@@ -352,7 +375,11 @@ impl Head {
 fn bf16_layer(rows: usize, cols: usize, v: &[f32]) -> Result<LayerW> {
     #[cfg(target_arch = "x86_64")]
     {
-        match kernels::Bf16Matrix::new(rows, cols, v, cols) {
+        let packed = match kernels::Bf16Kernel::detect() {
+            Some(kernel) => kernels::Bf16Matrix::try_with_kernel(kernel, rows, cols, v, cols)?,
+            None => None,
+        };
+        match packed {
             Some(m) => Ok(LayerW::Bf16(m)),
             None => bail!(InvalidOptions, "precision bf16 needs an x86-64 CPU with AVX512-BF16, which this machine lacks"),
         }
@@ -372,9 +399,10 @@ struct Buffers {
 }
 
 impl Buffers {
-    fn new(h: &Head, n: usize) -> Self {
+    fn new(h: &Head, n: usize) -> Result<Self> {
         let max_w = h.layers.iter().map(|l| l.rows).max().unwrap_or(1);
         let n = n.max(1);
-        Buffers { x: vec![0f32; h.pdim * n], a: vec![0f32; max_w * n], b: vec![0f32; max_w * n] }
+        const WHAT: &str = "a head's activations";
+        Ok(Buffers { x: try_vec(h.pdim * n, 0f32, WHAT)?, a: try_vec(max_w * n, 0f32, WHAT)?, b: try_vec(max_w * n, 0f32, WHAT)? })
     }
 }

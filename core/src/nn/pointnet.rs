@@ -2,11 +2,10 @@
 //! Linear + BN + ReLU; section 7 of the reference): per point 3 -> 64 (ReLU) -> 128 (ReLU) -> 1024
 //! (no ReLU), max over points, then fc 1024 -> latent with ReLU. Batch norm is folded.
 
-use alloc::vec;
 use alloc::vec::Vec;
 
 use super::{Store, Tensor};
-use crate::error::{bail, Result};
+use crate::error::{bail, try_to_vec, try_vec, Result};
 use crate::format::Weights;
 use crate::kernels::{self, Act, Ctx, Epilogue, Scratch};
 
@@ -56,12 +55,13 @@ impl PointNet {
         // `MAX_POINTS`). Every output column depends on its own point only, and max is exact, so
         // chunking changes nothing but the peak (`core/tests/engine.rs`,
         // `point_encoder_matches_reference_across_chunks`).
-        let mut feat = vec![f32::NEG_INFINITY; 1024];
+        let mut feat = try_vec(1024, f32::NEG_INFINITY, "the point encoder's features")?;
         let c = n.min(CHUNK);
-        let mut x = vec![0f32; 3 * c];
-        let mut h1 = vec![0f32; 64 * c];
-        let mut h2 = vec![0f32; 128 * c];
-        let mut h3 = vec![0f32; 1024 * c];
+        const WHAT: &str = "the point encoder's activations";
+        let mut x = try_vec(3 * c, 0f32, WHAT)?;
+        let mut h1 = try_vec(64 * c, 0f32, WHAT)?;
+        let mut h2 = try_vec(128 * c, 0f32, WHAT)?;
+        let mut h3 = try_vec(1024 * c, 0f32, WHAT)?;
         for part in points.chunks(CHUNK) {
             let nc = part.len();
             for (j, p) in part.iter().enumerate() {
@@ -72,14 +72,14 @@ impl PointNet {
             let layers: [(&mut [f32], usize, usize, Act); 3] = [(&mut h1[..64 * nc], 64, 3, Act::Relu), (&mut h2[..128 * nc], 128, 64, Act::Relu), (&mut h3[..1024 * nc], 1024, 128, Act::None)];
             let mut input: &[f32] = &x[..3 * nc];
             for ((y, m, k, act), (w, b)) in layers.into_iter().zip(&self.convs) {
-                kernels::gemm(ctx, s, m, nc, k, st.get(w), k, input, nc, y, nc, Epilogue { bias: Some(st.get(b)), residual: None, act });
+                kernels::try_gemm(ctx, s, m, nc, k, st.get(w), k, input, nc, y, nc, Epilogue { bias: Some(st.get(b)), residual: None, act })?;
                 input = y;
             }
             for (f, row) in feat.iter_mut().zip(input.chunks_exact(nc)) {
                 *f = row.iter().copied().fold(*f, f32::max);
             }
         }
-        let mut z = st.get(&self.fc.1).to_vec();
+        let mut z = try_to_vec(st.get(&self.fc.1), "the latent vector")?;
         kernels::gemv(ctx, self.latent, 1024, st.get(&self.fc.0), 1024, &feat, &mut z, true);
         for v in &mut z {
             *v = v.max(0.0);

@@ -7,7 +7,7 @@ use alloc::vec;
 use alloc::vec::Vec;
 
 use super::{NarrowTensor, Packing, Store, Tensor};
-use crate::error::{bail, Result};
+use crate::error::{bail, try_to_vec, try_vec, Result};
 use crate::format::{DType, Weights};
 use crate::kernels::{self, ConvAlgo, ConvShape, ConvWeights, Ctx, Scratch};
 use crate::simd::{self, Isa};
@@ -68,7 +68,7 @@ impl Conv {
         };
         let param = if prepare {
             // A narrow tensor is widened only for as long as it is being packed.
-            ConvParam::Prepared(ConvWeights::new(isa, shape, &w.f32(&wname, &wshape)?))
+            ConvParam::Prepared(ConvWeights::try_new(isa, shape, &w.f32(&wname, &wshape)?).map_err(|e| e.context(name))?)
         } else if let Some(t) = NarrowTensor::load(w, &wname, &wshape)? {
             ConvParam::Narrow(t)
         } else {
@@ -85,18 +85,19 @@ impl Conv {
         self.shape(h, h).out_h()
     }
 
-    /// Returns (output, out_h, out_w).
+    /// Returns (output, out_h, out_w); `step` names the convolution in an out-of-memory error.
     #[allow(clippy::too_many_arguments)]
-    fn run(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, x: &[f32], h: usize, w: usize, residual: Option<&[f32]>, relu: bool) -> (Vec<f32>, usize, usize) {
+    fn run(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, x: &[f32], h: usize, w: usize, residual: Option<&[f32]>, relu: bool, step: &str) -> Result<(Vec<f32>, usize, usize)> {
         let shape = self.shape(h, w);
         let (oh, ow) = (shape.out_h(), shape.out_w());
-        let mut out = vec![0f32; self.c_out * oh * ow];
+        let mut out = try_vec(self.c_out * oh * ow, 0f32, format_args!("the encoder's {step} output"))?;
         match &self.w {
-            ConvParam::Plain(t) => kernels::conv2d(ctx, s, x, shape, st.get(t), st.get(&self.b), residual, relu, &mut out),
-            ConvParam::Narrow(t) => kernels::conv2d_narrow(ctx, s, x, shape, st.narrow(t), st.get(&self.b), residual, relu, &mut out),
-            ConvParam::Prepared(p) => kernels::conv2d_prepared(ctx, s, x, shape, p, st.get(&self.b), residual, relu, &mut out),
+            ConvParam::Plain(t) => kernels::try_conv2d(ctx, s, x, shape, st.get(t), st.get(&self.b), residual, relu, &mut out),
+            ConvParam::Narrow(t) => kernels::try_conv2d_narrow(ctx, s, x, shape, st.narrow(t), st.get(&self.b), residual, relu, &mut out),
+            ConvParam::Prepared(p) => kernels::try_conv2d_prepared(ctx, s, x, shape, p, st.get(&self.b), residual, relu, &mut out),
         }
-        (out, oh, ow)
+        .map_err(|e| e.context(format_args!("encoder {step}")))?;
+        Ok((out, oh, ow))
     }
 
     /// Bytes of prepared (packed or transformed) weights held beside the file.
@@ -247,36 +248,36 @@ impl ResNet18 {
         if input.len() != 3 * n * n {
             bail!(InvalidImage, "encoder input has {} values, expected 3x{}x{} = {}", input.len(), n, n, 3 * n * n);
         }
-        let (x, h, w) = self.conv1.run(st, ctx, s, input, n, n, None, true);
+        let (x, h, w) = self.conv1.run(st, ctx, s, input, n, n, None, true, "conv1")?;
         mark("conv1");
         let (ph, pw) = ((h + 2 - 3) / 2 + 1, (w + 2 - 3) / 2 + 1);
         let c0 = self.width;
-        let mut cur = vec![0f32; c0 * ph * pw];
+        let mut cur = try_vec(c0 * ph * pw, 0f32, "the encoder's max-pool output")?;
         kernels::max_pool2d_ctx(ctx, &x, c0, h, w, 3, 2, 1, &mut cur);
         mark("maxpool");
         let (mut h, mut w) = (ph, pw);
         for (bi, b) in self.blocks.iter().enumerate() {
             let names = STEP_NAMES[bi.min(STEP_NAMES.len() - 1)];
-            let (y, oh, ow) = b.conv1.run(st, ctx, s, &cur, h, w, None, true);
+            let (y, oh, ow) = b.conv1.run(st, ctx, s, &cur, h, w, None, true, names[0])?;
             mark(names[0]);
             let identity = match &b.down {
                 Some(d) => {
-                    let r = d.run(st, ctx, s, &cur, h, w, None, false).0;
+                    let r = d.run(st, ctx, s, &cur, h, w, None, false, names[1])?.0;
                     mark(names[1]);
                     r
                 }
                 None => cur,
             };
-            let (z, _, _) = b.conv2.run(st, ctx, s, &y, oh, ow, Some(&identity), true);
+            let (z, _, _) = b.conv2.run(st, ctx, s, &y, oh, ow, Some(&identity), true, names[2])?;
             mark(names[2]);
             cur = z;
             h = oh;
             w = ow;
         }
         let c4 = 8 * self.width;
-        let mut pooled = vec![0f32; c4];
+        let mut pooled = try_vec(c4, 0f32, "the encoder's pooled features")?;
         kernels::global_avg_pool(&cur, c4, h, w, &mut pooled);
-        let mut z = st.get(&self.fc_b).to_vec();
+        let mut z = try_to_vec(st.get(&self.fc_b), "the latent vector")?;
         kernels::gemv(ctx, self.latent, c4, st.get(&self.fc_w), c4, &pooled, &mut z, true);
         mark("avgpool+fc");
         Ok(z)

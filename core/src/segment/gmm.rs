@@ -203,7 +203,7 @@ pub fn principal_axis(c: [f64; 6]) -> (f64, [f64; 3]) {
 /// Orchard-Bouman clustering of `colours[idx[..]]` into at most `k` clusters: writes each entry's
 /// cluster to `labels[idx]` (indices into `colours` / `labels`). Reorders `idx`. `weight(i)` is
 /// how many times colour `i` counts.
-pub fn orchard_bouman(colours: &[[f32; 3]], weight: impl Fn(usize) -> f64, idx: &mut [u32], k: usize, labels: &mut [u8]) {
+pub fn orchard_bouman(colours: &[[f32; 3]], weight: impl Fn(usize) -> f64, idx: &mut [u32], k: usize, labels: &mut [u8]) -> crate::error::Result<()> {
     /// A cluster: the range `lo..hi` of `idx`, its mean, principal variance and axis.
     #[derive(Clone, Copy)]
     struct Cluster {
@@ -229,8 +229,12 @@ pub fn orchard_bouman(colours: &[[f32; 3]], weight: impl Fn(usize) -> f64, idx: 
         }
     };
     if idx.is_empty() {
-        return;
+        return Ok(());
     }
+    // The two sides of a split, reused by every split (each at most the whole of `idx`).
+    const WHAT: &str = "the segmentation's colour clusters";
+    let mut below: Vec<u32> = crate::error::try_with_capacity(idx.len(), WHAT)?;
+    let mut above: Vec<u32> = crate::error::try_with_capacity(idx.len(), WHAT)?;
     ranges.push(describe(idx, 0, idx.len()));
     while ranges.len() < k {
         // The cluster with the largest principal variance (first on ties).
@@ -251,8 +255,8 @@ pub fn orchard_bouman(colours: &[[f32; 3]], weight: impl Fn(usize) -> f64, idx: 
         };
         // Stable partition: entries at or below the mean plane first.
         let slice = &mut idx[lo..hi];
-        let mut below: Vec<u32> = Vec::with_capacity(slice.len());
-        let mut above: Vec<u32> = Vec::with_capacity(slice.len());
+        below.clear();
+        above.clear();
         for &i in slice.iter() {
             if proj(i) <= thr {
                 below.push(i);
@@ -276,6 +280,7 @@ pub fn orchard_bouman(colours: &[[f32; 3]], weight: impl Fn(usize) -> f64, idx: 
             labels[i as usize] = j as u8;
         }
     }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -338,7 +343,7 @@ mod tests {
         }
         let mut idx: Vec<u32> = (0..colours.len() as u32).collect();
         let mut labels = vec![0u8; colours.len()];
-        orchard_bouman(&colours, |_| 1.0, &mut idx, 4, &mut labels);
+        orchard_bouman(&colours, |_| 1.0, &mut idx, 4, &mut labels).unwrap();
         for j in 0..4 {
             let l = labels[j * 50];
             assert!(labels[j * 50..j * 50 + 50].iter().all(|&x| x == l), "blob {j} split");
@@ -366,7 +371,7 @@ mod tests {
         let colours = vec![[7.0f32, 7.0, 7.0]; 10];
         let mut idx: Vec<u32> = (0..10).collect();
         let mut labels = vec![9u8; 10];
-        orchard_bouman(&colours, |_| 1.0, &mut idx, 5, &mut labels);
+        orchard_bouman(&colours, |_| 1.0, &mut idx, 5, &mut labels).unwrap();
         assert!(labels.iter().all(|&l| l == 0));
         let mut st = Stats::default();
         colours.iter().for_each(|c| st.add(*c));
@@ -376,6 +381,6 @@ mod tests {
         // Empty: the uniform cost.
         assert_eq!(Gmm::fit(&[]).cost([1.0, 2.0, 3.0]), (EMPTY_COST, 0));
         let mut idx: Vec<u32> = Vec::new();
-        orchard_bouman(&colours, |_| 1.0, &mut idx, 5, &mut labels);
+        orchard_bouman(&colours, |_| 1.0, &mut idx, 5, &mut labels).unwrap();
     }
 }

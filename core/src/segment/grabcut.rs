@@ -13,6 +13,11 @@ use alloc::vec::Vec;
 
 use super::gmm::{orchard_bouman, Gmm, Stats};
 use super::maxflow::GraphBuilder;
+use crate::error::{try_collect, try_push, try_vec, try_with_capacity, Result};
+
+/// What the cut's per-cell buffers are called in an out-of-memory error.
+const WHAT: &str = "the segmentation's per-cell terms";
+const SAMPLES: &str = "the segmentation's colour samples";
 
 /// Trimap code: known background (outside the box, or a background stroke).
 pub const BG: u8 = 0;
@@ -48,7 +53,7 @@ pub struct Params {
 /// component of it (`1 / components` of the side's pixels), so that a short stroke across a
 /// wrongly labelled region moves the region's colour to the stroke's side, not only the stroked
 /// cells (with weight 1, a 1-pixel line is lost among the box's pixels).
-pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Option<&[bool]>, alpha: &mut [bool], p: &Params) -> u32 {
+pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Option<&[bool]>, alpha: &mut [bool], p: &Params) -> Result<u32> {
     debug_assert!(colours.len() == w * h && trimap.len() == w * h && alpha.len() == w * h);
     for (a, &t) in alpha.iter_mut().zip(trimap) {
         match t {
@@ -59,9 +64,9 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
     }
     // The cut only needs the pixels that are not known background, and one ring around them (known
     // background: its pairwise terms with the inside are what keeps the object off the box edge).
-    let Some([rx0, ry0, rx1, ry1]) = bounds(w, h, |i| trimap[i] != BG) else { return 0 };
+    let Some([rx0, ry0, rx1, ry1]) = bounds(w, h, |i| trimap[i] != BG) else { return Ok(0) };
     if !trimap.contains(&UNKNOWN) {
-        return 0;
+        return Ok(0);
     }
     let (rx0, ry0, rx1, ry1) = (rx0.saturating_sub(1), ry0.saturating_sub(1), (rx1 + 1).min(w), (ry1 + 1).min(h));
     let (rw, rh) = (rx1 - rx0, ry1 - ry0);
@@ -75,8 +80,8 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
         libm::roundf(gamma_units * inv_dist * libm::expf(-beta * d)) as i32
     };
     let diag = core::f32::consts::FRAC_1_SQRT_2;
-    let mut gb = GraphBuilder::new(rw * rh, rw * rh * 4);
-    let mut max_sum = vec![0i32; rw * rh];
+    let mut gb = GraphBuilder::new(rw * rh, rw * rh * 4)?;
+    let mut max_sum = try_vec(rw * rh, 0i32, WHAT)?;
     for y in ry0..ry1 {
         for x in rx0..rx1 {
             let i = y * w + x;
@@ -107,7 +112,7 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
     // A hard constraint must cost more than cutting all of a pixel's pairwise links.
     let hard = max_sum.iter().copied().max().unwrap_or(0) as i64 + 1;
     drop(max_sum);
-    let mut graph = gb.build();
+    let mut graph = gb.build()?;
 
     // Weights of the painted cells.
     let k = p.components;
@@ -152,10 +157,12 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
     };
 
     // Initial colour models: Orchard-Bouman clusters of each side of the initial labelling.
-    let mut comp = vec![0u8; w * h];
+    let mut comp = try_vec(w * h, 0u8, WHAT)?;
     {
-        let mut fg_idx: Vec<u32> = Vec::new();
-        let mut bg_idx: Vec<u32> = Vec::new();
+        let n_fg = alpha.iter().filter(|&&a| a).count();
+        let n_bg = (0..w * h).filter(|&i| !alpha[i] && weight(i) > 0.0).count();
+        let mut fg_idx: Vec<u32> = try_with_capacity(n_fg, SAMPLES)?;
+        let mut bg_idx: Vec<u32> = try_with_capacity(n_bg, SAMPLES)?;
         for (i, &a) in alpha.iter().enumerate() {
             if a {
                 fg_idx.push(i as u32);
@@ -163,12 +170,12 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
                 bg_idx.push(i as u32);
             }
         }
-        orchard_bouman(colours, weight, &mut fg_idx, k, &mut comp);
-        orchard_bouman(colours, weight, &mut bg_idx, k, &mut comp);
+        orchard_bouman(colours, weight, &mut fg_idx, k, &mut comp)?;
+        orchard_bouman(colours, weight, &mut bg_idx, k, &mut comp)?;
     }
     let (mut fg, mut bg) = fit(colours, alpha, &comp, k, weight);
 
-    let mut diff = vec![0i64; rw * rh];
+    let mut diff = try_vec(rw * rh, 0i64, WHAT)?;
     let mut run = 0;
     for it in 0..p.iterations {
         run = it + 1;
@@ -218,7 +225,7 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
             break;
         }
     }
-    run
+    Ok(run)
 }
 
 #[inline]
@@ -295,12 +302,13 @@ pub fn bounds(w: usize, h: usize, f: impl Fn(usize) -> bool) -> Option<[usize; 4
 
 /// Drop 8-connected object components smaller than `min_fraction` of the largest one, unless they
 /// hold an object stroke.
-pub fn remove_islands(w: usize, h: usize, alpha: &mut [bool], trimap: &[u8], min_fraction: f32) {
+pub fn remove_islands(w: usize, h: usize, alpha: &mut [bool], trimap: &[u8], min_fraction: f32) -> Result<()> {
     if min_fraction <= 0.0 {
-        return;
+        return Ok(());
     }
     const NONE: u32 = u32::MAX;
-    let mut label = vec![NONE; w * h];
+    const ISLANDS: &str = "the segmentation's object components";
+    let mut label = try_vec(w * h, NONE, ISLANDS)?;
     let mut sizes: Vec<usize> = Vec::new();
     let mut pinned: Vec<bool> = Vec::new();
     let mut stack = Vec::new();
@@ -311,7 +319,7 @@ pub fn remove_islands(w: usize, h: usize, alpha: &mut [bool], trimap: &[u8], min
         let id = sizes.len() as u32;
         let (mut n, mut pin) = (0usize, false);
         label[start] = id;
-        stack.push(start);
+        try_push(&mut stack, start, ISLANDS)?;
         while let Some(i) = stack.pop() {
             n += 1;
             pin |= trimap[i] == FG;
@@ -324,18 +332,19 @@ pub fn remove_islands(w: usize, h: usize, alpha: &mut [bool], trimap: &[u8], min
                 let j = yy as usize * w + xx as usize;
                 if alpha[j] && label[j] == NONE {
                     label[j] = id;
-                    stack.push(j);
+                    try_push(&mut stack, j, ISLANDS)?;
                 }
             }
         }
-        sizes.push(n);
-        pinned.push(pin);
+        try_push(&mut sizes, n, ISLANDS)?;
+        try_push(&mut pinned, pin, ISLANDS)?;
     }
-    let Some(&largest) = sizes.iter().max() else { return };
-    let keep: Vec<bool> = sizes.iter().zip(&pinned).map(|(&s, &p)| p || s as f32 >= min_fraction * largest as f32).collect();
+    let Some(&largest) = sizes.iter().max() else { return Ok(()) };
+    let keep: Vec<bool> = try_collect(sizes.iter().zip(&pinned).map(|(&s, &p)| p || s as f32 >= min_fraction * largest as f32), ISLANDS)?;
     for (a, &l) in alpha.iter_mut().zip(&label) {
         if *a && !keep[l as usize] {
             *a = false;
         }
     }
+    Ok(())
 }

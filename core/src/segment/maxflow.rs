@@ -13,8 +13,15 @@
 //! which is what GrabCut's iterations do (their pairwise terms never change).
 
 use alloc::collections::VecDeque;
-use alloc::vec;
 use alloc::vec::Vec;
+
+use crate::error::{try_deque, try_to_vec, try_vec, try_with_capacity, Result};
+
+/// What the graph's arrays are called in an out-of-memory error.
+const EDGES: &str = "the segmentation graph's edge list";
+const ARCS: &str = "the segmentation graph's arcs";
+const NODES: &str = "the segmentation graph's nodes";
+const QUEUES: &str = "the max-flow solver's queues";
 
 /// Parent marker: the node is in no tree.
 const FREE: u32 = u32::MAX;
@@ -35,9 +42,9 @@ pub struct GraphBuilder {
 
 impl GraphBuilder {
     /// A builder for `nodes` nodes, with room for `edges` edges.
-    pub fn new(nodes: usize, edges: usize) -> Self {
+    pub fn new(nodes: usize, edges: usize) -> Result<Self> {
         debug_assert!(nodes < ORPHAN as usize);
-        GraphBuilder { nodes, edges: Vec::with_capacity(edges) }
+        Ok(GraphBuilder { nodes, edges: try_with_capacity(edges, EDGES)? })
     }
 
     /// An edge between `u` and `v` with capacity `cap_uv` from `u` to `v` and `cap_vu` back
@@ -49,10 +56,12 @@ impl GraphBuilder {
         }
     }
 
-    /// The graph, every node with zero terminal capacity.
-    pub fn build(self) -> Graph {
+    /// The graph, every node with zero terminal capacity. Every array is allocated here, the
+    /// solver's queues included (each holds a node at most once), so [`Graph::maxflow`] does not
+    /// allocate.
+    pub fn build(self) -> Result<Graph> {
         let n = self.nodes;
-        let mut first = vec![0u32; n + 1];
+        let mut first = try_vec(n + 1, 0u32, NODES)?;
         for &(u, v, _, _) in &self.edges {
             first[u as usize + 1] += 1;
             first[v as usize + 1] += 1;
@@ -61,8 +70,8 @@ impl GraphBuilder {
             first[i + 1] += first[i];
         }
         let m = first[n] as usize;
-        let mut pos: Vec<u32> = first[..n].to_vec();
-        let (mut head, mut sister, mut cap) = (vec![0u32; m], vec![0u32; m], vec![0i32; m]);
+        let mut pos: Vec<u32> = try_to_vec(&first[..n], NODES)?;
+        let (mut head, mut sister, mut cap) = (try_vec(m, 0u32, ARCS)?, try_vec(m, 0u32, ARCS)?, try_vec(m, 0i32, ARCS)?);
         for &(u, v, cuv, cvu) in &self.edges {
             let (pu, pv) = (pos[u as usize] as usize, pos[v as usize] as usize);
             pos[u as usize] += 1;
@@ -74,23 +83,24 @@ impl GraphBuilder {
             cap[pu] = cuv;
             cap[pv] = cvu;
         }
-        Graph {
+        drop(pos);
+        Ok(Graph {
             first,
             head,
             sister,
-            r_cap: cap.clone(),
+            r_cap: try_to_vec(&cap, ARCS)?,
             cap,
-            tr_cap: vec![0; n],
-            parent: vec![FREE; n],
-            is_sink: vec![false; n],
-            ts: vec![0; n],
-            dist: vec![0; n],
-            active: vec![false; n],
-            queue: VecDeque::new(),
-            orphans: VecDeque::new(),
+            tr_cap: try_vec(n, 0, NODES)?,
+            parent: try_vec(n, FREE, NODES)?,
+            is_sink: try_vec(n, false, NODES)?,
+            ts: try_vec(n, 0, NODES)?,
+            dist: try_vec(n, 0, NODES)?,
+            active: try_vec(n, false, NODES)?,
+            queue: try_deque(n, QUEUES)?,
+            orphans: try_deque(n, QUEUES)?,
             time: 0,
             flow: 0,
-        }
+        })
     }
 }
 
@@ -463,7 +473,7 @@ mod tests {
 
     fn random_case(rng: &mut SplitMix64, n: usize, density: f64, max_cap: u64) -> (Graph, Vec<(i32, i32)>, Vec<Vec<i64>>) {
         let mut cap = vec![vec![0i64; n + 2]; n + 2];
-        let mut b = GraphBuilder::new(n, 0);
+        let mut b = GraphBuilder::new(n, 0).unwrap();
         for u in 0..n {
             for v in u + 1..n {
                 if rng.next_f64() < density {
@@ -483,7 +493,7 @@ mod tests {
             cap[n][i] = s as i64;
             cap[i][n + 1] = t as i64;
         }
-        (b.build(), term, cap)
+        (b.build().unwrap(), term, cap)
     }
 
     /// The capacity of the cut `side` (true = source side) in the original network.
@@ -529,7 +539,7 @@ mod tests {
             let (w, h) = (2 + case % 5, 2 + (case / 5) % 4);
             let n = w * h;
             let mut cap = vec![vec![0i64; n + 2]; n + 2];
-            let mut b = GraphBuilder::new(n, 0);
+            let mut b = GraphBuilder::new(n, 0).unwrap();
             for y in 0..h {
                 for x in 0..w {
                     let i = y * w + x;
@@ -544,7 +554,7 @@ mod tests {
                     }
                 }
             }
-            let mut g = b.build();
+            let mut g = b.build().unwrap();
             let term: Vec<(i32, i32)> = (0..n).map(|_| ((rng.next_u64() % 60) as i32, (rng.next_u64() % 60) as i32)).collect();
             for (i, &(s, t)) in term.iter().enumerate() {
                 cap[n][i] = s as i64;
@@ -561,17 +571,17 @@ mod tests {
 
     #[test]
     fn empty_and_trivial_graphs() {
-        let mut g = GraphBuilder::new(0, 0).build();
+        let mut g = GraphBuilder::new(0, 0).unwrap().build().unwrap();
         g.reset(core::iter::empty());
         assert_eq!(g.maxflow(), 0);
-        let mut g = GraphBuilder::new(1, 0).build();
+        let mut g = GraphBuilder::new(1, 0).unwrap().build().unwrap();
         assert_eq!(g.reset([(5, 3)].into_iter()), 3);
         assert_eq!(g.maxflow(), 0);
         assert!(g.source_side(0));
         // A chain source -> 0 -> 1 -> sink with a bottleneck in the middle.
-        let mut b = GraphBuilder::new(2, 1);
+        let mut b = GraphBuilder::new(2, 1).unwrap();
         b.add_edge(0, 1, 4, 0);
-        let mut g = b.build();
+        let mut g = b.build().unwrap();
         g.reset([(10, 0), (0, 10)].into_iter());
         assert_eq!(g.maxflow(), 4);
         assert!(g.source_side(0) && !g.source_side(1));

@@ -39,10 +39,9 @@ mod resample;
 #[cfg(test)]
 mod tests;
 
-use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::error::{bail, Result};
+use crate::error::{bail, try_collect, try_vec, try_with_capacity, Result};
 use crate::framing::MaskView;
 use crate::preprocess::ImageView;
 
@@ -291,13 +290,20 @@ pub fn grabcut(image: &ImageView<'_>, prompt: &Prompt<'_>, opts: &SegmentOptions
     };
     let (rw, rh) = (rx1 - rx0, ry1 - ry0);
     let (mut out, grid, iterations) = if (rw, rh) == (w, h) {
-        cut(image, [x0, y0, x1, y1], hints, opts)
+        cut(image, [x0, y0, x1, y1], hints, opts)?
     } else {
         let ch_bytes = image.format.channels();
         let sub = ImageView { data: &image.data[ry0 * image.stride + rx0 * ch_bytes..], width: rw, height: rh, stride: image.stride, format: image.format };
-        let sub_hints: Option<Vec<u8>> = hints.map(|hs| (ry0..ry1).flat_map(|y| hs[y * w + rx0..y * w + rx1].iter().copied()).collect());
-        let (region_alpha, grid, iterations) = cut(&sub, [x0 - rx0, y0 - ry0, x1 - rx0, y1 - ry0], sub_hints.as_deref(), opts);
-        let mut out = vec![0u8; w * h];
+        let sub_hints: Option<Vec<u8>> = match hints {
+            Some(hs) => {
+                let mut v = try_with_capacity(rw * rh, "the strokes of the cut region")?;
+                v.extend((ry0..ry1).flat_map(|y| hs[y * w + rx0..y * w + rx1].iter().copied()));
+                Some(v)
+            }
+            None => None,
+        };
+        let (region_alpha, grid, iterations) = cut(&sub, [x0 - rx0, y0 - ry0, x1 - rx0, y1 - ry0], sub_hints.as_deref(), opts)?;
+        let mut out = try_vec(w * h, 0u8, "the segmentation mask")?;
         for y in 0..rh {
             out[(ry0 + y) * w + rx0..(ry0 + y) * w + rx1].copy_from_slice(&region_alpha[y * rw..(y + 1) * rw]);
         }
@@ -328,7 +334,8 @@ pub fn grabcut(image: &ImageView<'_>, prompt: &Prompt<'_>, opts: &SegmentOptions
 /// The cut of a validated `image` with the box `[x0, y0, x1, y1)` (pixels, inside the image) and
 /// validated strokes: the soft mask at full resolution (before the box and strokes are enforced),
 /// the grid size and the iterations run.
-fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>, opts: &SegmentOptions) -> (Vec<u8>, (usize, usize), u32) {
+fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>, opts: &SegmentOptions) -> Result<(Vec<u8>, (usize, usize), u32)> {
+    const GRID: &str = "the segmentation grid";
     let (w, h) = (image.width, image.height);
     // The grid.
     let longer = w.max(h);
@@ -339,8 +346,11 @@ fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>
         let side = |n: usize| (libm::round(n as f64 * s) as usize).clamp(1, n);
         (side(w), side(h))
     };
-    let colours = resample::downsample(image, cw, ch);
-    let small_hints = hints.map(|hs| resample::downsample_hints(hs, w, h, cw, ch));
+    let colours = resample::downsample(image, cw, ch)?;
+    let small_hints = match hints {
+        Some(hs) => Some(resample::downsample_hints(hs, w, h, cw, ch)?),
+        None => None,
+    };
 
     // Trimap on the grid: a cell is in the box when its centre is.
     let inside = |c: usize, n: usize, cn: usize, lo: usize, hi: usize| {
@@ -349,7 +359,7 @@ fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>
     };
     let in_x: Vec<bool> = (0..cw).map(|c| inside(c, w, cw, x0, x1)).collect();
     let in_y: Vec<bool> = (0..ch).map(|c| inside(c, h, ch, y0, y1)).collect();
-    let mut trimap = vec![grabcut::BG; cw * ch];
+    let mut trimap = try_vec(cw * ch, grabcut::BG, GRID)?;
     let mut any = false;
     for cy in 0..ch {
         for cx in 0..cw {
@@ -374,7 +384,7 @@ fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>
             }
         }
     }
-    let mut alpha: Vec<bool> = trimap.iter().map(|&t| t != grabcut::BG).collect();
+    let mut alpha: Vec<bool> = try_collect(trimap.iter().map(|&t| t != grabcut::BG), GRID)?;
     // Almost no known background (a box over the whole image): start the background model from a
     // thin band inside the box edge instead (still free to become object).
     let known_bg = trimap.iter().filter(|&&t| t == grabcut::BG).count();
@@ -404,15 +414,18 @@ fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>
         None
     };
     let params = grabcut::Params { iterations: opts.iterations, components: opts.components, gamma: opts.gamma, bg_region };
-    let stroked: Option<Vec<bool>> = small_hints.as_ref().map(|sh| sh.iter().map(|&v| v != STROKE_NONE).collect());
-    let iterations = grabcut::run(cw, ch, &colours, &trimap, stroked.as_deref(), &mut alpha, &params);
-    grabcut::remove_islands(cw, ch, &mut alpha, &trimap, opts.min_island);
+    let stroked: Option<Vec<bool>> = match &small_hints {
+        Some(sh) => Some(try_collect(sh.iter().map(|&v| v != STROKE_NONE), GRID)?),
+        None => None,
+    };
+    let iterations = grabcut::run(cw, ch, &colours, &trimap, stroked.as_deref(), &mut alpha, &params)?;
+    grabcut::remove_islands(cw, ch, &mut alpha, &trimap, opts.min_island)?;
 
     // Back to full resolution.
-    let p: Vec<f32> = alpha.iter().map(|&a| if a { 1.0 } else { 0.0 }).collect();
-    let coef = resample::guided_coefficients(&colours, &p, cw, ch, opts.refine_radius, opts.refine_eps);
+    let p: Vec<f32> = try_collect(alpha.iter().map(|&a| if a { 1.0 } else { 0.0 }), GRID)?;
+    let coef = resample::guided_coefficients(&colours, &p, cw, ch, opts.refine_radius, opts.refine_eps)?;
     drop(p);
-    let mut out = vec![0u8; w * h];
-    resample::apply(&coef, cw, ch, image, &mut out);
-    (out, (cw, ch), iterations)
+    let mut out = try_vec(w * h, 0u8, "the segmentation mask")?;
+    resample::apply(&coef, cw, ch, image, &mut out)?;
+    Ok((out, (cw, ch), iterations))
 }

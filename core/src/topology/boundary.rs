@@ -10,6 +10,9 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
+use crate::error::{expect_alloc, try_with_capacity, Result};
+use crate::mesh::edges::try_boundary_edges;
+
 // Boundary edges and loops are plain mesh facts (the mesh's own statistics use them); they live
 // in `mesh::edges` and are part of this module's API too.
 pub use crate::mesh::edges::{boundary_edges, boundary_loops};
@@ -38,20 +41,23 @@ pub fn boundary_vertices(faces: &[[u32; 3]], alive: &[bool]) -> Vec<u32> {
 ///
 /// A self-loop edge `[v, v]` (from a degenerate face) contributes neighbour `v` twice, as in the original.
 pub fn boundary_pairs(faces: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 3]> {
-    let edges = boundary_edges(faces, alive);
-    let mut directed: Vec<(u32, u32)> = Vec::with_capacity(edges.len() * 2);
+    expect_alloc(try_boundary_pairs(faces, alive))
+}
+
+/// [`boundary_pairs`] with fallible allocation (the pipeline's stage 3).
+pub(crate) fn try_boundary_pairs(faces: &[[u32; 3]], alive: &[bool]) -> Result<Vec<[u32; 3]>> {
+    const WHAT: &str = "the boundary pairs";
+    let edges = try_boundary_edges(faces, alive)?;
+    let mut directed: Vec<(u32, u32)> = try_with_capacity(edges.len() * 2, WHAT)?;
     for e in &edges {
         directed.push((e[0], e[1]));
         directed.push((e[1], e[0]));
     }
     directed.sort_unstable();
-    let mut pairs = Vec::new();
-    for w in directed.windows(2) {
-        if w[0].0 == w[1].0 {
-            pairs.push([w[0].0, w[0].1, w[1].1]);
-        }
-    }
-    pairs
+    let n = directed.windows(2).filter(|w| w[0].0 == w[1].0).count();
+    let mut pairs = try_with_capacity(n, WHAT)?;
+    pairs.extend(directed.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| [w[0].0, w[0].1, w[1].1]));
+    Ok(pairs)
 }
 
 /// Per-vertex boundary-edge count (`degree[v]` for `v < n_vertices`; indices `>= n_vertices` ignored).

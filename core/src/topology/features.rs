@@ -15,6 +15,7 @@
 use alloc::vec::Vec;
 
 use crate::config::EstimatorInput;
+use crate::error::{expect_alloc, try_with_capacity, Result};
 
 /// `2^k pi` in `f32` for octave `k` (exact powers of two times `f32` pi).
 fn freq(k: u8) -> f32 {
@@ -35,7 +36,13 @@ pub fn push_fourier(out: &mut Vec<f32>, p: [f32; 3], octaves: u8) {
 /// log stretch of point `i`'s face and is read only when the input has the stretch (then it must
 /// have one value per point; missing values count as 0).
 pub fn estimator_rows(input: EstimatorInput, points: &[[f32; 3]], stretch: &[f32]) -> Vec<f32> {
-    let mut out = Vec::with_capacity(points.len() * input.point_dim());
+    expect_alloc(try_estimator_rows(input, points, stretch))
+}
+
+/// [`estimator_rows`] with fallible allocation (the pipeline's estimates): one reservation of
+/// exactly the rows' length, so the pushes below never grow it.
+pub(crate) fn try_estimator_rows(input: EstimatorInput, points: &[[f32; 3]], stretch: &[f32]) -> Result<Vec<f32>> {
+    let mut out = try_with_capacity(points.len() * input.point_dim(), "the estimator's input rows")?;
     for (i, &p) in points.iter().enumerate() {
         out.extend_from_slice(&p);
         if input.stretch {
@@ -43,5 +50,5 @@ pub fn estimator_rows(input: EstimatorInput, points: &[[f32; 3]], stretch: &[f32
         }
         push_fourier(&mut out, p, input.fourier);
     }
-    out
+    Ok(out)
 }

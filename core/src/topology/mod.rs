@@ -17,6 +17,11 @@
 //! let x = boundary_refine_inputs(&v, &pairs);  /* refine MLP at x -> alpha_beta */
 //! refine::apply(&mut v, &pairs, &alpha_beta);                             // refine
 //! ```
+//!
+//! Memory: [`sample_surface`] returns an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory)
+//! error when a buffer cannot be allocated. The other functions keep their plain return types and
+//! panic with that error's message instead; the pipeline ([`crate::pipeline`]) runs crate-internal
+//! fallible versions of them, so a reconstruction never panics or aborts for lack of memory there.
 #![forbid(unsafe_code)]
 
 pub mod boundary;

@@ -5,10 +5,10 @@
 //! as `[0, 0, 0]` rows instead, which matters in one place ([`cleanup`] step 3).
 #![forbid(unsafe_code)]
 
-use alloc::vec;
 use alloc::vec::Vec;
 
-use super::boundary::boundary_edges;
+use crate::error::{expect_alloc, try_vec, try_with_capacity, Result};
+use crate::mesh::edges::try_boundary_edges;
 
 /// Per-face error: `face_err[f] = max(0, max over samples s with sample_face[s] == f of e_s^2)`.
 ///
@@ -17,7 +17,12 @@ use super::boundary::boundary_edges;
 /// whose face id is `>= n_faces` are ignored; if the two slices differ in length the extra entries of
 /// the longer one are ignored. Squares are computed in `f32` (`e * e`).
 pub fn face_errors(n_faces: usize, sample_face: &[u32], sample_err: &[f32]) -> Vec<f32> {
-    let mut out = vec![0.0f32; n_faces];
+    expect_alloc(try_face_errors(n_faces, sample_face, sample_err))
+}
+
+/// [`face_errors`] with fallible allocation (the pipeline's pruning).
+pub(crate) fn try_face_errors(n_faces: usize, sample_face: &[u32], sample_err: &[f32]) -> Result<Vec<f32>> {
+    let mut out = try_vec(n_faces, 0.0f32, "the per-face errors")?;
     for (&f, &e) in sample_face.iter().zip(sample_err) {
         if let Some(slot) = out.get_mut(f as usize) {
             let sq = if e.is_nan() { f32::INFINITY } else { e * e };
@@ -26,7 +31,7 @@ pub fn face_errors(n_faces: usize, sample_face: &[u32], sample_err: &[f32]) -> V
             }
         }
     }
-    out
+    Ok(out)
 }
 
 /// The prune threshold for `tau`: `tau / 10` in `f32` (the authors' `pool='max'` rule).
@@ -72,7 +77,7 @@ impl CleanupReport {
 
 /// The authors' cleanup after thresholding, one pass, exactly (`utils.py:230-253`):
 ///
-/// 1. boundary edges of the live faces ([`boundary_edges`]: undirected edges used by exactly one live face);
+/// 1. boundary edges of the live faces ([`boundary_edges`](super::boundary_edges): undirected edges used by exactly one live face);
 /// 2. every vertex lying on more than 2 boundary edges (a pinch / bow-tie point) is removed together
 ///    with **every** live face that contains it;
 /// 3. then vertex-use counts are taken over **all** rows of the face array, where a removed row counts
@@ -91,21 +96,26 @@ impl CleanupReport {
 /// Rows beyond the shorter of `faces` / `alive` are ignored. Indices are never used to address memory,
 /// so any `u32` values are safe.
 pub fn cleanup(faces: &[[u32; 3]], alive: &mut [bool]) -> CleanupReport {
+    expect_alloc(try_cleanup(faces, alive))
+}
+
+/// [`cleanup`] with fallible allocation (the pipeline's pruning). On an error `alive` may already
+/// have lost the faces of step 2.
+pub(crate) fn try_cleanup(faces: &[[u32; 3]], alive: &mut [bool]) -> Result<CleanupReport> {
+    const WHAT: &str = "the cleanup's vertex lists";
     let nf = faces.len().min(alive.len());
     let faces = &faces[..nf];
     let alive = &mut alive[..nf];
 
     // Steps 1-2: pinch vertices = vertices with more than two boundary-edge endpoints.
-    let mut ends: Vec<u32> = Vec::new();
-    for e in boundary_edges(faces, alive) {
+    let edges = try_boundary_edges(faces, alive)?;
+    let mut ends: Vec<u32> = try_with_capacity(edges.len() * 2, WHAT)?;
+    for e in edges {
         ends.push(e[0]);
         ends.push(e[1]);
     }
     ends.sort_unstable();
-    let pinch = runs(&ends)
-        .filter(|&(_, c)| c > 2)
-        .map(|(v, _)| v)
-        .collect::<Vec<u32>>();
+    let pinch = collect_counted(|| runs(&ends).filter(|&(_, c)| c > 2).map(|(v, _)| v), WHAT)?;
     let mut removed_pinch = 0;
     if !pinch.is_empty() {
         for (f, a) in faces.iter().zip(alive.iter_mut()) {
@@ -117,7 +127,7 @@ pub fn cleanup(faces: &[[u32; 3]], alive: &mut [bool]) -> CleanupReport {
     }
 
     // Step 3: use counts over every row, removed rows as [0, 0, 0].
-    let mut entries: Vec<u32> = Vec::with_capacity(nf * 3);
+    let mut entries: Vec<u32> = try_with_capacity(nf * 3, WHAT)?;
     for (f, &a) in faces.iter().zip(alive.iter()) {
         if a {
             entries.extend_from_slice(f);
@@ -126,10 +136,7 @@ pub fn cleanup(faces: &[[u32; 3]], alive: &mut [bool]) -> CleanupReport {
         }
     }
     entries.sort_unstable();
-    let single = runs(&entries)
-        .filter(|&(_, c)| c == 1)
-        .map(|(v, _)| v)
-        .collect::<Vec<u32>>();
+    let single = collect_counted(|| runs(&entries).filter(|&(_, c)| c == 1).map(|(v, _)| v), WHAT)?;
     let mut removed_single_use = 0;
     if !single.is_empty() {
         for (f, a) in faces.iter().zip(alive.iter_mut()) {
@@ -139,11 +146,18 @@ pub fn cleanup(faces: &[[u32; 3]], alive: &mut [bool]) -> CleanupReport {
             }
         }
     }
-    CleanupReport {
+    Ok(CleanupReport {
         pinch_vertices: pinch,
         removed_pinch,
         removed_single_use,
-    }
+    })
+}
+
+/// The values of `iter()` in a vector of exactly their number (counted by a first pass).
+fn collect_counted<I: Iterator<Item = u32>>(iter: impl Fn() -> I, what: &str) -> Result<Vec<u32>> {
+    let mut v = try_with_capacity(iter().count(), what)?;
+    v.extend(iter());
+    Ok(v)
 }
 
 /// `(value, run length)` of a sorted slice.

@@ -4,14 +4,18 @@
 
 use alloc::vec::Vec;
 
+use crate::error::{expect_alloc, try_collect, try_with_capacity, Result};
+
 /// The point the refine MLP is evaluated at for each pair: `p_v` of `(v, a, b)`, one per pair (so a
 /// vertex with several pairs appears several times, as in the original). A pair whose `v` is out of
 /// range gets `[0, 0, 0]` (and is skipped by [`apply`]).
 pub fn boundary_refine_inputs(positions: &[[f32; 3]], pairs: &[[u32; 3]]) -> Vec<[f32; 3]> {
-    pairs
-        .iter()
-        .map(|p| positions.get(p[0] as usize).copied().unwrap_or([0.0; 3]))
-        .collect()
+    expect_alloc(try_boundary_refine_inputs(positions, pairs))
+}
+
+/// [`boundary_refine_inputs`] with fallible allocation (the pipeline's stage 3).
+pub(crate) fn try_boundary_refine_inputs(positions: &[[f32; 3]], pairs: &[[u32; 3]]) -> Result<Vec<[f32; 3]>> {
+    try_collect(pairs.iter().map(|p| positions.get(p[0] as usize).copied().unwrap_or([0.0; 3])), "the refinement's inputs")
 }
 
 /// `(p - q) / ||(p - q) + 1e-6||` with the `1e-6` added to each component inside the norm (f32).
@@ -34,8 +38,14 @@ pub fn edge_unit(from: [f32; 3], to: [f32; 3]) -> [f32; 3] {
 /// `pairs` and `alpha_beta` differ in length the extra entries are ignored. Non-finite inputs propagate
 /// into the written positions but never panic. Returns the number of pairs applied.
 pub fn apply(positions: &mut [[f32; 3]], pairs: &[[u32; 3]], alpha_beta: &[[f32; 2]]) -> usize {
+    expect_alloc(try_apply(positions, pairs, alpha_beta))
+}
+
+/// [`apply`] with fallible allocation (the pipeline's stage 3); `positions` are untouched on an
+/// error.
+pub(crate) fn try_apply(positions: &mut [[f32; 3]], pairs: &[[u32; 3]], alpha_beta: &[[f32; 2]]) -> Result<usize> {
     let n = positions.len();
-    let mut writes: Vec<(usize, [f32; 3])> = Vec::with_capacity(pairs.len().min(alpha_beta.len()));
+    let mut writes: Vec<(usize, [f32; 3])> = try_with_capacity(pairs.len().min(alpha_beta.len()), "the refined positions")?;
     for (pair, ab) in pairs.iter().zip(alpha_beta) {
         let [v, a, b] = [pair[0] as usize, pair[1] as usize, pair[2] as usize];
         if v >= n || a >= n || b >= n {
@@ -54,5 +64,5 @@ pub fn apply(positions: &mut [[f32; 3]], pairs: &[[u32; 3]], alpha_beta: &[[f32;
     for (v, p) in writes {
         positions[v] = p;
     }
-    applied
+    Ok(applied)
 }

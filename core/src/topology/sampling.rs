@@ -4,7 +4,7 @@
 use alloc::vec::Vec;
 
 use super::rng::SplitMix64;
-use crate::error::{bail, Result};
+use crate::error::{bail, try_collect, try_with_capacity, Result};
 
 /// Most samples one call may draw (`n + min_per_face * live_faces`).
 pub const MAX_SAMPLES: usize = 10_000_000;
@@ -93,8 +93,10 @@ pub fn sample_surface(
         bail!(DegenerateMesh, "too many faces ({})", faces.len());
     }
     let nv = positions.len();
-    let mut live: Vec<u32> = Vec::new();
-    let mut cum: Vec<f64> = Vec::new();
+    const WHAT: &str = "the surface samples";
+    let n_live = alive.iter().filter(|&&a| a).count();
+    let mut live: Vec<u32> = try_with_capacity(n_live, WHAT)?;
+    let mut cum: Vec<f64> = try_with_capacity(n_live, WHAT)?;
     let mut acc = 0.0f64;
     for (i, (f, &a)) in faces.iter().zip(alive).enumerate() {
         if !a {
@@ -134,7 +136,7 @@ pub fn sample_surface(
         ),
     };
 
-    let mut ids: Vec<u32> = Vec::with_capacity(m);
+    let mut ids: Vec<u32> = try_with_capacity(m, WHAT)?;
     for &f in &live {
         for _ in 0..min_per_face {
             ids.push(f);
@@ -150,8 +152,8 @@ pub fn sample_surface(
     ids.sort_unstable();
 
     // All r1 first, then the r2 stream is consumed sample by sample.
-    let r1: Vec<f64> = (0..m).map(|_| rng.next_f64()).collect();
-    let mut points = Vec::with_capacity(m);
+    let r1: Vec<f64> = try_collect((0..m).map(|_| rng.next_f64()), WHAT)?;
+    let mut points = try_with_capacity(m, WHAT)?;
     for i in 0..m {
         let (mut s, mut t) = (r1[i], rng.next_f64());
         if s + t > 1.0 {

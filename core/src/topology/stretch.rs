@@ -11,6 +11,8 @@
 
 use alloc::vec::Vec;
 
+use crate::error::{expect_alloc, try_collect, Result};
+
 /// Areas below this count as this area (degenerate faces).
 pub const MIN_AREA: f32 = 1e-12;
 /// The log stretch is clamped to `[-CLAMP, CLAMP]`.
@@ -35,5 +37,10 @@ pub fn face_stretch(positions: &[[f32; 3]], template: &[[f32; 3]], f: [u32; 3]) 
 /// [`face_stretch`] of every face in `faces` (vertex indices into both vertex lists, which have
 /// the same length).
 pub fn face_stretches(positions: &[[f32; 3]], template: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<f32> {
-    faces.iter().map(|&f| face_stretch(positions, template, f)).collect()
+    expect_alloc(try_face_stretches(positions, template, faces))
+}
+
+/// [`face_stretches`] with fallible allocation (the pipeline's estimates).
+pub(crate) fn try_face_stretches(positions: &[[f32; 3]], template: &[[f32; 3]], faces: &[[u32; 3]]) -> Result<Vec<f32>> {
+    try_collect(faces.iter().map(|&f| face_stretch(positions, template, f)), "the per-face stretch")
 }

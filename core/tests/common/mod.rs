@@ -60,7 +60,15 @@ pub fn tiny_config(t: &Tiny) -> ModelConfig {
 
 /// A complete, loadable model of a few KB.
 pub fn tiny_model(t: &Tiny) -> Vec<u8> {
-    let cfg = tiny_config(t);
+    synthetic_model(&tiny_config(t), t, DType::F32)
+}
+
+/// [`tiny_model`] for any configuration `cfg`: its encoder (ResNet-18 of `cfg.encoder_width`, or
+/// the PointNet 3-64-128-1024 of a point-cloud model) with the weights stored as `encoder_dtype`
+/// (biases f32), every head with `cfg.head_widths` (`t.head_dtype`), and the template, seed and
+/// scales of `t`. With `tiny_config(t)` and f32 it is exactly [`tiny_model`].
+pub fn synthetic_model(cfg: &ModelConfig, t: &Tiny, encoder_dtype: DType) -> Vec<u8> {
+    let cfg = cfg.clone();
     let mut w = WeightsWriter::new();
     w.meta_all(&cfg.to_metadata());
     let mut rng = Lcg(t.seed);
@@ -75,26 +83,33 @@ pub fn tiny_model(t: &Tiny) -> Vec<u8> {
         }
     };
     let mut put = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32, dtype: DType| put_with(w, name, shape, scale, dtype, 0);
-    let c = cfg.encoder_width;
-    let mut conv = |w: &mut WeightsWriter, name: &str, o: usize, i: usize, k: usize| {
-        put(w, &format!("{name}.weight"), &[o, i, k, k], (2.0 / (i * k * k) as f32).sqrt(), DType::F32);
-        put(w, &format!("{name}.bias"), &[o], 0.05, DType::F32);
-    };
-    conv(&mut w, "encoder.conv1", c, 3, 7);
-    let mut cin = c;
-    for (l, width) in [c, 2 * c, 4 * c, 8 * c].into_iter().enumerate() {
-        for b in 0..2 {
-            let i = if b == 0 { cin } else { width };
-            conv(&mut w, &format!("encoder.layer{}.{b}.conv1", l + 1), width, i, 3);
-            conv(&mut w, &format!("encoder.layer{}.{b}.conv2", l + 1), width, width, 3);
-            if b == 0 && l > 0 {
-                conv(&mut w, &format!("encoder.layer{}.0.downsample", l + 1), width, i, 1);
-            }
+    if cfg.encoder == tmnet_lite::config::EncoderKind::PointNet {
+        for (name, o, i) in [("pointnet.conv1", 64, 3), ("pointnet.conv2", 128, 64), ("pointnet.conv3", 1024, 128), ("pointnet.fc", cfg.latent, 1024)] {
+            put(&mut w, &format!("{name}.weight"), &[o, i], (2.0 / i as f32).sqrt(), encoder_dtype);
+            put(&mut w, &format!("{name}.bias"), &[o], 0.1, DType::F32);
         }
-        cin = width;
+    } else {
+        let c = cfg.encoder_width;
+        let mut conv = |w: &mut WeightsWriter, name: &str, o: usize, i: usize, k: usize| {
+            put(w, &format!("{name}.weight"), &[o, i, k, k], (2.0 / (i * k * k) as f32).sqrt(), encoder_dtype);
+            put(w, &format!("{name}.bias"), &[o], 0.05, DType::F32);
+        };
+        conv(&mut w, "encoder.conv1", c, 3, 7);
+        let mut cin = c;
+        for (l, width) in [c, 2 * c, 4 * c, 8 * c].into_iter().enumerate() {
+            for b in 0..2 {
+                let i = if b == 0 { cin } else { width };
+                conv(&mut w, &format!("encoder.layer{}.{b}.conv1", l + 1), width, i, 3);
+                conv(&mut w, &format!("encoder.layer{}.{b}.conv2", l + 1), width, width, 3);
+                if b == 0 && l > 0 {
+                    conv(&mut w, &format!("encoder.layer{}.0.downsample", l + 1), width, i, 1);
+                }
+            }
+            cin = width;
+        }
+        put(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], 0.5, DType::F32);
+        put(&mut w, "encoder.fc.bias", &[cfg.latent], 0.1, DType::F32);
     }
-    put(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], 0.5, DType::F32);
-    put(&mut w, "encoder.fc.bias", &[cfg.latent], 0.1, DType::F32);
     for (h, head) in names::HEADS.iter().enumerate() {
         let estimator = head.starts_with("estimate");
         let pdim = if estimator { cfg.estimator_input.point_dim() } else { 3 };
