@@ -150,12 +150,12 @@ int main(int argc, char **argv) {
     /* ---- version, result messages, last error ---- */
     CHECK_TRUE(strcmp(tmnet_version(), TMNET_LITE_VERSION) == 0);
     CHECK_TRUE(tmnet_last_error_length() == 0);
-    const int known[] = {0, 1, 2, 3, 4, 5, 6, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 112, 199};
+    const int known[] = {0, 1, 2, 3, 4, 5, 6, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 112, 113, 199};
     for (size_t i = 0; i < sizeof known / sizeof known[0]; i++) {
         const char *m = tmnet_result_message(known[i]);
         CHECK_TRUE(m != NULL && m[0] != '\0' && strcmp(m, "unknown result code") != 0);
     }
-    const int unknown[] = {-1, 7, 99, 113, 198, 200, 1 << 30};
+    const int unknown[] = {-1, 7, 99, 114, 198, 200, 1 << 30};
     for (size_t i = 0; i < sizeof unknown / sizeof unknown[0]; i++)
         CHECK_TRUE(strcmp(tmnet_result_message(unknown[i]), "unknown result code") == 0);
     CHECK_TRUE(strcmp(tmnet_result_message(TMNET_RESULT_OK), "ok") == 0);
