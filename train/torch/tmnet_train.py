@@ -566,60 +566,53 @@ ENCODER = {"ae": "points", "latent": "both", "finetune": "image", "estimate": "i
            "estimate2": "image", "refine": "image"}
 
 
-def evaluate_stage2(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
-    """Stage 2 on `limit` evenly spread validation shapes (view 0), pruned as the core prunes (fixed
-    generator): Chamfer (x1000) of 10 000 samples of the kept surface to the GT points, with the
-    stage-1 positions and with V2 = V1 + deform2."""
+def evaluate_kept(model, ds, faces, cfg, dev, pair, limit=64):
+    """Chamfer (x1000) of 10 000 samples of a kept surface to the GT points, on `limit` evenly
+    spread validation shapes (view 0, fixed generator), for two vertex sets on the same faces:
+    `pair(z, gen)` returns (va, vb, alive)."""
     model.eval()
     gen = torch.Generator(device=dev).manual_seed(7)
-    tau1 = float(str(cfg.get("tau", "0.1,0.05")).split(",")[0])
-    t1 = t2 = 0.0
+    ta = tb = 0.0
     ids_all = spaced(len(ds), limit)
     with torch.no_grad():
         for s in range(0, len(ids_all), 16):
             ids = ids_all[s:s + 16]
             gt = torch.stack([ds.fixed_cloud(i, cfg["gt_points"], seed=7) for i in ids]).to(dev)
             z = model.resnet(batch_images(ds, [(i, 0) for i in ids], dev))
-            v1 = model.heads["deform1"](sphere.expand(len(ids), -1, -1), z)
-            alive = torch.ones(len(ids), faces.shape[0], dtype=torch.bool, device=dev)
-            alive = prune_like_core(model.heads["estimate1"], v1, z, faces, faces_np, alive, tau1,
-                                    cfg.get("prune_samples", 10000), gen)
-            v2 = v1 + model.heads["deform2"](v1, z)
-            s1, _ = sample_surface_alive(v1, faces, alive, 10000, gen)
-            s2, _ = sample_surface_alive(v2, faces, alive, 10000, gen)
+            va, vb, alive = pair(z, gen)
+            sa, _ = sample_surface_alive(va, faces, alive, 10000, gen)
+            sb, _ = sample_surface_alive(vb, faces, alive, 10000, gen)
             for j in range(len(ids)):
-                t1 += float(chamfer(s1[j:j + 1], gt[j:j + 1]))
-                t2 += float(chamfer(s2[j:j + 1], gt[j:j + 1]))
+                ta += float(chamfer(sa[j:j + 1], gt[j:j + 1]))
+                tb += float(chamfer(sb[j:j + 1], gt[j:j + 1]))
     model.train()
     k = max(len(ids_all), 1)
-    return 1000.0 * t1 / k, 1000.0 * t2 / k
+    return 1000.0 * ta / k, 1000.0 * tb / k
+
+
+def evaluate_stage2(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
+    """Stage 2, pruned as the core prunes: the kept surface's Chamfer with the stage-1 positions
+    and with V2 = V1 + deform2."""
+    tau1 = float(str(cfg.get("tau", "0.1,0.05")).split(",")[0])
+
+    def pair(z, gen):
+        v1 = model.heads["deform1"](sphere.expand(z.shape[0], -1, -1), z)
+        alive = torch.ones(z.shape[0], faces.shape[0], dtype=torch.bool, device=dev)
+        alive = prune_like_core(model.heads["estimate1"], v1, z, faces, faces_np, alive, tau1,
+                                cfg.get("prune_samples", 10000), gen)
+        return v1, v1 + model.heads["deform2"](v1, z), alive
+    return evaluate_kept(model, ds, faces, cfg, dev, pair, limit)
 
 
 def evaluate_stage3(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
-    """Stage 3 on `limit` evenly spread validation shapes (view 0), both prunes as the core prunes
-    (fixed generator): Chamfer (x1000) of 10 000 samples of the surface stage 2 keeps to the GT
-    points, with V2 and with the refined V3."""
-    model.eval()
-    gen = torch.Generator(device=dev).manual_seed(7)
+    """Stage 3, both prunes as the core runs them: the surface stage 2 keeps, with V2 and with
+    the refined V3."""
     tau1, tau2 = (float(t) for t in str(cfg.get("tau", "0.1,0.05")).split(",")[:2])
-    ns = cfg.get("prune_samples", 10000)
-    t2 = t3 = 0.0
-    ids_all = spaced(len(ds), limit)
-    with torch.no_grad():
-        for s in range(0, len(ids_all), 16):
-            ids = ids_all[s:s + 16]
-            gt = torch.stack([ds.fixed_cloud(i, cfg["gt_points"], seed=7) for i in ids]).to(dev)
-            z = model.resnet(batch_images(ds, [(i, 0) for i in ids], dev))
-            v2, alive = stage2_pruned(model, sphere, faces, faces_np, z, tau1, tau2, ns, gen)
-            v3, _, _ = refine_batch(model.heads["refine"], v2, z, faces_np, alive)
-            s2, _ = sample_surface_alive(v2, faces, alive, 10000, gen)
-            s3, _ = sample_surface_alive(v3, faces, alive, 10000, gen)
-            for j in range(len(ids)):
-                t2 += float(chamfer(s2[j:j + 1], gt[j:j + 1]))
-                t3 += float(chamfer(s3[j:j + 1], gt[j:j + 1]))
-    model.train()
-    k = max(len(ids_all), 1)
-    return 1000.0 * t2 / k, 1000.0 * t3 / k
+
+    def pair(z, gen):
+        v2, alive = stage2_pruned(model, sphere, faces, faces_np, z, tau1, tau2, cfg.get("prune_samples", 10000), gen)
+        return v2, refine_batch(model.heads["refine"], v2, z, faces_np, alive)[0], alive
+    return evaluate_kept(model, ds, faces, cfg, dev, pair, limit)
 
 
 def stage2_pruned(model, sphere, faces, faces_np, z, tau1, tau2, n, gen=None):
