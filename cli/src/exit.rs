@@ -82,6 +82,16 @@ pub fn core_code(e: &tmnet_lite::Error) -> Code {
     }
 }
 
+/// The exit code of a core error met while loading a model: [`Code::Model`] (the file is at fault),
+/// except an allocation failure, which is [`Code::Memory`] like everywhere else.
+pub fn model_code(e: &tmnet_lite::Error) -> Code {
+    if e.kind() == tmnet_lite::ErrorKind::OutOfMemory {
+        Code::Memory
+    } else {
+        Code::Model
+    }
+}
+
 pub fn from_core(e: tmnet_lite::Error, ctx: impl fmt::Display) -> CliError {
     let code = core_code(&e);
     CliError { code, error: anyhow::Error::new(e).context(ctx.to_string()) }
@@ -97,6 +107,9 @@ mod tests {
         let e = Error::new(ErrorKind::OutOfMemory, "out of memory: 1048576 bytes for the model input");
         assert_eq!(core_code(&e), Code::Memory);
         assert_eq!((Code::Memory as i32, Code::Memory.name()), (7, "memory"));
+        // While loading a model too: the file is not at fault.
+        assert_eq!(model_code(&e), Code::Memory);
+        assert_eq!(model_code(&Error::new(ErrorKind::Checksum, "checksum mismatch")), Code::Model);
         let c = from_core(e, "chair.png");
         assert_eq!(c.code, Code::Memory);
         assert!(c.to_string().contains("out of memory: 1048576 bytes"), "{c}");

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use tmnet_lite::Weights;
 
-use crate::exit::{CliError, CliResult, Code};
+use crate::exit::{model_code, CliError, CliResult, Code};
 
 /// The default model's file name, relative to the repository root.
 pub const DEFAULT_MODEL: &str = "models/tmnet-lite-default.tmw";
@@ -73,7 +73,7 @@ fn search_default() -> Vec<PathBuf> {
 fn read(path: &Path, source: Source) -> CliResult<(Weights<'static>, Source)> {
     let bytes = tmnet_lite_fsio::read_bounded(path, crate::files::MODEL_LIMIT)
         .map_err(|e| CliError::msg(Code::Model, format!("model {}: {}", source.describe(), e.kind)))?;
-    let w = Weights::from_vec(bytes).map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
+    let w = Weights::from_vec(bytes).map_err(|e| CliError::msg(model_code(&e), format!("model {}: {e}", source.describe())))?;
     Ok((w, source))
 }
 
@@ -101,7 +101,7 @@ pub fn load(flag: Option<&Path>) -> CliResult<(Weights<'static>, Source)> {
         return read(&p.clone(), Source::Env { path: p });
     }
     if let Some(b) = bundled::bytes() {
-        let w = Weights::from_static(b).map_err(|e| CliError::msg(Code::Model, format!("the bundled model: {e}")))?;
+        let w = Weights::from_static(b).map_err(|e| CliError::msg(model_code(&e), format!("the bundled model: {e}")))?;
         return Ok((w, Source::Bundled));
     }
     let tried = search_default();

@@ -39,7 +39,7 @@ pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
     let (major, minor) = weights.version();
     let checksum = format!("{:016x}", weights.checksum());
     let engine = Engine::new(weights, EngineOptions { isa, threads: a.threads, clock: None, precision })
-        .map_err(|e| CliError::msg(Code::Model, format!("model {}: {e}", source.describe())))?;
+        .map_err(|e| CliError::msg(crate::exit::model_code(&e), format!("model {}: {e}", source.describe())))?;
     let cfg = engine.config();
     let path = match &source {
         model::Source::Flag { path } | model::Source::Env { path } | model::Source::Search { path } => Some(path.display().to_string()),
