@@ -615,6 +615,11 @@ def evaluate_stage3(model, ds, sphere, faces, faces_np, cfg, dev, limit=64):
     return evaluate_kept(model, ds, faces, cfg, dev, pair, limit)
 
 
+# Validation of the stages trained on a pruned surface: (function, what, first, second).
+KEPT_VAL = {"deform2": (evaluate_stage2, "pruned-surface", "stage 1", "stage 2"),
+            "refine": (evaluate_stage3, "stage-2 kept-surface", "V2", "refined V3")}
+
+
 def stage2_pruned(model, sphere, faces, faces_np, z, tau1, tau2, n, gen=None):
     """Stages 1 and 2 with both prunes, as the core runs them (no gradient): V2 and the mask of the
     faces the second prune keeps."""
@@ -943,18 +948,13 @@ def cmd_train(args):
         if step % args.print_every == 0:
             print(f"step {step} loss {float(loss.detach()):.5f} " + " ".join(f"{k} {v:.5f}" for k, v in terms.items())
                   + f" {dt:.2f}s/step", flush=True)
-        if step % args.val_every == 0 and stage == "deform2":
-            v1c, v2c = evaluate_stage2(model, val, sphere, faces, sf, cfg, dev)
+        if step % args.val_every == 0 and stage in KEPT_VAL:
+            evaluate_k, what, na, nb = KEPT_VAL[stage]
+            ca, cb = evaluate_k(model, val, sphere, faces, sf, cfg, dev)
             train_mode()
             with open(os.path.join(run, "val.csv"), "a") as f:
-                f.write(f"{step},{v1c:.4f},{v2c:.4f}\n")
-            print(f"step {step} val pruned-surface CD x1000: stage 1 {v1c:.3f}, stage 2 {v2c:.3f}", flush=True)
-        elif step % args.val_every == 0 and stage == "refine":
-            v2c, v3c = evaluate_stage3(model, val, sphere, faces, sf, cfg, dev)
-            train_mode()
-            with open(os.path.join(run, "val.csv"), "a") as f:
-                f.write(f"{step},{v2c:.4f},{v3c:.4f}\n")
-            print(f"step {step} val stage-2 kept-surface CD x1000: V2 {v2c:.3f}, refined V3 {v3c:.3f}", flush=True)
+                f.write(f"{step},{ca:.4f},{cb:.4f}\n")
+            print(f"step {step} val {what} CD x1000: {na} {ca:.3f}, {nb} {cb:.3f}", flush=True)
         elif step % args.val_every == 0 and stage not in ("estimate", "estimate2"):
             v, vs = evaluate(model, stage, val, sphere, cfg, dev, faces=faces)
             train_mode()
