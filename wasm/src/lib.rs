@@ -768,22 +768,23 @@ impl MeshResult {
         self.rec.isa.name().to_string()
     }
 
-    /// The final mesh as Wavefront OBJ text (the core's writer).
+    /// The final mesh as Wavefront OBJ text (the core's writer). Throws a `TmnetError` with kind
+    /// `out-of-memory` when the text's buffer cannot be allocated.
     #[wasm_bindgen(js_name = toObj)]
-    pub fn to_obj(&self) -> Vec<u8> {
-        tmnet_lite::mesh::obj::write(&self.rec.mesh)
+    pub fn to_obj(&self) -> Result<Vec<u8>, JsValue> {
+        tmnet_lite::mesh::obj::try_write(&self.rec.mesh).map_err(js_error)
     }
 
-    /// The final mesh as binary little-endian PLY (the core's writer).
+    /// The final mesh as binary little-endian PLY (the core's writer); throws like `toObj`.
     #[wasm_bindgen(js_name = toPly)]
-    pub fn to_ply(&self) -> Vec<u8> {
-        tmnet_lite::mesh::ply::write_binary(&self.rec.mesh)
+    pub fn to_ply(&self) -> Result<Vec<u8>, JsValue> {
+        tmnet_lite::mesh::ply::try_write_binary(&self.rec.mesh).map_err(js_error)
     }
 
-    /// The final mesh as ASCII PLY (the core's writer).
+    /// The final mesh as ASCII PLY (the core's writer); throws like `toObj`.
     #[wasm_bindgen(js_name = toPlyAscii)]
-    pub fn to_ply_ascii(&self) -> Vec<u8> {
-        tmnet_lite::mesh::ply::write_ascii(&self.rec.mesh)
+    pub fn to_ply_ascii(&self) -> Result<Vec<u8>, JsValue> {
+        tmnet_lite::mesh::ply::try_write_ascii(&self.rec.mesh).map_err(js_error)
     }
 }
 

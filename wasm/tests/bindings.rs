@@ -160,12 +160,12 @@ fn reconstruct_through_the_bindings() {
     );
     assert_eq!(m.isa(), r.isa());
 
-    let obj = String::from_utf8(m.to_obj()).unwrap();
+    let obj = String::from_utf8(m.to_obj().unwrap()).unwrap();
     assert_eq!(obj.lines().filter(|l| l.starts_with("v ")).count(), nv);
     assert_eq!(obj.lines().filter(|l| l.starts_with("f ")).count(), nf);
-    let ply = m.to_ply();
+    let ply = m.to_ply().unwrap();
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
-    assert!(String::from_utf8(m.to_ply_ascii())
+    assert!(String::from_utf8(m.to_ply_ascii().unwrap())
         .unwrap()
         .contains(&format!("element face {nf}\n")));
 
