@@ -442,66 +442,27 @@ mod tests {
         model_with(dtype, 8)
     }
 
-    /// Stores `v` as `dtype`; int8 only for tensors of rank >= 2 (per-row scales, biases f32),
-    /// as the converter does.
-    fn put(w: &mut WeightsWriter, name: &str, shape: &[usize], v: &[f32], dtype: DType) {
-        match dtype {
-            DType::I8 if shape.len() >= 2 => drop(w.i8_per_channel(name, shape, v).unwrap()),
-            DType::I8 => drop(w.f32(name, shape, v, DType::F32).unwrap()),
-            _ => drop(w.f32(name, shape, v, dtype).unwrap()),
-        }
-    }
-
-    /// [`model_as`] with encoder width `width`.
+    /// [`model_as`] with encoder width `width`: convolutions from an LCG, the fc and the heads
+    /// from a fixed integer pattern, every value rounded to f16; int8 only for tensors of rank >= 2
+    /// (per-row scales, biases f32), as the converter does.
     fn model_with(dtype: DType, width: usize) -> Vec<u8> {
+        use crate::testing::{write_model, Lcg, Slot, SlotKind};
         let mut cfg = ModelConfig::authors_svr();
         (cfg.input_size, cfg.latent, cfg.encoder_width, cfg.head_widths) = (64, 16, width, alloc::vec![24, 12, 8]);
-        let mut w = WeightsWriter::new();
-        w.meta_all(&cfg.to_metadata());
-        let mut state = 11u64;
-        let mut t = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32| {
-            let v: Vec<f32> = (0..shape.iter().product::<usize>())
-                .map(|_| {
-                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                    half::f16::from_f32(((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale).to_f32()
-                })
-                .collect();
-            put(w, name, shape, &v, dtype);
-        };
-        let c = cfg.encoder_width;
-        let mut conv = |w: &mut WeightsWriter, name: &str, o: usize, i: usize, k: usize| {
-            t(w, &format!("{name}.weight"), &[o, i, k, k], (2.0 / (i * k * k) as f32).sqrt());
-            t(w, &format!("{name}.bias"), &[o], 0.05);
-        };
-        conv(&mut w, "encoder.conv1", c, 3, 7);
-        let mut cin = c;
-        for (l, width) in [c, 2 * c, 4 * c, 8 * c].into_iter().enumerate() {
-            for b in 0..2 {
-                let i = if b == 0 { cin } else { width };
-                conv(&mut w, &format!("encoder.layer{}.{b}.conv1", l + 1), width, i, 3);
-                conv(&mut w, &format!("encoder.layer{}.{b}.conv2", l + 1), width, width, 3);
-                if b == 0 && l > 0 {
-                    conv(&mut w, &format!("encoder.layer{}.0.downsample", l + 1), width, i, 1);
-                }
-            }
-            cin = width;
-        }
-        let t2 = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32| {
-            let v: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| half::f16::from_f32(((i * 7919 % 2003) as f32 / 1001.5 - 1.0) * scale).to_f32()).collect();
-            put(w, name, shape, &v, dtype);
-        };
-        t2(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], 0.2);
-        t2(&mut w, "encoder.fc.bias", &[cfg.latent], 0.1);
-        for (h, head) in names::HEADS.iter().enumerate() {
-            let mut dims = alloc::vec![3 + cfg.latent];
-            dims.extend(&cfg.head_widths);
-            dims.push(names::HEAD_OUT[h]);
-            for l in 0..dims.len() - 1 {
-                t2(&mut w, &names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], 1.5 / (dims[l] as f32).sqrt());
-                t2(&mut w, &names::head_bias(head, l + 1), &[dims[l + 1]], 0.1);
-            }
-        }
-        w.to_bytes()
+        let mut rng = Lcg(11);
+        let h = |v: f32| half::f16::from_f32(v).to_f32();
+        write_model(&cfg, None, &mut |s: &Slot| {
+            let n = s.numel();
+            let pattern = |scale: f32| (0..n).map(|i| h(((i * 7919 % 2003) as f32 / 1001.5 - 1.0) * scale)).collect();
+            let v: Vec<f32> = match s.kind {
+                SlotKind::ConvWeight { fan_in, .. } => (0..n).map(|_| h(rng.next() * (2.0 / fan_in as f32).sqrt())).collect(),
+                SlotKind::ConvBias => (0..n).map(|_| h(rng.next() * 0.05)).collect(),
+                SlotKind::FcWeight { .. } => pattern(0.2),
+                SlotKind::HeadWeight { fan_in, .. } => pattern(1.5 / (fan_in as f32).sqrt()),
+                _ => pattern(0.1),
+            };
+            Some((v, if dtype == DType::I8 && s.shape.len() < 2 { DType::F32 } else { dtype }))
+        })
     }
 
     fn input() -> Vec<f32> {

@@ -24,6 +24,7 @@
 //! | [`framing`] | `config`, `error`, `preprocess`, `segment` (a box prompt's cut) |
 //! | [`pipeline`] | `config`, `engine` (the `Head` names only), `error`, `kernels`, `mesh`, `simd`, `topology` |
 //! | [`engine`] | `config`, `error`, `format`, `kernels`, `mesh`, `nn`, `pipeline`, `preprocess`, `simd` |
+//! | `testing` (feature `testing`) | `config`, `format`, `mesh`, `topology`: synthetic model files for every crate's tests |
 //!
 //! [`format`], [`preprocess`], [`framing`], [`mesh`] and [`topology`] do not depend on the SIMD
 //! layer. The stages (`pipeline::run`) take a [`pipeline::Model`] (the heads, the template, the clock),
@@ -47,6 +48,8 @@ pub mod pipeline;
 pub mod preprocess;
 pub mod segment;
 pub mod simd;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 pub mod topology;
 
 pub use config::ModelConfig;

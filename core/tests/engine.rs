@@ -2,20 +2,13 @@
 //! parallel use, typed errors for bad input, models without an estimator.
 
 use tmnet_lite::config::names;
+use tmnet_lite::testing::{write_model, Lcg, Slot, SlotKind};
 use tmnet_lite::{DType, Engine, EngineOptions, ErrorKind, ImageView, ModelConfig, ReconstructOptions, Weights, WeightsWriter};
 
 /// Thresholds at which the random test model prunes most of its stage-1 faces and only the
 /// cleanup acts at stage 2 (about 100-150 faces stay); at (0.5, 0.3) or (0.5, 1.0) its flat stage-2
 /// estimates remove every face, which is a `DegenerateMesh` error.
 const TAU: [f32; 2] = [0.5, 3.0];
-
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f32 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    }
-}
 
 fn model(with_estimator1: bool, stages: usize) -> Vec<u8> {
     let mut cfg = ModelConfig::authors_svr();
@@ -24,49 +17,26 @@ fn model(with_estimator1: bool, stages: usize) -> Vec<u8> {
     cfg.encoder_width = 8;
     cfg.head_widths = vec![24, 12, 8];
     cfg.stages = stages;
-    let mut w = WeightsWriter::new();
-    w.meta_all(&cfg.to_metadata());
     let mut rng = Lcg(7);
-    let mut t = |w: &mut WeightsWriter, name: &str, shape: &[usize], scale: f32| {
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n).map(|_| rng.next() * scale).collect();
-        w.f32(name, shape, &v, DType::F32).unwrap();
-    };
-    let c = cfg.encoder_width;
-    type Put<'a> = dyn FnMut(&mut WeightsWriter, &str, &[usize], f32) + 'a;
-    let conv = |w: &mut WeightsWriter, t: &mut Put<'_>, name: &str, o: usize, i: usize, k: usize| {
-        t(w, &format!("{name}.weight"), &[o, i, k, k], (2.0 / (i * k * k) as f32).sqrt());
-        t(w, &format!("{name}.bias"), &[o], 0.05);
-    };
-    conv(&mut w, &mut t, "encoder.conv1", c, 3, 7);
-    let mut cin = c;
-    for (l, width) in [c, 2 * c, 4 * c, 8 * c].into_iter().enumerate() {
-        for b in 0..2 {
-            let i = if b == 0 { cin } else { width };
-            conv(&mut w, &mut t, &format!("encoder.layer{}.{b}.conv1", l + 1), width, i, 3);
-            conv(&mut w, &mut t, &format!("encoder.layer{}.{b}.conv2", l + 1), width, width, 3);
-            if b == 0 && l > 0 {
-                conv(&mut w, &mut t, &format!("encoder.layer{}.0.downsample", l + 1), width, i, 1);
+    write_model(&cfg, None, &mut |s: &Slot| {
+        let scale = match s.kind {
+            SlotKind::ConvWeight { fan_in, .. } => (2.0 / fan_in as f32).sqrt(),
+            SlotKind::ConvBias => 0.05,
+            SlotKind::FcWeight { .. } => 0.2,
+            SlotKind::HeadWeight { head, .. } | SlotKind::HeadBias { head, .. } => {
+                let stage = [1, 1, 2, 2, 3][head];
+                if stage > stages || (names::HEADS[head] == "estimate1" && !with_estimator1) {
+                    return None;
+                }
+                match s.kind {
+                    SlotKind::HeadWeight { fan_in, .. } => 1.5 / (fan_in as f32).sqrt(),
+                    _ => 0.1,
+                }
             }
-        }
-        cin = width;
-    }
-    t(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], 0.2);
-    t(&mut w, "encoder.fc.bias", &[cfg.latent], 0.1);
-    for (h, head) in names::HEADS.iter().enumerate() {
-        let stage = [1, 1, 2, 2, 3][h];
-        if stage > stages || (*head == "estimate1" && !with_estimator1) {
-            continue;
-        }
-        let mut dims = vec![3 + cfg.latent];
-        dims.extend(&cfg.head_widths);
-        dims.push(names::HEAD_OUT[h]);
-        for l in 0..dims.len() - 1 {
-            t(&mut w, &names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], 1.5 / (dims[l] as f32).sqrt());
-            t(&mut w, &names::head_bias(head, l + 1), &[dims[l + 1]], 0.1);
-        }
-    }
-    w.to_bytes()
+            _ => 0.1,
+        };
+        Some(((0..s.numel()).map(|_| rng.next() * scale).collect(), DType::F32))
+    })
 }
 
 fn image() -> Vec<u8> {
@@ -181,24 +151,24 @@ fn ae_model(latent: usize) -> (Vec<u8>, Vec<(Vec<f32>, Vec<f32>)>) {
     cfg.latent = latent;
     cfg.head_widths = vec![24, 12, 8];
     cfg.stages = 1;
-    let mut w = WeightsWriter::new();
-    w.meta_all(&cfg.to_metadata());
     let mut rng = Lcg(11);
-    let mut layers = Vec::new();
-    for (name, o, i) in [("pointnet.conv1", 64, 3), ("pointnet.conv2", 128, 64), ("pointnet.conv3", 1024, 128), ("pointnet.fc", latent, 1024)] {
-        let wt: Vec<f32> = (0..o * i).map(|_| rng.next() * (2.0 / i as f32).sqrt()).collect();
-        let b: Vec<f32> = (0..o).map(|_| rng.next() * 0.1).collect();
-        w.f32(&format!("{name}.weight"), &[o, i], &wt, DType::F32).unwrap();
-        w.f32(&format!("{name}.bias"), &[o], &b, DType::F32).unwrap();
-        layers.push((wt, b));
-    }
-    let dims = [3 + latent, 24, 12, 8, 3];
-    for l in 0..4 {
-        let wt: Vec<f32> = (0..dims[l + 1] * dims[l]).map(|_| rng.next() / (dims[l] as f32).sqrt()).collect();
-        w.f32(&names::head_weight("deform1", l + 1), &[dims[l + 1], dims[l]], &wt, DType::F32).unwrap();
-        w.f32(&names::head_bias("deform1", l + 1), &[dims[l + 1]], &vec![0.0; dims[l + 1]], DType::F32).unwrap();
-    }
-    (w.to_bytes(), layers)
+    let mut layers: Vec<(Vec<f32>, Vec<f32>)> = Vec::new();
+    let bytes = write_model(&cfg, None, &mut |s: &Slot| {
+        let v: Vec<f32> = match s.kind {
+            SlotKind::PointWeight { fan_in } => (0..s.numel()).map(|_| rng.next() * (2.0 / fan_in as f32).sqrt()).collect(),
+            SlotKind::PointBias => (0..s.numel()).map(|_| rng.next() * 0.1).collect(),
+            SlotKind::HeadWeight { head: 0, fan_in, .. } => (0..s.numel()).map(|_| rng.next() / (fan_in as f32).sqrt()).collect(),
+            SlotKind::HeadBias { head: 0, .. } => vec![0.0; s.numel()],
+            _ => return None,
+        };
+        match s.kind {
+            SlotKind::PointWeight { .. } => layers.push((v.clone(), Vec::new())),
+            SlotKind::PointBias => layers.last_mut().expect("a bias follows its weight").1 = v.clone(),
+            _ => {}
+        }
+        Some((v, DType::F32))
+    });
+    (bytes, layers)
 }
 
 /// The PointNet encoder, plainly: per point 3 -> 64 -> 128 -> 1024 (ReLU, ReLU, none), max over

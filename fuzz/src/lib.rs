@@ -2,9 +2,8 @@
 //! values the input can choose, re-sealing of edited weights files, and the invariants every
 //! accepted file, image and mesh must satisfy.
 
-use tmnet_lite::config::{names, TemplateKind};
-use tmnet_lite::format::{checksum64, HEADER_LEN};
-use tmnet_lite::{DType, Engine, EngineOptions, Mesh, ModelConfig, ReconstructOptions, Reconstruction, Weights, WeightsWriter};
+use tmnet_lite::testing::{write_model, Slot, SlotKind};
+use tmnet_lite::{DType, Engine, EngineOptions, Mesh, ModelConfig, ReconstructOptions, Reconstruction, Weights};
 
 /// Reads little-endian values from the fuzz input; zeros once it is exhausted.
 #[derive(Debug)]
@@ -72,86 +71,30 @@ impl<'a> Input<'a> {
     }
 }
 
-/// Recompute the checksum of an edited file so that only the structural checks can reject it.
-pub fn reseal(b: &mut [u8]) {
-    if b.len() >= HEADER_LEN {
-        let s = checksum64(&b[HEADER_LEN..]);
-        b[56..64].copy_from_slice(&s.to_le_bytes());
-    }
-}
+pub use tmnet_lite::testing::reseal;
 
 pub fn engine_opts() -> EngineOptions {
     EngineOptions { threads: 1, ..Default::default() }
 }
 
-/// The tiny model's architecture: ResNet-18 of base width 1 at 32 px, latent 4, one hidden layer of
-/// 6 in every head, three stages, an embedded template.
+/// The tiny model's architecture: `tmnet_lite::testing::tiny_config` (ResNet-18 of base width 1
+/// at 32 px, latent 4, one hidden layer of 6 in every head, three stages, an embedded template)
+/// with 200 samples.
 pub fn tiny_config() -> ModelConfig {
-    let mut cfg = ModelConfig::authors_svr();
-    cfg.input_size = 32;
-    cfg.latent = 4;
-    cfg.encoder_width = 1;
-    cfg.head_widths = vec![6];
+    let mut cfg = tmnet_lite::testing::tiny_config(&Default::default());
     cfg.num_samples = 200;
-    cfg.tau = [0.5, 0.3];
-    cfg.template = TemplateKind::Embedded;
     cfg
 }
 
 /// A complete model of a few KB. `value(name, i)` gives element `i` of tensor `name` (so a fuzz
 /// input can make any head output NaN or infinite); the template is `template` (positions, faces),
-/// stored as given (the engine validates it).
+/// stored as given (the engine validates it). Head weights are stored as `head_dtype` (int8 falls
+/// back to f32 where the values cannot be quantized), everything else as f32.
 pub fn tiny_model(value: &mut dyn FnMut(&str, usize) -> f32, template: (&[[f32; 3]], &[[u32; 3]]), head_dtype: DType) -> Vec<u8> {
-    let cfg = tiny_config();
-    let mut w = WeightsWriter::new();
-    w.meta_all(&cfg.to_metadata());
-    let mut put = |w: &mut WeightsWriter, name: &str, shape: &[usize], dtype: DType| {
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n).map(|i| value(name, i)).collect();
-        if dtype == DType::I8 {
-            // Non-finite values cannot be quantized: fall back to f32.
-            if w.i8_per_channel(name, shape, &v).is_err() {
-                w.f32(name, shape, &v, DType::F32).unwrap();
-            }
-        } else {
-            w.f32(name, shape, &v, dtype).unwrap();
-        }
-    };
-    let c = cfg.encoder_width;
-    let mut conv = |w: &mut WeightsWriter, name: &str, o: usize, i: usize, k: usize| {
-        put(w, &format!("{name}.weight"), &[o, i, k, k], DType::F32);
-        put(w, &format!("{name}.bias"), &[o], DType::F32);
-    };
-    conv(&mut w, "encoder.conv1", c, 3, 7);
-    let mut cin = c;
-    for (l, width) in [c, 2 * c, 4 * c, 8 * c].into_iter().enumerate() {
-        for b in 0..2 {
-            let i = if b == 0 { cin } else { width };
-            conv(&mut w, &format!("encoder.layer{}.{b}.conv1", l + 1), width, i, 3);
-            conv(&mut w, &format!("encoder.layer{}.{b}.conv2", l + 1), width, width, 3);
-            if b == 0 && l > 0 {
-                conv(&mut w, &format!("encoder.layer{}.0.downsample", l + 1), width, i, 1);
-            }
-        }
-        cin = width;
-    }
-    put(&mut w, "encoder.fc.weight", &[cfg.latent, 8 * c], DType::F32);
-    put(&mut w, "encoder.fc.bias", &[cfg.latent], DType::F32);
-    for (h, head) in names::HEADS.iter().enumerate() {
-        let mut dims = vec![3 + cfg.latent];
-        dims.extend(&cfg.head_widths);
-        dims.push(names::HEAD_OUT[h]);
-        for l in 0..dims.len() - 1 {
-            put(&mut w, &names::head_weight(head, l + 1), &[dims[l + 1], dims[l]], head_dtype);
-            put(&mut w, &names::head_bias(head, l + 1), &[dims[l + 1]], DType::F32);
-        }
-    }
-    let (tv, tf) = template;
-    let v: Vec<f32> = tv.iter().flatten().copied().collect();
-    let f: Vec<u32> = tf.iter().flatten().copied().collect();
-    w.f32("template.vertices", &[tv.len(), 3], &v, DType::F32).unwrap();
-    w.u32("template.faces", &[tf.len(), 3], &f).unwrap();
-    w.to_bytes()
+    write_model(&tiny_config(), Some(template), &mut |s: &Slot| {
+        let dtype = if matches!(s.kind, SlotKind::HeadWeight { .. }) { head_dtype } else { DType::F32 };
+        Some(((0..s.numel()).map(|i| value(&s.name, i)).collect(), dtype))
+    })
 }
 
 /// The seeded tiny model (weights from an LCG, icosphere level 1 as the template).

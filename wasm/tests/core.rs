@@ -69,7 +69,7 @@ fn simd128_fma_rounding() {
 
 #[wasm_bindgen_test(unsupported = test)]
 fn gemm_matches_reference_on_every_isa() {
-    let mut rng = common::Rng(11);
+    let mut rng = common::Rng::new(11);
     for isa in tmnet_lite::simd::available() {
         let ctx = Ctx::with(isa, 1);
         let mut s = Scratch::new();
@@ -108,7 +108,7 @@ fn gemm_matches_reference_on_every_isa() {
 
 #[wasm_bindgen_test(unsupported = test)]
 fn conv2d_matches_reference_on_every_isa() {
-    let mut rng = common::Rng(12);
+    let mut rng = common::Rng::new(12);
     let shapes = [
         ConvShape {
             c_in: 3,

@@ -56,7 +56,7 @@ fn garbage_and_damaged_weights_raise_js_errors() {
         "shape-mismatch",
         "config",
     ];
-    let mut rng = common::Rng(0x5EED);
+    let mut rng = common::Rng::new(0x5EED);
     // Random bytes of many lengths, bare and behind the magic.
     for len in [0usize, 1, 4, 63, 64, 65, 200, 4096] {
         let mut b: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();

@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-use tmnet_lite::config::{names, EncoderKind, TemplateKind};
-use tmnet_lite::{DType, ModelConfig, WeightsWriter};
+use tmnet_lite::config::EncoderKind;
+use tmnet_lite::testing::{structured_config, structured_model, Scale, Structured, Values};
+use tmnet_lite::{DType, ModelConfig};
 
 /// The built `tmnet-lite` binary.
 pub fn bin() -> Command {
@@ -68,90 +69,19 @@ pub fn tempdir(name: &str) -> PathBuf {
     d
 }
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    }
-    fn fill(&mut self, n: usize, scale: f32) -> Vec<f32> {
-        (0..n).map(|_| self.next() * scale).collect()
-    }
-}
-
-pub const INPUT: usize = 64;
-pub const LATENT: usize = 32;
-pub const WIDTHS: [usize; 3] = [32, 16, 8];
-
-/// The synthetic model's configuration: input 64, latent 32, heads [32, 16, 8], 3 stages, white background.
+/// The synthetic model's configuration (`tmnet_lite::testing::structured_config`: input 64,
+/// latent 32, heads [32, 16, 8], 3 stages, white background) with the authors' encoder width.
 pub fn config() -> ModelConfig {
-    let mut c = ModelConfig::authors_svr();
-    c.encoder = EncoderKind::ResNet18;
-    c.input_size = INPUT;
-    c.latent = LATENT;
-    c.head_widths = WIDTHS.to_vec();
-    c.stages = 3;
-    c.tau = [0.1, 0.05];
-    c.num_samples = 2000;
-    c.background = [255, 255, 255];
-    c.template = TemplateKind::Sphere2562;
-    c.name = "cli-test-synthetic".into();
+    let mut c = structured_config("cli-test-synthetic");
+    c.encoder_width = ModelConfig::authors_svr().encoder_width;
     c
 }
 
-/// One MLP head with a hand-set structure: the first 6 hidden units of every layer carry
-/// relu(+-x, +-y, +-z) unchanged, the rest are small random features (which see the latent).
-/// `last(u)` gives the output layer's weights over the last hidden layer and its bias.
-fn head(w: &mut WeightsWriter, rng: &mut Rng, name: &str, out: usize, last: impl Fn(&mut Rng) -> (Vec<f32>, Vec<f32>)) {
-    let mut dims = vec![3 + LATENT];
-    dims.extend_from_slice(&WIDTHS);
-    for l in 0..WIDTHS.len() {
-        let (o, i) = (dims[l + 1], dims[l]);
-        let mut m = rng.fill(o * i, 0.1);
-        for r in 0..6 {
-            for c in 0..i {
-                m[r * i + c] = 0.0;
-            }
-            if l == 0 {
-                m[r * i + r % 3] = if r < 3 { 1.0 } else { -1.0 };
-            } else {
-                m[r * i + r] = 1.0;
-            }
-        }
-        if l > 0 {
-            // Random features do not leak into the carried coordinates (already zeroed above) and stay small.
-            for r in 6..o {
-                for c in 0..6.min(i) {
-                    m[r * i + c] = 0.0;
-                }
-            }
-        }
-        w.f32(&names::head_weight(name, l + 1), &[o, i], &m, DType::F32).unwrap();
-        w.f32(&names::head_bias(name, l + 1), &[o], &vec![0.0; o], DType::F32).unwrap();
-    }
-    let k = *WIDTHS.last().unwrap();
-    let (m, b) = last(rng);
-    assert_eq!((m.len(), b.len()), (out * k, out));
-    w.f32(&names::head_weight(name, WIDTHS.len() + 1), &[out, k], &m, DType::F32).unwrap();
-    w.f32(&names::head_bias(name, WIDTHS.len() + 1), &[out], &b, DType::F32).unwrap();
-}
-
-fn conv(w: &mut WeightsWriter, rng: &mut Rng, name: &str, o: usize, i: usize, k: usize, gain: f32) {
-    let fan_in = (i * k * k) as f32;
-    let s = gain * (6.0 / fan_in).sqrt();
-    w.f32(&format!("{name}.weight"), &[o, i, k, k], &rng.fill(o * i * k * k, s), DType::F16).unwrap();
-    w.f32(&format!("{name}.bias"), &[o], &rng.fill(o, 0.01), DType::F32).unwrap();
-}
-
-/// A small model whose meshes are predictable: stage 1 maps the template sphere to
-/// `tanh(0.9 v)` plus a small image-dependent wobble; stage 1 prunes a cap around +y, stage 2 one
-/// around -y (two boundary loops after stage 2, with `--min-samples-per-face`); stage-2 offsets and
-/// refinement are zero.
+/// A small model whose meshes are predictable (`tmnet_lite::testing::structured_model`: the
+/// heads carry the point's coordinates): stage 1 maps the template sphere to `tanh(0.9 v)` plus a
+/// small image-dependent wobble; stage 1 prunes a cap around +y, stage 2 one around -y (two
+/// boundary loops after stage 2, with `--min-samples-per-face`); stage-2 offsets and refinement
+/// are zero. The encoder is a random ResNet-18 of the authors' width (f16 weights).
 pub fn synthetic_model_bytes() -> Vec<u8> {
     synthetic_bytes(EncoderKind::ResNet18)
 }
@@ -162,50 +92,13 @@ pub fn synthetic_points_model_bytes() -> Vec<u8> {
 }
 
 fn synthetic_bytes(encoder: EncoderKind) -> Vec<u8> {
-    let mut rng = Rng(0x7E57_0001);
-    let mut w = WeightsWriter::new();
     let mut cfg = config();
     cfg.encoder = encoder;
     if encoder == EncoderKind::PointNet {
         cfg.name = "cli-test-synthetic-ae".into();
-        w.meta_all(&cfg.to_metadata());
-        for (name, o, i) in [("pointnet.conv1", 64, 3), ("pointnet.conv2", 128, 64), ("pointnet.conv3", 1024, 128), ("pointnet.fc", LATENT, 1024)] {
-            let s = (6.0 / i as f32).sqrt();
-            w.f32(&format!("{name}.weight"), &[o, i], &rng.fill(o * i, s), DType::F32).unwrap();
-            w.f32(&format!("{name}.bias"), &[o], &rng.fill(o, 0.01), DType::F32).unwrap();
-        }
-    } else {
-        w.meta_all(&cfg.to_metadata());
-        resnet(&mut w, &mut rng);
     }
-    heads(&mut w, &mut rng);
-    w.to_bytes()
-}
-
-fn resnet(w: &mut WeightsWriter, rng: &mut Rng) {
-    // ResNet-18 encoder (f16 weights, random).
-    conv(w, rng, "encoder.conv1", 64, 3, 7, 1.0);
-    let mut c_in = 64;
-    for (li, c) in [64usize, 128, 256, 512].into_iter().enumerate() {
-        let layer = li + 1;
-        for b in 0..2 {
-            let cin = if b == 0 { c_in } else { c };
-            conv(w, rng, &names::encoder_block_conv(layer, b, 1), c, cin, 3, 1.0);
-            conv(w, rng, &names::encoder_block_conv(layer, b, 2), c, c, 3, 0.5);
-            if b == 0 && layer > 1 {
-                conv(w, rng, &names::encoder_downsample(layer), c, cin, 1, 0.5);
-            }
-        }
-        c_in = c;
-    }
-    w.f32("encoder.fc.weight", &[LATENT, 512], &rng.fill(LATENT * 512, 0.002), DType::F32).unwrap();
-    w.f32("encoder.fc.bias", &[LATENT], &rng.fill(LATENT, 0.1), DType::F32).unwrap();
-}
-
-fn heads(w: &mut WeightsWriter, rng: &mut Rng) {
-    let k = *WIDTHS.last().unwrap();
     // deform1: 0.9 (u_k - u_{k+3}) + 0.05 * random features.
-    head(w, rng, "deform1", 3, |rng| {
+    let deform1 = |rng: &mut Values, k: usize| {
         let mut m = vec![0.0; 3 * k];
         for o in 0..3 {
             m[o * k + o] = 0.9;
@@ -215,23 +108,36 @@ fn heads(w: &mut WeightsWriter, rng: &mut Rng) {
             }
         }
         (m, vec![0.0; 3])
-    });
+    };
     // estimate1: logit 20 (y - 0.6): prunes the faces near the +y pole.
-    head(w, rng, "estimate1", 1, |_| {
+    let estimate1 = |_: &mut Values, k: usize| {
         let mut m = vec![0.0; k];
         m[1] = 20.0;
         m[4] = -20.0;
         (m, vec![-12.0])
-    });
-    head(w, rng, "deform2", 3, |_| (vec![0.0; 3 * k], vec![0.0; 3]));
+    };
     // estimate2: logit 20 (-y - 0.75): prunes a second cap around -y.
-    head(w, rng, "estimate2", 1, |_| {
+    let estimate2 = |_: &mut Values, k: usize| {
         let mut m = vec![0.0; k];
         m[4] = 20.0;
         m[1] = -20.0;
         (m, vec![-15.0])
-    });
-    head(w, rng, "refine", 2, |_| (vec![0.0; 2 * k], vec![0.0; 2]));
+    };
+    let zero = |out: usize| move |_: &mut Values, k: usize| (vec![0.0; out * k], vec![0.0; out]);
+    let (deform2, refine) = (zero(3), zero(2));
+    let spec = Structured {
+        seed: 0x7E57_0001,
+        conv_dtype: DType::F16,
+        conv: Scale::SqrtFanIn(6.0),
+        conv_bias: 0.01,
+        fc: Scale::Fixed(0.002),
+        fc_bias: 0.1,
+        hidden: Scale::Fixed(0.1),
+        hidden_bias: None,
+        isolate_carried: true,
+        outputs: [&deform1, &estimate1, &deform2, &estimate2, &refine],
+    };
+    structured_model(&cfg, None, &spec)
 }
 
 /// The synthetic model, written once per test process.

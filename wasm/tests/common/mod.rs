@@ -6,139 +6,27 @@
 //! builds produce the same model bytes and the same image.
 #![allow(dead_code)]
 
-use tmnet_lite::config::{names, EncoderKind, TemplateKind};
-use tmnet_lite::{DType, ModelConfig, WeightsWriter};
+use tmnet_lite::testing::{coord_row, structured_config, structured_model, Scale, Structured, Values};
+use tmnet_lite::{DType, ModelConfig};
+
+/// SplitMix64 -> uniform f32 in [-1, 1) (the fixture's value stream).
+pub type Rng = Values;
 
 /// Model input side in pixels.
 pub const INPUT: usize = 64;
 /// Latent size.
 pub const LATENT: usize = 32;
-/// ResNet-18 base width (channels 8, 16, 32, 64).
-pub const ENCODER_WIDTH: usize = 8;
-/// Hidden widths of every head.
-pub const WIDTHS: [usize; 3] = [32, 16, 8];
 /// Seed the tests reconstruct with (not the default, to check the option is passed through).
 pub const SEED: u64 = 0x1234_5678_9ABC_DEF0;
 /// Side of the procedural test image.
 pub const IMAGE: usize = 96;
 
-/// SplitMix64 -> uniform f32 in [-1, 1).
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    pub fn next(&mut self) -> f32 {
-        ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    }
-    pub fn fill(&mut self, n: usize, scale: f32) -> Vec<f32> {
-        (0..n).map(|_| self.next() * scale).collect()
-    }
-}
-
-/// The test model's architecture: input 64, latent 32, encoder width 8, heads [32, 16, 8], 3 stages.
+/// The test model's architecture (`tmnet_lite::testing::structured_config`: input 64, latent 32,
+/// encoder width 8, heads [32, 16, 8], 3 stages) with 10 000 samples.
 pub fn config() -> ModelConfig {
-    let mut c = ModelConfig::authors_svr();
-    c.encoder = EncoderKind::ResNet18;
-    c.input_size = INPUT;
-    c.latent = LATENT;
-    c.encoder_width = ENCODER_WIDTH;
-    c.head_widths = WIDTHS.to_vec();
-    c.stages = 3;
-    c.tau = [0.1, 0.05];
+    let mut c = structured_config("tmnet-lite-test-random");
     c.num_samples = 10_000;
-    c.background = [255, 255, 255];
-    c.template = TemplateKind::Sphere2562;
-    c.name = "tmnet-lite-test-random".into();
     c
-}
-
-fn conv(w: &mut WeightsWriter, rng: &mut Rng, name: &str, o: usize, i: usize, k: usize, gain: f32) {
-    // Uniform He-style init: keeps activations O(1) through the 17 convolutions.
-    let s = gain * 1.7 / ((i * k * k) as f32).sqrt();
-    w.f32(
-        &format!("{name}.weight"),
-        &[o, i, k, k],
-        &rng.fill(o * i * k * k, s),
-        DType::F16,
-    )
-    .unwrap();
-    w.f32(
-        &format!("{name}.bias"),
-        &[o],
-        &rng.fill(o, 0.05),
-        DType::F32,
-    )
-    .unwrap();
-}
-
-/// One head. Hidden units 0..6 carry relu(+x, +y, +z, -x, -y, -z) of the point unchanged through
-/// every layer; the other units are random features of the point and the latent. `last` builds the
-/// output layer from the last hidden width `k` (carried units first).
-fn head(
-    w: &mut WeightsWriter,
-    rng: &mut Rng,
-    name: &str,
-    out: usize,
-    last: impl Fn(&mut Rng, usize) -> (Vec<f32>, Vec<f32>),
-) {
-    let mut dims = vec![3 + LATENT];
-    dims.extend_from_slice(&WIDTHS);
-    for l in 0..WIDTHS.len() {
-        let (o, i) = (dims[l + 1], dims[l]);
-        let mut m = rng.fill(o * i, 0.6 / (i as f32).sqrt());
-        for r in 0..6 {
-            m[r * i..(r + 1) * i].iter_mut().for_each(|v| *v = 0.0);
-            let (col, sign) = if l == 0 {
-                (r % 3, if r < 3 { 1.0 } else { -1.0 })
-            } else {
-                (r, 1.0)
-            };
-            m[r * i + col] = sign;
-        }
-        let mut b = rng.fill(o, 0.1);
-        b[..6].iter_mut().for_each(|v| *v = 0.0);
-        w.f32(&names::head_weight(name, l + 1), &[o, i], &m, DType::F32)
-            .unwrap();
-        w.f32(&names::head_bias(name, l + 1), &[o], &b, DType::F32)
-            .unwrap();
-    }
-    let k = *WIDTHS.last().unwrap();
-    let (m, b) = last(rng, k);
-    assert_eq!((m.len(), b.len()), (out * k, out));
-    w.f32(
-        &names::head_weight(name, WIDTHS.len() + 1),
-        &[out, k],
-        &m,
-        DType::F32,
-    )
-    .unwrap();
-    w.f32(
-        &names::head_bias(name, WIDTHS.len() + 1),
-        &[out],
-        &b,
-        DType::F32,
-    )
-    .unwrap();
-}
-
-/// Output-layer weights `coef * (u_c - u_{c+3})` on the carried coordinate `c` plus `noise` times
-/// random features.
-fn coord_row(rng: &mut Rng, k: usize, c: Option<usize>, coef: f32, noise: f32) -> Vec<f32> {
-    let mut row = vec![0.0; k];
-    if let Some(c) = c {
-        row[c] = coef;
-        row[c + 3] = -coef;
-    }
-    for v in row.iter_mut().skip(6) {
-        *v = noise * rng.next();
-    }
-    row
 }
 
 /// The `.tmw` bytes of the test model (deterministic: the same bytes on every platform).
@@ -147,92 +35,47 @@ fn coord_row(rng: &mut Rng, k: usize, c: Option<usize>, coef: f32, noise: f32) -
 /// prunes an irregular cap around +y; stage 2 adds small offsets and prunes a cap around +x;
 /// stage 3 moves the boundary vertices a little.
 pub fn model_bytes() -> Vec<u8> {
-    let mut rng = Rng(0x7E57_3A5A_0000_0001);
-    let mut w = WeightsWriter::new();
-    w.meta_all(&config().to_metadata());
-    let ew = ENCODER_WIDTH;
-    conv(&mut w, &mut rng, "encoder.conv1", ew, 3, 7, 1.0);
-    let mut c_in = ew;
-    for (li, c) in [ew, 2 * ew, 4 * ew, 8 * ew].into_iter().enumerate() {
-        let layer = li + 1;
-        for b in 0..2 {
-            let cin = if b == 0 { c_in } else { c };
-            conv(
-                &mut w,
-                &mut rng,
-                &names::encoder_block_conv(layer, b, 1),
-                c,
-                cin,
-                3,
-                1.0,
-            );
-            conv(
-                &mut w,
-                &mut rng,
-                &names::encoder_block_conv(layer, b, 2),
-                c,
-                c,
-                3,
-                0.5,
-            );
-            if b == 0 && layer > 1 {
-                conv(
-                    &mut w,
-                    &mut rng,
-                    &names::encoder_downsample(layer),
-                    c,
-                    cin,
-                    1,
-                    0.5,
-                );
-            }
-        }
-        c_in = c;
-    }
-    let feat = 8 * ew;
-    w.f32(
-        "encoder.fc.weight",
-        &[LATENT, feat],
-        &rng.fill(LATENT * feat, 2.0 / (feat as f32).sqrt()),
-        DType::F32,
-    )
-    .unwrap();
-    w.f32(
-        "encoder.fc.bias",
-        &[LATENT],
-        &rng.fill(LATENT, 0.2),
-        DType::F32,
-    )
-    .unwrap();
-
-    head(&mut w, &mut rng, "deform1", 3, |rng, k| {
+    let deform1 = |rng: &mut Values, k: usize| {
         let mut m = Vec::new();
         for (c, a) in [(0, 0.9), (1, 1.2), (2, 0.75)] {
             m.extend(coord_row(rng, k, Some(c), a, 0.15));
         }
         (m, vec![0.0; 3])
-    });
+    };
     // sigmoid(18 (y - 0.45) + noise): pruned (e^2 > 0.1 / 10) where y > ~0.33.
-    head(&mut w, &mut rng, "estimate1", 1, |rng, k| {
+    let estimate1 = |rng: &mut Values, k: usize| {
         (coord_row(rng, k, Some(1), 18.0, 1.5), vec![-8.1])
-    });
-    head(&mut w, &mut rng, "deform2", 3, |rng, k| {
+    };
+    let deform2 = |rng: &mut Values, k: usize| {
         let mut m = Vec::new();
         for _ in 0..3 {
             m.extend(coord_row(rng, k, None, 0.0, 0.05));
         }
         (m, vec![0.0; 3])
-    });
+    };
     // sigmoid(18 (x - 0.5) + noise): a second cap around +x.
-    head(&mut w, &mut rng, "estimate2", 1, |rng, k| {
+    let estimate2 = |rng: &mut Values, k: usize| {
         (coord_row(rng, k, Some(0), 18.0, 1.5), vec![-9.0])
-    });
-    head(&mut w, &mut rng, "refine", 2, |rng, k| {
+    };
+    let refine = |rng: &mut Values, k: usize| {
         let mut m = coord_row(rng, k, None, 0.0, 0.2);
         m.extend(coord_row(rng, k, None, 0.0, 0.2));
         (m, vec![0.0; 2])
-    });
-    w.to_bytes()
+    };
+    let spec = Structured {
+        seed: 0x7E57_3A5A_0000_0001,
+        conv_dtype: DType::F16,
+        // Uniform He-style init: keeps activations O(1) through the 17 convolutions.
+        conv: Scale::FanIn(1.7),
+        conv_bias: 0.05,
+        fc: Scale::FanIn(2.0),
+        fc_bias: 0.2,
+        hidden: Scale::FanIn(0.6),
+        hidden_bias: Some(0.1),
+        isolate_carried: false,
+        outputs: [&deform1, &estimate1, &deform2, &estimate2, &refine],
+    };
+    structured_model(&config(), None, &spec)
 }
 
 /// A `size x size` straight-alpha RGBA test image: a lit blob with a handle-like ring on a
