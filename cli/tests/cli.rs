@@ -620,10 +620,10 @@ fn default_model_reconstructs_unseen_shapes_and_topology_modification_helps() {
 
 /// The shipped TMNet-AE (`models/tmnet-lite-ae.tmw`) reconstructs unseen procedural shapes (seed 8,
 /// not the training set's 2019) from 2500 of their GT points: F-score at 2 % of the diagonal,
-/// literature protocol (`--protocol bbox`), deform only, class mean at least 0.65 and every
-/// category at least 0.5 (issue #22; `docs/results.md` has the test split). Measured (`ae1`, step
-/// 1865): 0.722 (plane 0.843, bench 0.798, chair 0.566, table 0.682); the previous AE (burn
-/// trainer, `ae2`) gave 0.184 and fails.
+/// literature protocol (`--protocol bbox`), deform only, class mean at least 0.75 (issue #22's
+/// criterion 2) and every category at least 0.6 (`docs/results.md` has the test split). Measured
+/// (`ae3`, session 15): 0.777 (plane 0.872, bench 0.881, chair 0.635, table 0.719); session 10's
+/// `ae1` gives 0.722 (chair 0.566) and fails, the burn-trained `ae2` 0.184.
 #[cfg(all(feature = "data", feature = "eval"))]
 #[test]
 fn ae_model_reconstructs_unseen_shapes() {
@@ -638,10 +638,10 @@ fn ae_model_reconstructs_unseen_shapes() {
     let base = &j["columns"][0];
     assert_eq!(base["class_mean"]["fscore_thresholds"][1].as_f64(), Some(0.02));
     let f = base["class_mean"]["fscore"][1].as_f64().unwrap();
-    assert!(f >= 0.65, "class-mean F-score at 2 %: {f}");
+    assert!(f >= 0.75, "class-mean F-score at 2 %: {f}");
     for c in base["categories"].as_array().unwrap() {
         let fc = c["fscore"][1].as_f64().unwrap();
-        assert!(fc >= 0.5, "{}: F-score at 2 % {fc}", c["category"]);
+        assert!(fc >= 0.6, "{}: F-score at 2 % {fc}", c["category"]);
     }
 }
 

@@ -5,7 +5,9 @@
 # phases); the stage-1 error estimator then learns on the frozen deformation (two learning-rate
 # phases); the result is exported as a two-stage model (stage 2's estimator starts from stage 1's,
 # as in the authors' code). This is how the shipped default was made (sessions 11-13; session 13
-# added stage 2: `D2_STEPS=1031,1500 E2_STEPS=600,600` reproduces its schedule).
+# added stage 2: `D2_STEPS=1031,1500 E2_STEPS=600,600` reproduces its schedule). The shipped default
+# was built on session 10's autoencoder `ae1`; since session 15 the committed file is `ae3` (test
+# F@2 0.782 vs 0.680), so a run now builds on it (`git show 3bc2d72:models/tmnet-lite-ae.tmw` is ae1).
 #
 # Optional (FT_STEPS set): between the two, ResNet-18 and the deformation decoder are fine-tuned
 # end to end on the Chamfer loss of the vertices and of surface samples, batch norm frozen to its
