@@ -69,11 +69,15 @@ pub fn tempdir(name: &str) -> PathBuf {
     d
 }
 
+/// The synthetic model's input side in pixels (`config().input_size`).
+pub const INPUT: usize = 64;
+
 /// The synthetic model's configuration (`tmnet_lite::testing::structured_config`: input 64,
 /// latent 32, heads [32, 16, 8], 3 stages, white background) with the authors' encoder width.
 pub fn config() -> ModelConfig {
     let mut c = structured_config("cli-test-synthetic");
     c.encoder_width = ModelConfig::authors_svr().encoder_width;
+    debug_assert_eq!(c.input_size, INPUT);
     c
 }
 
