@@ -307,7 +307,7 @@ pub struct Structured<'a> {
     pub conv: Scale,
     /// Convolution and PointNet biases.
     pub conv_bias: f32,
-    /// The encoder fc's weights and bias.
+    /// The encoder fc's weights.
     pub fc: Scale,
     /// The encoder fc's bias.
     pub fc_bias: f32,
