@@ -13,6 +13,7 @@
 //! |---|---|
 //! | [`error`] | nothing |
 //! | [`simd`] | nothing: ISA detection and vector types |
+//! | [`geometry`] | nothing: the kd-tree and the Chamfer distance every crate measures with |
 //! | [`kernels`] | `error` (fallible scratch and prepared weights), `simd` |
 //! | [`format`] | `error` |
 //! | [`config`] | `error`, `format` |
@@ -41,6 +42,7 @@ pub mod engine;
 pub mod error;
 pub mod format;
 pub mod framing;
+pub mod geometry;
 pub mod kernels;
 pub mod mesh;
 pub mod nn;

@@ -1,4 +1,12 @@
 //! Area-uniform surface sampling.
+//!
+//! Not the core's sampler (`tmnet_lite::topology::sampling`, `docs/sampling.md`) on purpose: a point
+//! here comes with its face's normal, the draws go one face and its `(r1, r2)` per point in turn (the
+//! parts builder draws through the same `AreaTable` and `point_in_triangle`), the fold is in
+//! `f32`, and every dataset written so far (its ground-truth points) is this stream, byte for byte.
+//! The face pick is the core's ([`pick_index`]).
+
+use tmnet_lite::topology::sampling::pick_index;
 
 use crate::mesh::TriMesh;
 use crate::rng::Rng;
@@ -72,10 +80,10 @@ impl AreaTable {
     pub(crate) fn total(&self) -> f64 {
         self.cum.last().copied().unwrap_or(0.0)
     }
-    /// First index with cum >= x (clipped).
+    /// First index with cum >= x (clipped): the core's face pick,
+    /// `tmnet_lite::topology::sampling::pick_index`.
     pub(crate) fn find(&self, x: f64) -> usize {
-        let i = self.cum.partition_point(|&c| c < x);
-        i.min(self.cum.len().saturating_sub(1))
+        pick_index(&self.cum, x)
     }
     /// Draw a triangle index area-proportionally.
     pub(crate) fn draw(&self, rng: &mut Rng) -> usize {

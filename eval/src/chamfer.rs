@@ -1,47 +1,49 @@
 //! Chamfer distance and F-score from exact nearest-neighbour distances.
+//!
+//! The kd-tree and the Chamfer terms are the core's ([`tmnet_lite::geometry`]); this module runs their
+//! queries in parallel (with the `parallel` feature, same numbers either way), and adds the F-score and
+//! the report's serde form of [`Chamfer`].
 
 use serde::{Deserialize, Serialize};
 
-use crate::kdtree::KdTree;
+pub use tmnet_lite::geometry::Chamfer;
+use tmnet_lite::geometry::{nn_sq_dist_f64, KdTree};
 
 /// Below this many queries a search stays on the calling thread.
 #[cfg(feature = "parallel")]
 const PAR_MIN_QUERIES: usize = 2048;
 
-/// Chamfer distance between point sets `a` and `b` (squared Euclidean, means per direction).
-///
-/// `cd = a_to_b + b_to_a`, the authors' CD (their README multiplies by 1000 for display only).
-/// In the evaluation driver `a` is the prediction and `b` the ground truth, so `a_to_b` is
-/// "prediction -> GT" (accuracy) and `b_to_a` "GT -> prediction" (completeness).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Chamfer {
-    /// Mean over `a` of the squared distance to the nearest point of `b`.
-    pub a_to_b: f64,
-    /// Mean over `b` of the squared distance to the nearest point of `a`.
-    pub b_to_a: f64,
-    /// `a_to_b + b_to_a`.
-    pub cd: f64,
+/// [`Chamfer`] (the core's, no serde in the `no_std` core) as it appears in the JSON reports: the three
+/// fields by name.
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "Chamfer")]
+struct ChamferDef {
+    a_to_b: f64,
+    b_to_a: f64,
+    cd: f64,
 }
 
-impl Chamfer {
-    /// Builds the result from per-point squared NN distances (`a -> b` and `b -> a`).
-    /// An empty direction gives NaN.
-    pub fn from_sq_dists(a_to_b: &[f64], b_to_a: &[f64]) -> Self {
-        let ab = mean(a_to_b);
-        let ba = mean(b_to_a);
-        Self { a_to_b: ab, b_to_a: ba, cd: ab + ba }
+/// Serde for `Option<Chamfer>` fields (`null` when absent) through [`ChamferDef`].
+pub(crate) mod opt_serde {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::{Chamfer, ChamferDef};
+
+    #[derive(Serialize, Deserialize)]
+    struct Wrap(#[serde(with = "ChamferDef")] Chamfer);
+
+    pub(crate) fn serialize<S: Serializer>(c: &Option<Chamfer>, s: S) -> Result<S::Ok, S::Error> {
+        c.map(Wrap).serialize(s)
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Chamfer>, D::Error> {
+        Ok(Option::<Wrap>::deserialize(d)?.map(|Wrap(c)| c))
     }
 }
 
-fn mean(x: &[f64]) -> f64 {
-    if x.is_empty() {
-        return f64::NAN;
-    }
-    x.iter().sum::<f64>() / x.len() as f64
-}
-
-/// Chamfer distance (see [`Chamfer`]). Builds one kd-tree per set; the two directions and the queries
-/// run in parallel with the `parallel` feature. If either set is empty every field is NaN.
+/// Chamfer distance (see [`Chamfer`]): the core's [`tmnet_lite::geometry::chamfer()`], with the two
+/// directions and the queries in parallel under the `parallel` feature. If either set is empty every
+/// field is NaN.
 pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> Chamfer {
     let (ab, ba) = nn_sq_dists_both(a, b);
     Chamfer::from_sq_dists(&ab, &ba)
@@ -58,7 +60,8 @@ pub fn nn_sq_dists(query: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<f32> {
 }
 
 /// Like [`nn_sq_dists`] but the distance to the nearest point found is recomputed in `f64` from the
-/// `f32` coordinates (what the Chamfer and F-score use; agrees with a float64 reference to ~1e-7).
+/// `f32` coordinates (what the Chamfer and F-score use; agrees with a float64 reference to ~1e-7):
+/// [`tmnet_lite::geometry::nn_sq_dists_f64`], in parallel.
 pub fn nn_sq_dists_f64(query: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<f64> {
     if reference.is_empty() {
         return vec![f64::INFINITY; query.len()];
@@ -69,10 +72,7 @@ pub fn nn_sq_dists_f64(query: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<f64> {
 
 /// [`nn_sq_dists_f64`] against a prebuilt tree over `reference`.
 pub fn nn_sq_dists_f64_tree(query: &[[f32; 3]], reference: &[[f32; 3]], tree: &KdTree) -> Vec<f64> {
-    map_queries(query, |q| match tree.nearest(*q) {
-        Some((i, _)) => sq64(q, &reference[i as usize]),
-        None => f64::INFINITY,
-    })
+    map_queries(query, |q| nn_sq_dist_f64(tree, reference, *q))
 }
 
 /// Nearest reference index for each query (`u32::MAX` when `reference` is empty).
@@ -90,14 +90,6 @@ pub fn nn_sq_dists_both(a: &[[f32; 3]], b: &[[f32; 3]]) -> (Vec<f64>, Vec<f64>) 
         }
     }
     (nn_sq_dists_f64(a, b), nn_sq_dists_f64(b, a))
-}
-
-#[inline(always)]
-pub(crate) fn sq64(a: &[f32; 3], b: &[f32; 3]) -> f64 {
-    let dx = a[0] as f64 - b[0] as f64;
-    let dy = a[1] as f64 - b[1] as f64;
-    let dz = a[2] as f64 - b[2] as f64;
-    dx * dx + dy * dy + dz * dz
 }
 
 pub(crate) fn map_queries<T: Send, F: Fn(&[f32; 3]) -> T + Sync>(query: &[[f32; 3]], f: F) -> Vec<T> {
@@ -166,30 +158,40 @@ mod tests {
         (0..n).map(|_| [r.next_f64() as f32, r.next_f64() as f32, r.next_f64() as f32]).collect()
     }
 
-    fn brute(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
-        a.iter().map(|p| b.iter().map(|q| sq64(p, q)).fold(f64::INFINITY, f64::min)).sum::<f64>() / a.len() as f64
-    }
-
+    /// The parallel queries give the core's sequential Chamfer bit for bit (brute force: the core's
+    /// tests), on both sides of the parallel threshold, and the same f32 distances as the tree.
     #[test]
-    fn chamfer_matches_brute_force() {
+    fn parallel_chamfer_is_the_cores() {
         for &(n, m, s) in &[(1usize, 1usize, 1u64), (10, 3, 2), (257, 1000, 3), (3000, 2500, 4)] {
-            let a = cloud(n, s);
-            let b = cloud(m, s + 100);
-            let c = chamfer(&a, &b);
-            let (ab, ba) = (brute(&a, &b), brute(&b, &a));
-            assert!((c.a_to_b - ab).abs() <= 1e-12 * ab.max(1e-30), "{} vs {}", c.a_to_b, ab);
-            assert!((c.b_to_a - ba).abs() <= 1e-12 * ba.max(1e-30));
-            assert!((c.cd - (ab + ba)).abs() <= 1e-12 * (ab + ba));
+            let (a, b) = (cloud(n, s), cloud(m, s + 100));
+            assert_eq!(chamfer(&a, &b), tmnet_lite::geometry::chamfer(&a, &b));
+            assert_eq!(nn_sq_dists_f64(&a, &b), tmnet_lite::geometry::nn_sq_dists_f64(&a, &b));
+            let t = KdTree::new(&b);
+            let f32s: Vec<f32> = a.iter().map(|&q| t.nearest(q).unwrap().1).collect();
+            assert_eq!(nn_sq_dists(&a, &b), f32s);
+            assert_eq!(nn_indices(&a, &b), a.iter().map(|&q| t.nearest(q).unwrap().0).collect::<Vec<_>>());
         }
-    }
-
-    #[test]
-    fn chamfer_identity_and_empty() {
         let a = cloud(100, 5);
-        let c = chamfer(&a, &a);
-        assert_eq!(c.cd, 0.0);
         assert!(chamfer(&a, &[]).cd.is_nan());
         assert!(nn_sq_dists(&a, &[]).iter().all(|d| d.is_infinite()));
+        assert!(nn_indices(&a, &[]).iter().all(|&i| i == u32::MAX));
+    }
+
+    /// The report's JSON form of a Chamfer: the three fields by name, `null` when absent.
+    #[test]
+    fn chamfer_json_round_trip() {
+        #[derive(Serialize, Deserialize, PartialEq, Debug)]
+        struct Row {
+            #[serde(with = "opt_serde", default)]
+            c: Option<Chamfer>,
+        }
+        let some = Row { c: Some(Chamfer { a_to_b: 0.25, b_to_a: 0.5, cd: 0.75 }) };
+        let js = serde_json::to_string(&some).unwrap();
+        assert_eq!(js, r#"{"c":{"a_to_b":0.25,"b_to_a":0.5,"cd":0.75}}"#);
+        assert_eq!(serde_json::from_str::<Row>(&js).unwrap(), some);
+        assert_eq!(serde_json::to_string(&Row { c: None }).unwrap(), r#"{"c":null}"#);
+        assert_eq!(serde_json::from_str::<Row>(r#"{"c":null}"#).unwrap(), Row { c: None });
+        assert_eq!(serde_json::from_str::<Row>("{}").unwrap(), Row { c: None });
     }
 
     #[test]

@@ -12,6 +12,7 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
+use tmnet_lite::geometry::bounding_box;
 
 use crate::chamfer::{fscore_from_sq_dists, nn_sq_dists_both, Chamfer, FScore};
 use crate::emd::{emd_assignment, EmdOptions};
@@ -133,14 +134,7 @@ impl EvalConfig {
 /// Move and scale `points` in place so that their axis-aligned bounding box has centre 0 and
 /// diagonal 1 (unchanged when the box is a single point or the input is empty).
 pub fn normalize_bbox(points: &mut [[f32; 3]]) {
-    let Some(first) = points.first() else { return };
-    let (mut lo, mut hi) = (*first, *first);
-    for p in points.iter() {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = bounding_box(points.iter());
     let c: [f64; 3] = core::array::from_fn(|k| 0.5 * (lo[k] as f64 + hi[k] as f64));
     let d = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum::<f64>().sqrt();
     if !d.is_finite() || d <= 0.0 {
@@ -164,6 +158,7 @@ pub struct ShapeResult {
     /// Ground-truth points used.
     pub gt_points: usize,
     /// Chamfer (`a_to_b` = prediction -> GT).
+    #[serde(with = "crate::chamfer::opt_serde", default)]
     pub chamfer: Option<Chamfer>,
     /// EMD (mean per-point L2).
     pub emd: Option<f64>,

@@ -32,6 +32,7 @@
 //! Costs and prices are `f32` during the auction; the reported mean is recomputed in `f64`.
 
 use serde::{Deserialize, Serialize};
+use tmnet_lite::geometry::{bounding_box, sq_dist_f64, widest_axis};
 
 /// Options of [`emd`] / [`emd_assignment`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -268,14 +269,7 @@ fn build_ptree(
 ) -> usize {
     let me = nodes.len();
     let n = items.len();
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for (p, _) in items.iter() {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = bounding_box(items.iter().map(|(p, _)| p));
     nodes.push(PNode {
         lo,
         hi,
@@ -292,14 +286,7 @@ fn build_ptree(
         }
         return me;
     }
-    let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
-    let dim = if ext[0] >= ext[1] && ext[0] >= ext[2] {
-        0
-    } else if ext[1] >= ext[2] {
-        1
-    } else {
-        2
-    };
+    let dim = widest_axis(lo, hi);
     let mid = n / 2;
     items.select_nth_unstable_by(mid, |x, y| x.0[dim].total_cmp(&y.0[dim]));
     let (left, right) = items.split_at_mut(mid);
@@ -445,7 +432,7 @@ fn refresh_all(a: &[[f32; 3]], tree: &PriceTree, k: usize, cache: &mut [u32], th
 }
 
 fn d64(p: &[f32; 3], q: &[f32; 3]) -> f64 {
-    crate::chamfer::sq64(p, q).sqrt()
+    sq_dist_f64(*p, *q).sqrt()
 }
 
 /// `mean_i min_j (c_ij + p_j) - mean_j p_j`, a lower bound on the optimal mean cost for any prices

@@ -1,18 +1,20 @@
 //! Evaluation metrics for tmnet-lite (TMNet, Pan et al., ICCV 2019).
 //!
 //! * [`chamfer()`] — CD as the authors define it: mean squared NN distance in each direction, summed
-//!   (`x1000` for display only). Exact, kd-tree based ([`KdTree`]), parallel over queries.
+//!   (`x1000` for display only). Exact, kd-tree based ([`KdTree`]), parallel over queries; the core's
+//!   `tmnet_lite::geometry`, so the trainer and the tools measure with the same function.
 //! * [`emd()`] — mean per-point L2 of a near-optimal one-to-one matching (auction with epsilon scaling,
 //!   certified gap bound; `x100` for display).
 //! * [`fscore()`] — precision/recall/F at thresholds on distance or squared distance (the README's 0.002
 //!   is on squared distance).
 //! * [`icp()`] — point-to-point rigid ICP (the paper aligns predictions to GT before CD/EMD).
-//! * [`sample_mesh()`] — seeded area-uniform surface samples.
+//! * [`sample_mesh()`] — seeded area-uniform surface samples (the core's sampler, `docs/sampling.md`).
 //! * [`Evaluator`] — per-shape metrics with fixed seeds, aggregated per column (ablation) and category,
 //!   Markdown/JSON reports ([`EvalReport`]).
 //! * [`plot_tau_sweep()`] — the paper's tau-sweep figure as a PNG.
 //!
-//! Points are plain `[f32; 3]` slices, so the crate does not depend on the inference core. See
+//! Points are plain `[f32; 3]` slices. Of the inference core the crate uses only its geometry (kd-tree,
+//! Chamfer terms), its surface sampler and its random stream, none of its kernels. See
 //! `docs/evaluation.md` for the protocols and how they map to the paper and the README.
 //!
 //! ```
@@ -34,7 +36,6 @@ pub mod chamfer;
 pub mod driver;
 pub mod emd;
 pub mod icp;
-pub mod kdtree;
 pub mod plot;
 pub mod rng;
 pub mod sample;
@@ -48,7 +49,9 @@ pub use driver::{
 };
 pub use emd::{emd, emd_assignment, EmdError, EmdOptions, EmdResult};
 pub use icp::{apply, icp, kabsch, IcpOptions, Rigid};
-pub use kdtree::KdTree;
+/// The core's kd-tree, at this crate's old path (`tmnet_lite_eval::kdtree::KdTree`).
+pub use tmnet_lite::geometry::kdtree;
+pub use tmnet_lite::geometry::KdTree;
 pub use plot::{
     aggregate_tau_sweep, parse_tau_column, plot_tau_sweep, render_tau_sweep, tau_points_from_shapes, PlotOptions,
     TauPoint,

@@ -1,10 +1,14 @@
 //! Seeded, area-uniform surface sampling and point subsampling.
 //!
-//! [`sample_mesh`] follows steps 1–6 of `docs/sampling.md` (the core's sampler) with the SplitMix64 state
-//! started at `seed`: face picked by the cumulative area (f64, `searchsorted` left), face ids sorted, then
-//! all `r1`, then all `r2`, the parallelogram fold `r1 + r2 > 1 -> (1 - r1, 1 - r2)`, and
-//! `p = a + r1 (b - a) + r2 (c - a)` in `f32`. The fold makes the density uniform on each triangle, so the
-//! samples are uniform over the surface.
+//! [`sample_mesh`] is the core's sampler (`tmnet_lite::topology::sampling::sample_surface`, steps 1–6 of
+//! `docs/sampling.md`) on every face, with the SplitMix64 state started at `seed`: face picked by the
+//! cumulative area (f64, `searchsorted` left), face ids sorted, then all `r1`, then all `r2`, the
+//! parallelogram fold `r1 + r2 > 1 -> (1 - r1, 1 - r2)`, and `p = a + r1 (b - a) + r2 (c - a)` in `f32`.
+//! The fold makes the density uniform on each triangle, so the samples are uniform over the surface.
+//! One sampler for the pipeline's error estimates and the metrics' point sets.
+
+use tmnet_lite::topology::sampling::{sample_surface, MAX_SAMPLES};
+use tmnet_lite::ErrorKind;
 
 use crate::rng::SplitMix64;
 
@@ -15,6 +19,8 @@ pub enum SampleError {
     BadIndex { face: usize },
     /// Total area is zero or not finite (no faces, all degenerate, or NaN coordinates).
     NoArea,
+    /// More than [`MAX_SAMPLES`] points asked for in one call, or no memory for them.
+    TooLarge { n: usize },
 }
 
 impl core::fmt::Display for SampleError {
@@ -22,6 +28,9 @@ impl core::fmt::Display for SampleError {
         match self {
             SampleError::BadIndex { face } => write!(f, "face {face} has a vertex index out of range"),
             SampleError::NoArea => write!(f, "mesh has no (finite, non-zero) surface area to sample"),
+            SampleError::TooLarge { n } => {
+                write!(f, "{n} samples cannot be drawn in one call (more than {MAX_SAMPLES}, or out of memory)")
+            }
         }
     }
 }
@@ -42,44 +51,16 @@ pub fn try_sample_mesh(
     n: usize,
     seed: u64,
 ) -> Result<Vec<[f32; 3]>, SampleError> {
-    let nv = positions.len();
-    let mut cum = Vec::with_capacity(faces.len());
-    let mut total = 0.0f64;
-    for (fi, f) in faces.iter().enumerate() {
-        if f.iter().any(|&i| i as usize >= nv) {
-            return Err(SampleError::BadIndex { face: fi });
-        }
-        let [a, b, c] = f.map(|i| positions[i as usize].map(|x| x as f64));
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let cr = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-        total += (cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]).sqrt();
-        cum.push(total);
+    // The core reports a bad index as a message; the first bad face, by number, is checked here.
+    if let Some(face) = faces.iter().position(|f| f.iter().any(|&i| i as usize >= positions.len())) {
+        return Err(SampleError::BadIndex { face });
     }
-    if !(total > 0.0 && total.is_finite()) {
-        return Err(SampleError::NoArea);
+    let alive = vec![true; faces.len()];
+    match sample_surface(positions, faces, &alive, n, 0, &mut SplitMix64::new(seed)) {
+        Ok(s) => Ok(s.points),
+        Err(e) if e.kind() == ErrorKind::DegenerateMesh => Err(SampleError::NoArea),
+        Err(_) => Err(SampleError::TooLarge { n }),
     }
-    let mut rng = SplitMix64::new(seed);
-    let last = faces.len() - 1;
-    let mut ids: Vec<usize> = (0..n)
-        .map(|_| {
-            let pick = rng.next_f64() * total;
-            cum.partition_point(|&c| c < pick).min(last)
-        })
-        .collect();
-    ids.sort_unstable();
-    let r1: Vec<f64> = (0..n).map(|_| rng.next_f64()).collect();
-    let r2: Vec<f64> = (0..n).map(|_| rng.next_f64()).collect();
-    Ok(ids
-        .iter()
-        .zip(r1.iter().zip(&r2))
-        .map(|(&fi, (&s, &t))| {
-            let (s, t) = if s + t > 1.0 { (1.0 - s, 1.0 - t) } else { (s, t) };
-            let (s, t) = (s as f32, t as f32);
-            let [a, b, c] = faces[fi].map(|i| positions[i as usize]);
-            [0, 1, 2].map(|k| a[k] + s * (b[k] - a[k]) + t * (c[k] - a[k]))
-        })
-        .collect())
 }
 
 /// `n` distinct points of `points` chosen uniformly without replacement (partial Fisher–Yates, seeded),
@@ -140,6 +121,9 @@ mod tests {
         assert_eq!(try_sample_mesh(&pos, &[[0, 1, 1]], 5, 0), Err(SampleError::NoArea));
         assert_eq!(try_sample_mesh(&pos, &[], 5, 0), Err(SampleError::NoArea));
         assert!(sample_mesh(&pos, &[], 5, 0).is_empty());
+        let tri = [[0.0f32; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let n = MAX_SAMPLES + 1;
+        assert_eq!(try_sample_mesh(&tri, &[[0, 1, 2]], n, 0), Err(SampleError::TooLarge { n }));
     }
 
     #[test]

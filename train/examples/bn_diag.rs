@@ -42,7 +42,7 @@ fn main() -> anyhow::Result<()> {
         let mut cd = 0.0;
         for (r, s) in rec.iter().zip(&b.shapes) {
             let sub: Vec<[f32; 3]> = s.points.iter().step_by(4).copied().collect();
-            cd += tmnet_lite_train::geom::chamfer(&r.v1, &sub) / rec.len() as f32;
+            cd += tmnet_lite::geometry::chamfer(&r.v1, &sub).cd as f32 / rec.len() as f32;
         }
         // eval encoder + train-mode heads
         let s = cfg.arch.input_size;
@@ -66,8 +66,8 @@ fn main() -> anyhow::Result<()> {
         let (mut c1, mut c2) = (0.0, 0.0);
         for (k, sh) in b.shapes.iter().enumerate() {
             let sub: Vec<[f32; 3]> = sh.points.iter().step_by(4).copied().collect();
-            c1 += tmnet_lite_train::geom::chamfer(&v1[k * n..(k + 1) * n], &sub) / bs as f32;
-            c2 += tmnet_lite_train::geom::chamfer(&v1b[k * n..(k + 1) * n], &sub) / bs as f32;
+            c1 += tmnet_lite::geometry::chamfer(&v1[k * n..(k + 1) * n], &sub).cd as f32 / bs as f32;
+            c2 += tmnet_lite::geometry::chamfer(&v1b[k * n..(k + 1) * n], &sub).cd as f32 / bs as f32;
         }
         println!("train-mode cd {:.4e}   eval-mode vertex cd {:.4e}   eval-enc+train-heads {:.4e}   train-enc+eval-heads {:.4e}", m.iter().find(|x| x.0 == "cd").unwrap().1, cd, c1, c2);
     }

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
-use crate::geom::KdTree;
+use tmnet_lite::geometry::KdTree;
 
 /// Ground truth of one shape.
 #[derive(Debug)]

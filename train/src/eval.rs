@@ -119,7 +119,7 @@ pub fn evaluate(run: &RunDir, split: &str, per_category: usize, points: usize, t
             let full = crate::infer::mesh_chamfer(v, f, &gt, points, seed) as f64;
             let sub = crate::geom::subset(gt.points.len(), r.v1.len(), &mut <rand::rngs::SmallRng as rand::SeedableRng>::seed_from_u64(seed));
             let g: Vec<[f32; 3]> = sub.iter().map(|&k| gt.points[k as usize]).collect();
-            let cv = crate::geom::chamfer(&r.v1, &g) as f64;
+            let cv = tmnet_lite::geometry::chamfer(&r.v1, &g).cd;
             for key in [src.category(i), "all".to_string()] {
                 let e = res.entry(key).or_default();
                 e.n += 1;

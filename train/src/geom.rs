@@ -1,5 +1,6 @@
-//! Geometry outside the autograd graph: mesh connectivity, nearest neighbours
-//! (k-d tree), area-weighted surface sampling, face pruning and boundary pairs.
+//! Geometry outside the autograd graph: mesh connectivity, area-weighted surface sampling, face
+//! pruning and boundary pairs. Nearest neighbours and the Chamfer distance are the core's
+//! (`tmnet_lite::geometry`: the kd-tree and CD the evaluation reports).
 //!
 //! Everything here works on plain `f32` arrays; the trainer only feeds indices and fixed
 //! barycentric weights back into the graph, so values and gradients are the same as the
@@ -44,126 +45,6 @@ pub fn edge_info(faces: &[[u32; 3]]) -> EdgeInfo {
 }
 
 // ---------------------------------------------------------------------------------------------
-// k-d tree
-// ---------------------------------------------------------------------------------------------
-
-/// A static 3-d tree over points for exact nearest-neighbour queries (implicit layout: each
-/// node is a slice whose median element is the splitting point).
-#[derive(Debug, Clone)]
-pub struct KdTree {
-    pts: Vec<[f32; 3]>,
-    idx: Vec<u32>,
-    /// Split axis of the node whose median sits at this position.
-    axis: Vec<u8>,
-}
-
-const LEAF: usize = 8;
-
-impl KdTree {
-    /// Build over `points`: median splits on the axis of widest extent.
-    pub fn new(points: &[[f32; 3]]) -> KdTree {
-        let mut items: Vec<([f32; 3], u32)> = points.iter().enumerate().map(|(i, &p)| (p, i as u32)).collect();
-        let mut axis = vec![0u8; items.len()];
-        fn build(items: &mut [([f32; 3], u32)], axis: &mut [u8]) {
-            if items.len() <= LEAF {
-                return;
-            }
-            let mut lo = [f32::INFINITY; 3];
-            let mut hi = [f32::NEG_INFINITY; 3];
-            for (p, _) in items.iter() {
-                for k in 0..3 {
-                    lo[k] = lo[k].min(p[k]);
-                    hi[k] = hi[k].max(p[k]);
-                }
-            }
-            let ax = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
-            let mid = items.len() / 2;
-            items.select_nth_unstable_by(mid, |a, b| a.0[ax].total_cmp(&b.0[ax]));
-            axis[mid] = ax as u8;
-            let (left, right) = items.split_at_mut(mid);
-            let (al, ar) = axis.split_at_mut(mid);
-            build(left, al);
-            build(&mut right[1..], &mut ar[1..]);
-        }
-        build(&mut items, &mut axis);
-        KdTree { pts: items.iter().map(|x| x.0).collect(), idx: items.iter().map(|x| x.1).collect(), axis }
-    }
-
-    /// Number of points.
-    pub fn len(&self) -> usize {
-        self.pts.len()
-    }
-
-    /// Whether the tree is empty.
-    pub fn is_empty(&self) -> bool {
-        self.pts.is_empty()
-    }
-
-    /// Nearest point: (original index, squared distance).
-    pub fn nearest(&self, q: [f32; 3]) -> (u32, f32) {
-        let mut best = (0u32, f32::INFINITY);
-        self.search(0, self.pts.len(), q, &mut best);
-        best
-    }
-
-    fn search(&self, lo: usize, hi: usize, q: [f32; 3], best: &mut (u32, f32)) {
-        let n = hi - lo;
-        if n <= LEAF {
-            for i in lo..hi {
-                let d = sq(self.pts[i], q);
-                if d < best.1 {
-                    *best = (self.idx[i], d);
-                }
-            }
-            return;
-        }
-        let mid = lo + n / 2;
-        let ax = self.axis[mid] as usize;
-        let p = self.pts[mid];
-        let d = sq(p, q);
-        if d < best.1 {
-            *best = (self.idx[mid], d);
-        }
-        let diff = q[ax] - p[ax];
-        let (first, second) = if diff < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
-        self.search(first.0, first.1, q, best);
-        if diff * diff < best.1 {
-            self.search(second.0, second.1, q, best);
-        }
-    }
-
-    /// Nearest neighbour of every query: (indices, squared distances).
-    pub fn nearest_all(&self, queries: &[[f32; 3]]) -> (Vec<u32>, Vec<f32>) {
-        let mut idx = Vec::with_capacity(queries.len());
-        let mut d = Vec::with_capacity(queries.len());
-        for &q in queries {
-            let (i, di) = self.nearest(q);
-            idx.push(i);
-            d.push(di);
-        }
-        (idx, d)
-    }
-}
-
-#[inline]
-pub(crate) fn sq(a: [f32; 3], b: [f32; 3]) -> f32 {
-    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-}
-
-/// Squared-distance Chamfer (authors: mean d1 + mean d2, no 1/2, no sqrt).
-pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
-    if a.is_empty() || b.is_empty() {
-        return f32::NAN;
-    }
-    let ta = KdTree::new(a);
-    let tb = KdTree::new(b);
-    let d1: f64 = a.iter().map(|&p| tb.nearest(p).1 as f64).sum::<f64>() / a.len() as f64;
-    let d2: f64 = b.iter().map(|&p| ta.nearest(p).1 as f64).sum::<f64>() / b.len() as f64;
-    (d1 + d2) as f32
-}
-
-// ---------------------------------------------------------------------------------------------
 // Surface sampling
 // ---------------------------------------------------------------------------------------------
 
@@ -183,6 +64,11 @@ pub struct Samples {
 /// `n` area-weighted samples on (`v`, `faces`) as the authors do (`utils.py:105-166`):
 /// face by area, `r1 + r2 > 1` folded, `p = a + r1 (b - a) + r2 (c - a)`. Faces with zero area
 /// are never picked. Returns empty samples when the mesh has no area.
+///
+/// Not the core's sampler (`docs/sampling.md`) on purpose: the trainer draws from its per-step
+/// `rand` streams, one face and its `(r1, r2)` per sample in turn, in `f32`, and returns the
+/// barycentric weights its graph differentiates through. It shares the core's face pick
+/// ([`topology::sampling::pick_index`](tmnet_lite::topology::sampling::pick_index)).
 pub fn sample_surface<R: Rng>(v: &[[f32; 3]], faces: &[[u32; 3]], n: usize, rng: &mut R) -> Samples {
     let mut cum = Vec::with_capacity(faces.len());
     let mut total = 0f64;
@@ -200,7 +86,7 @@ pub fn sample_surface<R: Rng>(v: &[[f32; 3]], faces: &[[u32; 3]], n: usize, rng:
     }
     for _ in 0..n {
         let pick = rng.random::<f64>() * total;
-        let fi = cum.partition_point(|&c| c < pick).min(faces.len() - 1);
+        let fi = topo::sampling::pick_index(&cum, pick);
         let f = faces[fi];
         let (mut r1, mut r2) = (rng.random::<f32>(), rng.random::<f32>());
         if r1 + r2 > 1.0 {
@@ -331,20 +217,6 @@ mod tests {
     }
 
     #[test]
-    fn kdtree_matches_brute_force() {
-        let mut rng = rand::rngs::SmallRng::seed_from_u64(1);
-        let pts: Vec<[f32; 3]> = (0..3000).map(|_| [rng.random(), rng.random(), rng.random()]).collect();
-        let t = KdTree::new(&pts);
-        for _ in 0..300 {
-            let q = [rng.random::<f32>() * 1.2 - 0.1, rng.random(), rng.random()];
-            let (i, d) = t.nearest(q);
-            let bd = pts.iter().map(|&p| sq(p, q)).fold(f32::INFINITY, f32::min);
-            assert_eq!(d, bd);
-            assert_eq!(sq(pts[i as usize], q), bd);
-        }
-    }
-
-    #[test]
     fn prune_opens_a_hole_with_a_boundary() {
         let t = tmnet_lite::mesh::template::sphere2562();
         let mut rng = rand::rngs::SmallRng::seed_from_u64(2);
@@ -371,7 +243,7 @@ mod tests {
                 let c = [rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0];
                 let err: Vec<f32> = s.points.iter().map(|p| {
                     let r: f32 = rng.random();
-                    if r < 0.01 * case as f32 / 4.0 { f32::NAN } else if sq(*p, c) < 0.3 || r > 0.97 { 0.2 } else { 0.05 * r }
+                    if r < 0.01 * case as f32 / 4.0 { f32::NAN } else if tmnet_lite::geometry::sq_dist(*p, c) < 0.3 || r > 0.97 { 0.2 } else { 0.05 * r }
                 }).collect();
                 let tau = [0.1, 0.05][stage];
                 let next = prune(&t.faces, &kept, &s.face, &err, tau);

@@ -180,17 +180,17 @@ pub fn reconstruct(model: &TmNet, input: &Input, geo: &Geo, stages: usize, tau: 
 /// What a perfect error estimator would say: each sample's (unsquared) distance to the nearest
 /// point of its item's ground truth, the quantity the estimators are trained to regress.
 pub fn oracle_estimates(pts: &[Vec<[f32; 3]>], gts: &[std::sync::Arc<ShapeData>]) -> Vec<Vec<f32>> {
-    pts.iter().zip(gts).map(|(p, gt)| p.iter().map(|&q| gt.tree.nearest(q).1.sqrt()).collect()).collect()
+    pts.iter().zip(gts).map(|(p, gt)| p.iter().map(|&q| gt.tree.nearest(q).map_or(f32::INFINITY, |(_, d)| d.sqrt())).collect()).collect()
 }
 
-/// Chamfer (squared, mean + mean) between `n` area-uniform samples of (`v`, `f`) and `n` random
-/// GT points.
+/// Chamfer (squared, mean + mean; the core's `tmnet_lite::geometry::chamfer`, the evaluation's CD)
+/// between `n` area-uniform samples of (`v`, `f`) and `n` random GT points.
 pub fn mesh_chamfer(v: &[[f32; 3]], f: &[[u32; 3]], gt: &ShapeData, n: usize, seed: u64) -> f32 {
     let mut rng = SmallRng::seed_from_u64(mix(seed));
     let s = geom::sample_surface(v, f, n, &mut rng);
     let sub = geom::subset(gt.points.len(), n, &mut rng);
     let g: Vec<[f32; 3]> = sub.iter().map(|&i| gt.points[i as usize]).collect();
-    geom::chamfer(&s.points, &g)
+    tmnet_lite::geometry::chamfer(&s.points, &g).cd as f32
 }
 
 #[cfg(test)]

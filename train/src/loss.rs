@@ -187,7 +187,7 @@ impl<const D: usize> Sigmoid for Tensor<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::KdTree;
+    use tmnet_lite::geometry::KdTree;
 
     #[test]
     fn threshold_hinge_counts_only_estimates_on_the_wrong_side() {
@@ -214,8 +214,8 @@ mod tests {
         let ta = t_pts(&a, &dev).require_grad();
         let tb = t_pts(&b, &dev);
         let (kb, ka) = (KdTree::new(&b), KdTree::new(&a));
-        let ab: Vec<u32> = a.iter().map(|&p| kb.nearest(p).0).collect();
-        let ba: Vec<u32> = b.iter().map(|&p| ka.nearest(p).0).collect();
+        let ab: Vec<u32> = a.iter().map(|&p| kb.nearest(p).unwrap().0).collect();
+        let ba: Vec<u32> = b.iter().map(|&p| ka.nearest(p).unwrap().0).collect();
         let g = nn_term(ta.clone(), tb.clone(), &ab, &dev) + nn_term(tb.clone(), ta.clone(), &ba, &dev);
         let gg = ta.grad(&g.backward()).unwrap();
         // Dense: full pairwise squared distances, min over each axis.

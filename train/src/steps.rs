@@ -8,10 +8,11 @@ use burn::tensor::{Device, IndexingUpdateOp, Tensor};
 use rand::rngs::SmallRng;
 use rand::SeedableRng;
 use rayon::prelude::*;
+use tmnet_lite::geometry::KdTree;
 
 use crate::config::RunConfig;
 use crate::data::{mix, Batch, ShapeData};
-use crate::geom::{self, EdgeInfo, KdTree};
+use crate::geom::{self, EdgeInfo};
 use crate::loss::*;
 use crate::model::{HeadId, TmNet};
 
@@ -241,8 +242,8 @@ fn chamfer_item(pred: &[[f32; 3]], gt: &ShapeData, m: usize, rng: &mut SmallRng,
     let gn: Vec<[f32; 3]> = sub.iter().map(|&i| gt.normals[i as usize]).collect();
     let tg = KdTree::new(&gp);
     let tp = KdTree::new(pred);
-    let pred_to_gt = pred.iter().map(|&p| tg.nearest(p).0 + gt_off).collect();
-    let gt_to_pred = gp.iter().map(|&q| tp.nearest(q).0 + pred_off).collect();
+    let pred_to_gt = pred.iter().map(|&p| tg.nearest(p).map_or(0, |(i, _)| i) + gt_off).collect();
+    let gt_to_pred = gp.iter().map(|&q| tp.nearest(q).map_or(0, |(i, _)| i) + pred_off).collect();
     (gp, gn, ChamferIdx { pred_to_gt, gt_to_pred })
 }
 
@@ -286,7 +287,7 @@ pub fn subnet1(model: &TmNet, batch: &Batch, cfg: &RunConfig, geo: &Geo, dev: &D
             let vn = idx.pred_to_gt.iter().map(|&j| gn[j as usize - b * m]).collect();
             let (samples, stretch, target) = if with_est {
                 let smp = geom::sample_surface(pred, &geo.f, ns, &mut rng);
-                let t = smp.points.iter().map(|&p| gt.tree.nearest(p).1.sqrt()).collect();
+                let t = smp.points.iter().map(|&p| gt.tree.nearest(p).map_or(f32::INFINITY, |(_, d)| d.sqrt())).collect();
                 let st = stretch_for(&cfg.arch, pred, &geo.v, &smp);
                 (smp.points, st, t)
             } else {
@@ -420,10 +421,10 @@ pub fn subnet2(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
             let gt = &batch.shapes[b];
             let smp = geom::sample_surface(pred, &f1[b], ns, &mut rng);
             let (gp, _gn, idx) = chamfer_item(&smp.points, gt, m, &mut rng, (b * ns) as u32, (b * m) as u32);
-            let target = smp.points.iter().map(|&p| gt.tree.nearest(p).1.sqrt()).collect();
+            let target = smp.points.iter().map(|&p| gt.tree.nearest(p).map_or(f32::INFINITY, |(_, d)| d.sqrt())).collect();
             let off = (b * n) as u32;
             let corners = smp.corners.iter().map(|c| [c[0] + off, c[1] + off, c[2] + off]).collect();
-            let vn = pred.iter().map(|&p| gt.normals[gt.tree.nearest(p).0 as usize]).collect();
+            let vn = pred.iter().map(|&p| gt.normals[gt.tree.nearest(p).map_or(0, |(i, _)| i) as usize]).collect();
             let stretch = stretch_for(&cfg.arch, pred, &geo.v, &smp);
             Item { gp, corners, weights: smp.weights, idx, samples: smp.points, stretch, target, edges: geom::edge_info(&f1[b]), vn }
         })
@@ -498,7 +499,7 @@ pub fn estimators(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Bat
             let gt = &batch.shapes[b];
             let mut on = |v: &[[f32; 3]], f: &[[u32; 3]]| -> Targets {
                 let s = geom::sample_surface(v, f, ns, &mut rng);
-                let t = s.points.iter().map(|&p| gt.tree.nearest(p).1.sqrt()).collect();
+                let t = s.points.iter().map(|&p| gt.tree.nearest(p).map_or(f32::INFINITY, |(_, d)| d.sqrt())).collect();
                 let st = stretch_for(&cfg.arch, v, &geo.v, &s);
                 (s.points, st, t)
             };

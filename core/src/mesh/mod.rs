@@ -132,14 +132,7 @@ impl Mesh {
     /// [`Mesh::compact`], also returning the original face and vertex ids (e.g. to carry a per-face
     /// attribute along: `attr_out[i] = attr[face_ids[i]]`).
     pub fn compact_with_maps(positions: &[[f32; 3]], faces: &[[u32; 3]], alive: &[bool]) -> Result<Compacted> {
-        if alive.len() != faces.len() {
-            bail!(
-                InvalidOptions,
-                "alive mask has {} entries for {} faces",
-                alive.len(),
-                faces.len()
-            );
-        }
+        check_alive(faces, alive)?;
         if positions.len() > u32::MAX as usize || faces.len() > u32::MAX as usize {
             bail!(
                 DegenerateMesh,
@@ -210,3 +203,17 @@ impl Mesh {
     }
 }
 
+/// An `alive` mask must have one entry per face
+/// ([`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions) otherwise): the check
+/// [`Mesh::compact_with_maps`] and [`crate::topology::sample_surface`] share.
+pub(crate) fn check_alive(faces: &[[u32; 3]], alive: &[bool]) -> Result<()> {
+    if alive.len() != faces.len() {
+        bail!(
+            InvalidOptions,
+            "alive mask has {} entries for {} faces",
+            alive.len(),
+            faces.len()
+        );
+    }
+    Ok(())
+}

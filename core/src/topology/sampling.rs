@@ -5,6 +5,7 @@ use alloc::vec::Vec;
 
 use super::rng::SplitMix64;
 use crate::error::{bail, try_collect, try_with_capacity, Result};
+use crate::mesh::check_alive;
 
 /// Most samples one call may draw (`n + min_per_face * live_faces`).
 pub const MAX_SAMPLES: usize = 10_000_000;
@@ -50,6 +51,15 @@ pub fn face_weight(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> f64 {
     libm::sqrt(x * x + y * y + z * z)
 }
 
+/// Step 3 of `docs/sampling.md`: the first index whose running weight `cum[i]` reaches `pick` (numpy
+/// `searchsorted(side='left')`), clipped to the last index (0 for an empty table). `cum` must be
+/// non-decreasing. The data builder's and the trainer's own samplers pick their faces with it too.
+#[inline]
+pub fn pick_index(cum: &[f64], pick: f64) -> usize {
+    cum.partition_point(|&c| c < pick)
+        .min(cum.len().saturating_sub(1))
+}
+
 /// Draw `n` area-weighted samples (plus `min_per_face` per live face) on the live faces.
 ///
 /// Exactly `docs/sampling.md`:
@@ -58,7 +68,7 @@ pub fn face_weight(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> f64 {
 ///    live face) is an [`ErrorKind::DegenerateMesh`](crate::ErrorKind::DegenerateMesh) error;
 /// 3. coverage mode: the id list starts with `min_per_face` copies of every live face id, in face
 ///    order; then `n` draws `pick = next_f64() * total`, each mapped to the first live face with
-///    `cum >= pick` (numpy `searchsorted(side='left')`), clipped to the last live face;
+///    `cum >= pick` (numpy `searchsorted(side='left')`), clipped to the last live face ([`pick_index`]);
 /// 4. all `M = n + min_per_face * live` ids are sorted ascending;
 /// 5. `M` values `r1 = next_f64()`, then `M` values `r2 = next_f64()`;
 /// 6. sample `i`: if `r1 + r2 > 1` (f64) then `r1 = 1 - r1`, `r2 = 1 - r2`; then in f32, with `r1`, `r2`
@@ -78,14 +88,7 @@ pub fn sample_surface(
     min_per_face: usize,
     rng: &mut SplitMix64,
 ) -> Result<Samples> {
-    if alive.len() != faces.len() {
-        bail!(
-            InvalidOptions,
-            "alive mask has {} entries for {} faces",
-            alive.len(),
-            faces.len()
-        );
-    }
+    check_alive(faces, alive)?;
     if n > MAX_SAMPLES {
         bail!(InvalidOptions, "{n} samples requested (at most {MAX_SAMPLES})");
     }
@@ -142,12 +145,10 @@ pub fn sample_surface(
             ids.push(f);
         }
     }
-    let last = live.len() - 1;
     for _ in 0..n {
         let pick = rng.next_f64() * total;
         // total is finite and every weight is >= 0, so cum is non-decreasing: binary search is valid.
-        let j = cum.partition_point(|&c| c < pick).min(last);
-        ids.push(live[j]);
+        ids.push(live[pick_index(&cum, pick)]);
     }
     ids.sort_unstable();
 

@@ -7,7 +7,7 @@ use super::boundary::{boundary_degrees, boundary_edges, boundary_loops, boundary
 use super::prune::{cleanup, face_errors, prune};
 use super::refine::{apply, boundary_refine_inputs, edge_unit};
 use super::rng::{stage_state, SplitMix64, DEFAULT_SEED, GAMMA};
-use super::sampling::{sample_surface, MAX_SAMPLES};
+use super::sampling::{pick_index, sample_surface, MAX_SAMPLES};
 use crate::mesh::template::{sphere2562, unit_square};
 use crate::ErrorKind;
 
@@ -119,6 +119,19 @@ fn sampling_matches_numpy_reference() {
         assert!(s.face.windows(2).all(|w| w[0] <= w[1]));
         assert!(s.face.iter().all(|&i| alive[i as usize]));
     }
+}
+
+/// numpy `searchsorted(side='left')`, clipped: a pick on a running sum goes to the first face that
+/// reaches it, so a zero-area face (repeated sum) is never picked; past the end is the last face.
+#[test]
+fn pick_index_is_searchsorted_left_clipped() {
+    let cum = [1.0, 1.0, 3.0, 3.0, 6.0];
+    let picks = [0.0, 0.5, 1.0, 1.5, 3.0, 3.000001, 6.0, 7.0];
+    let want = [0, 0, 0, 2, 2, 4, 4, 4];
+    for (&p, &w) in picks.iter().zip(&want) {
+        assert_eq!(pick_index(&cum, p), w, "pick {p}");
+    }
+    assert_eq!(pick_index(&[], 0.5), 0);
 }
 
 #[test]
