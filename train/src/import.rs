@@ -70,7 +70,7 @@ pub fn describe(w: &Weights<'_>) -> Result<Imported> {
     };
     // The trainer feeds images the way its exports declare them; another preprocessing (the
     // authors' checkpoints normalise differently) would train on inputs inference never sees.
-    let ours = crate::export::model_config(&arch, cfg.stages, cfg.tau);
+    let ours = crate::export::model_config(&arch, cfg.stages, cfg.tau, crate::export::ExportKind { input, template })?;
     if input == InputKind::Image && (cfg.background != ours.background || cfg.pixel_mean != ours.pixel_mean || cfg.pixel_std != ours.pixel_std) {
         bail!(
             "the model's preprocessing (background {:?}, mean {:?}, std {:?}) is not the trainer's ({:?}, {:?}, {:?})",

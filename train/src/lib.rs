@@ -347,7 +347,7 @@ pub fn run_config(a: &StartArgs) -> Result<RunConfig> {
     if cfg.input == config::InputKind::Points && !(16..=1 << 20).contains(&cfg.input_points) {
         bail!("--input-points must be in 16..=1048576");
     }
-    export::model_config(&cfg.arch, 3, cfg.tau).validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    export::model_config(&cfg.arch, 3, cfg.tau, export::ExportKind { input: cfg.input, template: cfg.template })?;
     if cfg.batch < 2 {
         bail!("--batch must be at least 2 (batch norm)");
     }
@@ -391,9 +391,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
             let dev = burn::tensor::Device::flex();
             init_threads(a.threads);
             let (model, state, ck) = train::load_model(&rd, &cfg, &burn::tensor::Device::flex().autodiff())?;
-            if ck.is_none() {
+            let Some(ck) = ck else {
                 bail!("{} has no checkpoint", a.run_dir.display());
-            }
+            };
             let points = cfg.input == config::InputKind::Points;
             if points && a.recalibrate > 0 {
                 eprintln!("note: --recalibrate is for image models (it runs the ResNet); a points run keeps its training statistics");
@@ -404,7 +404,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
             if keep && a.recalibrate > 0 && !points {
                 eprintln!("note: this run started from {} and has not trained the encoder: its batch-norm statistics are the file's, --recalibrate is skipped", cfg.init.as_ref().map_or("", |i| i.path.as_str()));
             }
-            let model = if a.recalibrate > 0 && !points && !keep { train::recalibrate(model, &cfg, a.recalibrate)? } else { model };
+            let recalibrated = if a.recalibrate > 0 && !points && !keep { a.recalibrate } else { 0 };
+            let model = if recalibrated > 0 { train::recalibrate(model, &cfg, recalibrated)? } else { model };
             let _ = &dev;
             let stages = a.stages.unwrap_or(state.stages_trained.max(1));
             let dtype = match a.dtype {
@@ -412,13 +413,26 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 ExportDType::F16 => tmnet_lite::DType::F16,
                 ExportDType::Bf16 => tmnet_lite::DType::BF16,
             };
-            let desc = format!("tmnet-lite-train: {} steps ({:.1} h), stages trained {}", state.global_step, state.elapsed_s / 3600.0, state.stages_trained);
             let tau = match a.tau.as_deref() {
                 None => cfg.tau,
                 Some([t1, t2]) if t1.is_finite() && t2.is_finite() && *t1 >= 0.0 && *t2 >= 0.0 => [*t1, *t2],
                 Some(t) => bail!("--tau needs two non-negative thresholds, got {t:?}"),
             };
-            let bytes = export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &desc, export::ExportKind { input: cfg.input, template: cfg.template })?;
+            // The weights tool's conversion. Without recalibration the network is the checkpoint's,
+            // so its own model.bpk is converted: `tmnet-weights convert` of the run then writes the
+            // same file, hash of the burnpack in the source included.
+            let from = export::Provenance { state: Some(&state), recalibrated };
+            let kind = export::ExportKind { input: cfg.input, template: cfg.template };
+            let (bytes, report) = if recalibrated > 0 {
+                export::export(&burn::module::Module::valid(&model), &cfg.arch, stages, tau, dtype, &from, kind)?
+            } else {
+                let bpk = ck.join("model.bpk");
+                let bpk = std::fs::read(&bpk).with_context(|| format!("reading {}", bpk.display()))?;
+                export::export_burnpack(&bpk, &cfg.arch, stages, tau, dtype, &from, kind)?
+            };
+            for w in &report.warnings {
+                eprintln!("warning: {w}");
+            }
             if let Some(p) = a.out.parent() {
                 std::fs::create_dir_all(p)?;
             }

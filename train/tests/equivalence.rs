@@ -43,7 +43,7 @@ fn trainer_forward_matches_core_engine() {
     let model = warmed_model(&arch, 7);
     let s = arch.input_size;
     let plain = Device::flex();
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "equivalence test", tmnet_lite_train::InputKind::Image).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), tmnet_lite_train::InputKind::Image).unwrap().0;
     let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let engine = Engine::new(weights, EngineOptions::default()).unwrap();
 
@@ -94,7 +94,7 @@ fn trainer_pointnet_matches_core_engine() {
     }
     model = model.valid();
     let plain = Device::flex();
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 1, [0.1, 0.05], tmnet_lite::DType::F32, "equivalence test", tmnet_lite_train::InputKind::Points).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 1, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), tmnet_lite_train::InputKind::Points).unwrap().0;
     let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let cfg = tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap();
     assert_eq!(cfg.encoder, tmnet_lite::config::EncoderKind::PointNet);
@@ -122,7 +122,7 @@ fn a_square_template_run_exports_its_template() {
     let dev = Device::flex().autodiff();
     let model = TmNet::with_pointnet(&arch, 5, true, &dev).valid();
     let kind = tmnet_lite_train::export::ExportKind { input: tmnet_lite_train::InputKind::Points, template: tmnet_lite_train::TemplateChoice::Square };
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F16, "square template", kind).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F16, &Default::default(), kind).unwrap().0;
     let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let cfg = tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap();
     assert_eq!(cfg.template, tmnet_lite::config::TemplateKind::Embedded);
@@ -133,7 +133,7 @@ fn a_square_template_run_exports_its_template() {
     assert_eq!(v, &geo.v[..], "template vertices stored exactly (f32)");
     assert_eq!(f, &geo.f[..]);
     // Stage 1 without pruning: the core's mesh is the trainer's deform1 of the grid.
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "square template", kind).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), kind).unwrap().0;
     let engine = Engine::new(tmnet_lite::Weights::from_bytes(&bytes).unwrap(), EngineOptions::default()).unwrap();
     let plain = Device::flex();
     let cloud: Vec<[f32; 3]> = (0..500).map(|i| [((i * 7) as f32 * 0.137).sin() * 0.5, (i as f32 * 0.071).cos() * 0.4, ((i % 17) as f32) / 17.0 - 0.5]).collect();
@@ -158,7 +158,7 @@ fn an_imported_model_file_computes_the_files_function() {
     let model = warmed_model(&arch, 11);
     let s = arch.input_size;
     let kind = tmnet_lite_train::InputKind::Image;
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "import test", kind).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), kind).unwrap().0;
     let (imported, info) = tmnet_lite_train::import::import(&tmnet_lite::Weights::from_bytes(&bytes).unwrap(), 99, &dev).unwrap();
     assert_eq!(info.arch, arch);
     assert_eq!(info.stages, 3);
@@ -179,7 +179,7 @@ fn an_imported_model_file_computes_the_files_function() {
         let d = max_abs_diff(&run(&model, &za), &run(&imported, &zb));
         assert!(d <= 1e-4, "{hid:?}: imported head differs by {d}");
     }
-    let again = tmnet_lite_train::export::export(&imported, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "import test", kind).unwrap();
+    let again = tmnet_lite_train::export::export(&imported, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), kind).unwrap().0;
     let (w1, w2) = (tmnet_lite::Weights::from_bytes(&bytes).unwrap(), tmnet_lite::Weights::from_bytes(&again).unwrap());
     assert_eq!(w1.tensors().len(), w2.tensors().len());
     for t in w1.tensors() {
@@ -204,7 +204,7 @@ fn a_stretch_model_matches_core_engine() {
         let model = warmed_model(&arch, 13);
         let s = arch.input_size;
         let plain = Device::flex();
-        let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "input test", tmnet_lite_train::InputKind::Image).unwrap();
+        let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), tmnet_lite_train::InputKind::Image).unwrap().0;
         let weights = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
         assert_eq!(tmnet_lite::ModelConfig::from_metadata(weights.metadata()).unwrap().estimator_input, input);
         let engine = Engine::new(weights, EngineOptions::default()).unwrap();
@@ -240,7 +240,7 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     let dev = Device::flex().autodiff();
     let model = warmed_model(&arch, 17);
     let kind = tmnet_lite_train::InputKind::Image;
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), kind).unwrap().0;
     for wide in [Arch { est_stretch: true, ..arch.clone() }, Arch { est_stretch: true, est_fourier: 2, ..arch.clone() }] {
     let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let (imported, info) = tmnet_lite_train::import::import_fresh(&w, Some(&wide), &[], 3, &dev).unwrap();
@@ -250,7 +250,7 @@ fn a_file_widened_to_the_stretch_input_keeps_its_function() {
     // A different per-point layout than the file's, other than widening, is refused.
     let other = Arch { head_widths: vec![40, 24, 8], ..wide.clone() };
     assert!(tmnet_lite_train::import::import_fresh(&w, Some(&other), &[], 3, &dev).is_err());
-    let again = tmnet_lite_train::export::export(&imported.valid(), &wide, 3, [0.1, 0.05], tmnet_lite::DType::F32, "widen test", kind).unwrap();
+    let again = tmnet_lite_train::export::export(&imported.valid(), &wide, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), kind).unwrap().0;
     let (a, b) = (Engine::new(w, EngineOptions::default()).unwrap(), Engine::new(tmnet_lite::Weights::from_bytes(&again).unwrap(), EngineOptions::default()).unwrap());
     assert_eq!(b.head_point_dim(Head::Estimate1), d);
     let s = arch.input_size;
@@ -289,7 +289,7 @@ fn fresh_from_file(seed: u64, head: &str) -> Fresh {
     let arch = Arch { input_size: 64, latent: 48, head_widths: vec![40, 24, 16], enc_widths: [64, 128, 256, 512], est_stretch: false, est_fourier: 0 };
     let dev = Device::flex().autodiff();
     let model = warmed_model(&arch, seed);
-    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh test", tmnet_lite_train::InputKind::Image).unwrap();
+    let bytes = tmnet_lite_train::export::export(&model, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), tmnet_lite_train::InputKind::Image).unwrap().0;
     let w = tmnet_lite::Weights::from_bytes(&bytes).unwrap();
     let (full, _) = tmnet_lite_train::import::import(&w, 3, &dev).unwrap();
     let (fresh, _) = tmnet_lite_train::import::import_fresh(&w, None, &[head.to_string()], 3, &dev).unwrap();
@@ -326,7 +326,7 @@ fn a_fresh_refinement_starts_as_the_identity() {
     // Exported, the core moves no boundary vertex: the full mesh is the stage-2 mesh (where the
     // file's refinement moves some).
     let file_engine = tmnet_lite::Engine::new(tmnet_lite::Weights::from_bytes(&bytes).unwrap(), tmnet_lite::EngineOptions::default()).unwrap();
-    let fresh_bytes = tmnet_lite_train::export::export(&fresh, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, "fresh refine test", tmnet_lite_train::InputKind::Image).unwrap();
+    let fresh_bytes = tmnet_lite_train::export::export(&fresh, &arch, 3, [0.1, 0.05], tmnet_lite::DType::F32, &Default::default(), tmnet_lite_train::InputKind::Image).unwrap().0;
     let engine = tmnet_lite::Engine::new(tmnet_lite::Weights::from_bytes(&fresh_bytes).unwrap(), tmnet_lite::EngineOptions::default()).unwrap();
     let z: Vec<f32> = (0..arch.latent).map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0).collect();
     // Thresholds that prune about half the faces, so there is an open boundary to refine.

@@ -139,6 +139,14 @@ pub fn compact_header(bytes: &[u8]) -> Result<CompactHeader> {
     })
 }
 
+/// The `source` prefix of a conversion of the checkpoint `bytes` named `file`: `FILE (sha256
+/// <first 16 hex digits>)`. `tmnet-weights convert` passes it as [`ConvertOptions::source`], and
+/// `tmnet-lite train export` passes it for the burnpack bytes of the model it exports, so the two
+/// write the same metadata for the same checkpoint.
+pub fn checkpoint_source(file: &str, bytes: &[u8]) -> String {
+    format!("{file} (sha256 {})", &sha256_hex(bytes)[..16])
+}
+
 /// SHA-256 of a tensor's little-endian bytes, as lowercase hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;

@@ -342,7 +342,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 eps,
                 // Keep a recorded name (round trips); otherwise default to the file stem.
                 name: name.or(if sd.meta(tw::meta_keys::METADATA).is_some() || sd.compact_metadata.is_some() { None } else { stem }),
-                source: Some(format!("{file} (sha256 {})", &tw::sha256_hex(&bytes)[..16])),
+                source: Some(tw::checkpoint_source(&file, &bytes)),
                 target: match target {
                     As::Auto => tw::Target::Auto,
                     As::Svr => tw::Target::Svr,

@@ -1,9 +1,14 @@
 //! Our own trainer's checkpoints (`tmnet-lite-train`, burn 0.22): `<run>/ckpt/model.bpk` (a
 //! burnpack file, [`crate::burnpack`]) with burn's parameter names, plus the run's `config.json`
-//! (architecture, thresholds) and `ckpt/state.json` (which stages are trained).
+//! (architecture, thresholds, input, template) and `ckpt/state.json` (which stages are trained).
 //!
-//! The map is the one `train/src/export.rs` uses, with batch norm folded in f64 like every other
-//! conversion of this tool (the trainer folds in f32):
+//! This is the one conversion of trainer checkpoints to the compact format: `tmnet-weights convert
+//! RUN_DIR` calls [`convert_trainer`] on the run's files, and `tmnet-lite train export`
+//! (`train/src/export.rs`) calls it on the checkpoint's `model.bpk` (after `--recalibrate`, on its
+//! recalibrated model serialised the same way) with the run described by [`TrainerRun::from_json`],
+//! so one checkpoint gives one file whichever entry point made it. Batch norm is folded in f64 and
+//! rounded once, like every other conversion of this tool (the trainer's former copy of this map
+//! folded in f32: docs/weights-tool.md measures the difference):
 //!
 //! | burn name | canonical | how |
 //! |---|---|---|
@@ -11,20 +16,23 @@
 //! | `encoder.layers.<l>.<b>.conv<c>.weight` + `.bn<c>.*` | `encoder.layer<l+1>.<b>.conv<c>.*` | same |
 //! | `encoder.layers.<l>.0.down.weight` + `.down_bn.*` | `encoder.layer<l+1>.0.downsample.*` | same |
 //! | `encoder.fc_w` `[in, latent]`, `encoder.fc_b` | `encoder.fc.{weight,bias}` | transposed |
-//! | `heads.<h>.w1x` `[3, h1]` and `.w1z` `[latent, h1]`, `.b1`, `.bn1.*` | `<head>.l1.*` (`[h1, 3 + latent]`) | rows stacked (xyz first), transposed, BN folded |
+//! | `heads.<h>.w1x` `[p, h1]` and `.w1z` `[latent, h1]`, `.b1`, `.bn1.*` | `<head>.l1.*` (`[h1, p + latent]`) | rows stacked (xyz first), transposed, BN folded |
 //! | `heads.<h>.hidden.<i>.{w,b,bn.*}` | `<head>.l<i+2>.*` | transposed, BN folded |
 //! | `heads.<h>.wo`, `.bo` | `<head>.l<n>.*` (last layer) | transposed |
 //!
-//! `<head>` is `names::HEADS[h]` (deform1, estimate1, deform2, estimate2, refine). In an image
-//! run `pointnet.*` (the autoencoder pretraining's encoder) is not part of the model and is
-//! ignored; in a points run (`config.json` `"input": "points"`, TMNet-AE)
-//! `pointnet.layers.<i>.{w,b,bn.*}` and `pointnet.fc.*` become `pointnet.conv<i+1>.*` and
-//! `pointnet.fc.*` (transposed, BN folded) and the run's unused ResNet is ignored.
+//! `<head>` is `names::HEADS[h]` (deform1, estimate1, deform2, estimate2, refine); `p` is 3, or
+//! for the two estimators the width of the run's estimator input (`arch.est_stretch`,
+//! `arch.est_fourier`: [`EstimatorInput::point_dim`]). In an image run `pointnet.*` (the
+//! autoencoder pretraining's encoder) is not part of the model and is ignored; in a points run
+//! (`config.json` `"input": "points"`, TMNet-AE) `pointnet.layers.<i>.{w,b,bn.*}` and
+//! `pointnet.fc.*` become `pointnet.conv<i+1>.*` and `pointnet.fc.*` (transposed, BN folded) and
+//! the run's unused ResNet is ignored. A square-template run (`"template": "square"`) embeds the
+//! grid it trained on (`template.vertices` f32, `template.faces` u32).
 
 use std::collections::HashSet;
 
 use serde_json::Value as Json;
-use tmnet_lite::config::{names, ModelConfig};
+use tmnet_lite::config::{names, EstimatorInput, ModelConfig};
 use tmnet_lite::format::MetaValue;
 use tmnet_lite::DType;
 
@@ -55,6 +63,13 @@ pub struct TrainerRun {
     /// The run deformed the unit square (`"template": "square"`, the trainer's
     /// [`tmnet_lite::mesh::template::ABLATION_SQUARE_SIDE`] grid): the model embeds it.
     pub square: bool,
+    /// What the error estimators see per sample (`arch.est_stretch`, `arch.est_fourier`; absent:
+    /// the authors' xyz): their first layer's xyz part `heads.<1|3>.w1x` has
+    /// [`EstimatorInput::point_dim`] rows, and the metadata declares it (`estimator_input`).
+    pub estimator_input: EstimatorInput,
+    /// Training wall time in seconds (`state.json` `elapsed_s`), when known: the description
+    /// states it in hours.
+    pub elapsed_s: Option<f64>,
 }
 
 fn bad_config(what: &str) -> ImportError {
@@ -84,16 +99,29 @@ impl TrainerRun {
         for (i, w) in ew.iter().enumerate() {
             enc_widths[i] = num(Some(w), "arch.enc_widths[]")?;
         }
+        let est_stretch = match arch.get("est_stretch") {
+            None => false,
+            Some(v) => v.as_bool().ok_or_else(|| bad_config("'arch.est_stretch' must be true or false"))?,
+        };
+        let est_fourier = match arch.get("est_fourier") {
+            None => 0,
+            Some(v) => v
+                .as_u64()
+                .filter(|&l| l <= EstimatorInput::MAX_FOURIER as u64)
+                .ok_or_else(|| bad_config(&format!("'arch.est_fourier' must be an integer in 0..={}", EstimatorInput::MAX_FOURIER)))? as u8,
+        };
+        let estimator_input = EstimatorInput { stretch: est_stretch, fourier: est_fourier };
         let tau = match c.get("tau").and_then(Json::as_array).map(|a| a.iter().map(Json::as_f64).collect::<Option<Vec<f64>>>()) {
             Some(Some(t)) if t.len() == 2 => [t[0] as f32, t[1] as f32],
             None => [0.1, 0.05],
             _ => return Err(bad_config("'tau' must be two numbers")),
         };
-        let (mut stages_trained, mut global_step) = (None, None);
+        let (mut stages_trained, mut global_step, mut elapsed_s) = (None, None, None);
         if let Some(s) = state_json {
             let s: Json = serde_json::from_str(s).map_err(|e| ierr!(Format, "trainer state.json: not valid JSON: {e}"))?;
             stages_trained = s.get("stages_trained").and_then(Json::as_u64).map(|x| x.min(3) as usize);
             global_step = s.get("global_step").and_then(Json::as_u64).map(|x| x as usize);
+            elapsed_s = s.get("elapsed_s").and_then(Json::as_f64).filter(|t| t.is_finite() && *t >= 0.0);
         }
         let points = match c.get("input").map(|v| v.as_str()) {
             None | Some(Some("image")) => false,
@@ -105,11 +133,12 @@ impl TrainerRun {
             Some(Some("square")) => true,
             _ => return Err(bad_config("'template' must be \"sphere\" or \"square\"")),
         };
-        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step, points, square })
+        Ok(TrainerRun { input_size, latent, head_widths, enc_widths, tau, stages_trained, global_step, points, square, estimator_input, elapsed_s })
     }
 
-    /// The sizes implied by the tensors alone (for `verify` without a `config.json`); input size
-    /// and thresholds are the trainer's defaults (128, [0.1, 0.05]).
+    /// The sizes implied by the tensors alone (for `verify` without a `config.json`), the
+    /// estimators' input from the width of `heads.1.w1x`; input size and thresholds are the
+    /// trainer's defaults (128, [0.1, 0.05]).
     pub fn infer(sd: &StateDict) -> Self {
         let d = |k: &str, a: usize| sd.get(k).and_then(|t| t.shape.get(a).copied()).unwrap_or(1).clamp(1, 1 << 20);
         let enc_widths = [
@@ -125,7 +154,69 @@ impl TrainerRun {
                 None => break,
             }
         }
-        TrainerRun { input_size: 128, latent: d("encoder.fc_w", 1), head_widths, enc_widths, tau: [0.1, 0.05], stages_trained: None, global_step: None, points: false, square: false }
+        let estimator_input = sd.get("heads.1.w1x").and_then(|t| t.shape.first().copied()).and_then(EstimatorInput::from_point_dim).unwrap_or(EstimatorInput::XYZ);
+        TrainerRun {
+            input_size: 128,
+            latent: d("encoder.fc_w", 1),
+            head_widths,
+            enc_widths,
+            tau: [0.1, 0.05],
+            stages_trained: None,
+            global_step: None,
+            points: false,
+            square: false,
+            estimator_input,
+            elapsed_s: None,
+        }
+    }
+
+    /// The configuration a conversion of this run with `stages` stages writes (validated): the
+    /// run's input size, latent, head widths, thresholds and estimator input; `encoder_width` the
+    /// ResNet's base width (an image run's widths must be w, 2w, 4w, 8w, all the core's ResNet-18
+    /// can represent); an embedded template for a square-template run; the name the trainer has
+    /// always written, `tmnet-lite-default` (image) or `tmnet-lite-ae` (points), with `-square`
+    /// appended for a square-template run.
+    pub fn model_config(&self, stages: usize) -> Result<ModelConfig> {
+        let w = self.enc_widths;
+        if !self.points && w != [w[0], 2 * w[0], 4 * w[0], 8 * w[0]] {
+            ibail!(
+                Unsupported,
+                "the run's ResNet widths {:?} are not w, 2w, 4w, 8w: the core's ResNet-18 (metadata encoder_width) cannot represent them",
+                w
+            );
+        }
+        let mut c = ModelConfig::authors_svr();
+        c.input_size = self.input_size;
+        c.latent = self.latent;
+        // A points run records its (unused) ResNet's width too, as the trainer always did.
+        c.encoder_width = w[0];
+        c.head_widths = self.head_widths.clone();
+        c.stages = stages;
+        c.tau = self.tau;
+        c.estimator_input = self.estimator_input;
+        c.name = "tmnet-lite-default".into();
+        if self.points {
+            c.encoder = tmnet_lite::config::EncoderKind::PointNet;
+            c.name = "tmnet-lite-ae".into();
+        }
+        if self.square {
+            c.template = tmnet_lite::config::TemplateKind::Embedded;
+            c.name.push_str("-square");
+        }
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The `description` metadata: the trainer's wording, `tmnet-lite-train: N steps (H h), stages
+    /// trained S`, from `state.json`.
+    fn description(&self) -> String {
+        match (self.global_step, self.stages_trained) {
+            (Some(steps), Some(trained)) => {
+                let hours = self.elapsed_s.map(|s| format!(" ({:.1} h)", s / 3600.0)).unwrap_or_default();
+                format!("tmnet-lite-train: {steps} steps{hours}, stages trained {trained}")
+            }
+            _ => "tmnet-lite-train checkpoint (no state.json: steps and stages trained unknown)".into(),
+        }
     }
 }
 
@@ -225,9 +316,11 @@ fn head_layers(run: &TrainerRun, stages: usize) -> Vec<Layer> {
     for (h, head) in names::HEADS.iter().enumerate().take(heads_for(stages)) {
         let p = format!("heads.{h}");
         let hw = &run.head_widths;
+        // The estimators' rows may carry more than xyz (stretch, Fourier features).
+        let point_dim = if h == 1 || h == 3 { run.estimator_input.point_dim() } else { 3 };
         v.push(Layer {
             canon: format!("{head}.l1"),
-            weights: vec![(format!("{p}.w1x"), vec![3, hw[0]]), (format!("{p}.w1z"), vec![run.latent, hw[0]])],
+            weights: vec![(format!("{p}.w1x"), vec![point_dim, hw[0]]), (format!("{p}.w1z"), vec![run.latent, hw[0]])],
             dense: true,
             bias: Some(format!("{p}.b1")),
             bn: Some(format!("{p}.bn1")),
@@ -328,7 +421,7 @@ fn check(sd: &StateDict, ls: &[Layer], problems: &mut Vec<Problem>) {
 /// name). `stages` defaults to 3 (every head is checked).
 pub fn verify_trainer(sd: &StateDict, run: &TrainerRun, stages: Option<usize>) -> Vec<Problem> {
     let mut problems = Vec::new();
-    if let Err(e) = core_config(run, stages.unwrap_or(3), None) {
+    if let Err(e) = run.model_config(stages.unwrap_or(3).clamp(1, 3)) {
         problems.push(Problem::error(None, e.to_string()));
         return problems;
     }
@@ -336,50 +429,21 @@ pub fn verify_trainer(sd: &StateDict, run: &TrainerRun, stages: Option<usize>) -
     problems
 }
 
-fn core_config(run: &TrainerRun, stages: usize, input_size: Option<usize>) -> Result<ModelConfig> {
-    let w = run.enc_widths;
-    if run.points {
-        let mut c = ModelConfig::authors_svr();
-        c.encoder = tmnet_lite::config::EncoderKind::PointNet;
-        c.latent = run.latent;
-        c.head_widths = run.head_widths.clone();
-        c.stages = stages;
-        c.tau = run.tau;
-        c.name = "tmnet-lite-ae".into();
-        c.validate()?;
-        return Ok(c);
-    }
-    if w != [w[0], 2 * w[0], 4 * w[0], 8 * w[0]] {
-        ibail!(
-            Unsupported,
-            "the run's ResNet widths {:?} are not w, 2w, 4w, 8w: the core's ResNet-18 (metadata encoder_width) cannot represent them",
-            w
-        );
-    }
-    let mut c = ModelConfig::authors_svr();
-    c.input_size = input_size.unwrap_or(run.input_size);
-    c.latent = run.latent;
-    c.encoder_width = w[0];
-    c.head_widths = run.head_widths.clone();
-    c.stages = stages;
-    c.tau = run.tau;
-    c.name = "tmnet-lite-default".into();
-    c.validate()?;
-    Ok(c)
-}
-
 fn f64s(sd: &StateDict, key: &str) -> Result<Vec<f64>> {
     sd.get(key).and_then(|t| t.to_f64()).ok_or_else(|| ierr!(MissingKey, "key '{}' is missing or not floating point", key))
 }
 
 /// Convert a trainer checkpoint (`model.bpk` read with [`crate::read_checkpoint`]) to a compact
-/// file, with BN folded in f64 (`opts.eps`, the trainer's 1e-5 by default).
+/// file, with BN folded in f64 (`opts.eps`, the trainer's 1e-5 by default): what both
+/// `tmnet-weights convert` and `tmnet-lite train export` write.
 ///
 /// Stages: `opts.stages`, else `run.stages_trained`; a checkpoint with no trained stage (only
 /// the autoencoder pretraining ran), or asked for more stages than it trained, is refused unless
-/// `opts.force`. The metadata is `ModelConfig::to_metadata` of the run (with `encoder_width`),
-/// `name` (`opts.name`, default `tmnet-lite-default` as the trainer writes), `description` and
-/// `source`. `opts.target` must be `Auto` or `Svr`.
+/// `opts.force`. The metadata is `ModelConfig::to_metadata` of [`TrainerRun::model_config`]
+/// (`opts.input_size` and `opts.name` replace the run's input size and the trainer's name),
+/// `description` (steps, hours and stages trained from `state.json`, in the trainer's words) and
+/// `source` (`opts.source`, then the checkpoint kind and the fold's eps). `opts.target` must be
+/// `Auto`, or `Svr` for an image run and `Ae` for a points run.
 pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) -> Result<(Vec<u8>, ConvertReport)> {
     crate::convert::check_requested(opts)?;
     match (opts.target, run.points) {
@@ -405,9 +469,9 @@ pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) 
             3
         }
     };
-    let mut config = core_config(run, stages, opts.input_size)?;
-    if run.square {
-        config.template = tmnet_lite::config::TemplateKind::Embedded;
+    let mut config = run.model_config(stages)?;
+    if let Some(s) = opts.input_size {
+        config.input_size = s;
     }
     if let Some(n) = &opts.name {
         config.name = n.clone();
@@ -467,9 +531,7 @@ pub fn convert_trainer(sd: &StateDict, run: &TrainerRun, opts: &ConvertOptions) 
         items.push(Item::Raw("template.faces".into(), crate::tensor::Tensor { shape: vec![m.faces.len(), 3], dtype: crate::tensor::TensorDType::U32, data: f }));
     }
     let mut meta = config.to_metadata();
-    let steps = run.global_step.map(|s| format!("{s} steps, ")).unwrap_or_default();
-    let trained = run.stages_trained.map(|s| s.to_string()).unwrap_or_else(|| "unknown".into());
-    meta.set("description", MetaValue::Str(format!("tmnet-lite-train checkpoint: {steps}stages trained {trained}")));
+    meta.set("description", MetaValue::Str(run.description()));
     let src = opts.source.as_ref().map(|s| format!("{s}: ")).unwrap_or_default();
     meta.set("source", MetaValue::Str(format!("{src}tmnet-lite-train burnpack checkpoint (burn 0.22), BN folded in f64 (eps {:e})", opts.eps)));
     let dtype = opts.dtype.unwrap_or(DType::F32);

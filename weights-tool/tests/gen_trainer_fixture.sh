@@ -9,7 +9,10 @@
 # procedural data, so every batch norm has moved off its initial statistics and all three stages
 # count as trained. `start` cannot set the ResNet widths, so the script writes config.json itself
 # and uses `resume` (which reads it). The export is f32 with --recalibrate 0, so it folds exactly
-# the statistics stored in ckpt/model.bpk.
+# the statistics stored in ckpt/model.bpk. The committed trainer_export_f32.tmw predates issue #24:
+# the trainer then folded batch norm in f32 with its own code, and tests/trainer.rs measures the
+# tool's f64 fold against it. `train export` now calls the tool's convert_trainer, so a regenerated
+# file is the tool's conversion itself (the test's rounding bounds then hold trivially).
 #
 # Environment: TRAIN_BIN (a built tmnet-lite-train; default: build it in $CARGO_TARGET_DIR, or
 # /root/.cache/tmnet-lite/target-train).

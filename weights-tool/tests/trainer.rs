@@ -1,8 +1,11 @@
 //! Our own trainer's checkpoints: a real 4-step run of `tmnet-lite-train` with a tiny architecture
 //! (`fixtures/trainer_run/`, written by `tests/gen_trainer_fixture.sh`), its burnpack
 //! `ckpt/model.bpk` read natively and converted with the run's `config.json`, against the trainer's
-//! own export of the same checkpoint (`trainer_export_f32.tmw`, f32, no BN recalibration).
-
+//! export of the same checkpoint from before the two shared one conversion
+//! (`trainer_export_f32.tmw`: f32, no BN recalibration, batch norm folded in f32 by the trainer's
+//! own code; `train export` now calls [`convert_trainer`], and
+//! `train/tests/export_is_the_weights_tools.rs` checks that it writes what `tmnet-weights convert`
+//! writes, byte for byte).
 mod common;
 
 use std::path::PathBuf;
@@ -10,7 +13,9 @@ use std::process::Command;
 
 use common::fixture;
 use tmnet_lite::{Engine, EngineOptions, ImageView, ModelConfig, ReconstructOptions, Weights};
-use tmnet_lite_weights::{convert_trainer, read_checkpoint, verify, verify_trainer, ConvertOptions, ImportErrorKind, Layout, Severity, SourceFormat, StateDict, TrainerRun};
+use tmnet_lite_weights::{
+    checkpoint_source, convert_trainer, read_checkpoint, verify, verify_trainer, ConvertOptions, ImportErrorKind, Layout, Severity, SourceFormat, StateDict, TrainerRun,
+};
 
 fn run_dir() -> PathBuf {
     fixture("trainer_run")
@@ -60,10 +65,11 @@ fn reads_the_burnpack_checkpoint() {
     assert_eq!(TrainerRun::infer(&sd).head_widths, run.head_widths);
 }
 
-/// The weights tool's conversion against the trainer's own export: same tensors, names, shapes
-/// and order. Tensors without batch norm (`encoder.fc.*` and the last layer of every head: pure
-/// transposes) are bit-identical. Batch-norm-folded tensors differ only by rounding: the tool folds
-/// in f64 and rounds once, the trainer computes `s = gamma / sqrt(var + eps)` and the products in
+/// The weights tool's conversion against the trainer's former export (its own f32 fold, the
+/// fixture's `trainer_export_f32.tmw`): same tensors, names, shapes and order. Tensors without
+/// batch norm (`encoder.fc.*` and the last layer of every head: pure transposes) are
+/// bit-identical. Batch-norm-folded tensors differ only by rounding: the tool folds in f64 and
+/// rounds once, the former trainer code computed `s = gamma / sqrt(var + eps)` and the products in
 /// f32 (about 5 roundings). Error analysis bounds folded weights by 5 ulp and folded biases by
 /// `4 u (|s b| + |s mean| + |beta|)` (`u = 2^-24`; a per-element ulp bound is meaningless for a
 /// bias because of the cancellation). Measured on this fixture: weights within 2 ulp, biases
@@ -109,9 +115,7 @@ fn conversion_equals_the_trainers_own_export() {
     eprintln!("{exact} tensors bit-identical, {folded} folded: weights within {worst_w} ulp, biases within {worst_b:.2} u of the sum of their terms");
     assert!(exact >= 12 && folded > 40);
 
-    // The configuration is the run's. (The trainer's export records `encoder_width` 64 whatever
-    // the run's ResNet widths; the weights tool writes the real base width, so the core can load
-    // a narrow encoder.)
+    // The configuration is the run's, with the ResNet's real base width.
     let c = ModelConfig::from_metadata(ours.metadata()).unwrap();
     let t = ModelConfig::from_metadata(theirs.metadata()).unwrap();
     assert_eq!((c.input_size, c.latent, c.head_widths.clone(), c.stages, c.tau, c.name.clone()), (t.input_size, t.latent, t.head_widths.clone(), t.stages, t.tau, t.name.clone()));
@@ -314,6 +318,8 @@ fn a_points_run_converts_to_a_pointnet_model() {
     assert_eq!(err.kind(), ImportErrorKind::InvalidOptions, "{err}");
     let (bytes, report) = convert_trainer(&sd, &points, &ConvertOptions::default()).unwrap();
     assert_eq!(report.config.encoder, tmnet_lite::config::EncoderKind::PointNet);
+    // The trainer's metadata for a points run: its name, the run's input size and ResNet width.
+    assert_eq!((report.config.name.as_str(), report.config.input_size, report.config.encoder_width), ("tmnet-lite-ae", 64, 2));
     let w = Weights::from_vec(bytes).unwrap();
     assert!(w.get("encoder.conv1.weight").is_none(), "the points run's unused ResNet is not exported");
     assert_eq!(w.get("pointnet.conv3.weight").unwrap().info.shape, vec![1024, 128]);
@@ -363,6 +369,10 @@ fn a_square_template_run_embeds_its_template() {
     let (bytes, report) = convert_trainer(&sd, &square, &opts).unwrap();
     assert_eq!(report.config.template, tmnet_lite::config::TemplateKind::Embedded);
     let w = Weights::from_vec(bytes).unwrap();
+    // The trainer's name for it.
+    assert_eq!(w.metadata().str("name"), Some("tmnet-lite-default-square"));
+    let points_square = TrainerRun { points: true, ..square.clone() };
+    assert_eq!(points_square.model_config(3).unwrap().name, "tmnet-lite-ae-square");
     assert_eq!(w.get("template.vertices").unwrap().info.dtype, tmnet_lite::DType::F32);
     let e = Engine::new(w, EngineOptions::default()).unwrap();
     let want = tmnet_lite::mesh::template::unit_square(tmnet_lite::mesh::template::ABLATION_SQUARE_SIDE).unwrap();
@@ -371,4 +381,99 @@ fn a_square_template_run_embeds_its_template() {
     c["template"] = serde_json::Value::from("torus");
     let err = TrainerRun::from_json(&c.to_string(), None).unwrap_err();
     assert!(err.to_string().contains("template"), "{err}");
+}
+
+/// `tmnet-weights convert RUN_DIR` is [`convert_trainer`] of the run's files with
+/// [`checkpoint_source`] as the source and no other option: the call `train export` makes for the
+/// same checkpoint (with the same dtype), so the command and the trainer write the same bytes.
+#[test]
+fn command_line_is_the_library_conversion() {
+    let tmp = std::env::temp_dir().join(format!("tmnet-weights-trainer-lib-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let (sd, run) = load();
+    let bpk = std::fs::read(run_dir().join("ckpt/model.bpk")).unwrap();
+    for (flag, dtype) in [("f32", tmnet_lite::DType::F32), ("f16", tmnet_lite::DType::F16), ("bf16", tmnet_lite::DType::BF16)] {
+        let out = tmp.join(format!("{flag}.tmw"));
+        let o = Command::new(env!("CARGO_BIN_EXE_tmnet-weights")).arg("convert").arg(run_dir()).arg("-o").arg(&out).args(["--dtype", flag, "-q"]).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let opts = ConvertOptions { dtype: Some(dtype), source: Some(checkpoint_source("model.bpk", &bpk)), ..Default::default() };
+        let (lib, _) = convert_trainer(&sd, &run, &opts).unwrap();
+        assert!(std::fs::read(&out).unwrap() == lib, "{flag}: the command's file is not the library's");
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// The metadata the trainer's export has always written: its model name, its description of the
+/// run (steps, hours, stages trained), the checkpoint it came from, the run's sizes.
+#[test]
+fn metadata_is_the_trainers() {
+    let (sd, run) = load();
+    let bpk = std::fs::read(run_dir().join("ckpt/model.bpk")).unwrap();
+    let opts = ConvertOptions { source: Some(checkpoint_source("model.bpk", &bpk)), ..Default::default() };
+    let (bytes, report) = convert_trainer(&sd, &run, &opts).unwrap();
+    let w = Weights::from_vec(bytes).unwrap();
+    let m = w.metadata();
+    assert_eq!(m.str("name"), Some("tmnet-lite-default"));
+    // state.json: 4 steps in 1.35 s, 3 stages.
+    assert_eq!(m.str("description"), Some("tmnet-lite-train: 4 steps (0.0 h), stages trained 3"));
+    let source = m.str("source").unwrap();
+    assert!(source.starts_with(&format!("model.bpk (sha256 {}): tmnet-lite-train burnpack checkpoint", &tmnet_lite_weights::sha256_hex(&bpk)[..16])), "{source}");
+    assert!(source.ends_with("BN folded in f64 (eps 1e-5)"), "{source}");
+    assert_eq!((report.config.input_size, report.config.encoder_width), (64, 2));
+    // Without state.json the description says what is unknown.
+    let config = std::fs::read_to_string(run_dir().join("config.json")).unwrap();
+    let bare = TrainerRun::from_json(&config, None).unwrap();
+    assert_eq!((bare.global_step, bare.elapsed_s), (None, None));
+    let (bytes, _) = convert_trainer(&sd, &bare, &ConvertOptions { stages: Some(3), ..Default::default() }).unwrap();
+    assert!(Weights::from_vec(bytes).unwrap().metadata().str("description").unwrap().contains("no state.json"));
+    // A name given replaces the trainer's.
+    let (bytes, _) = convert_trainer(&sd, &run, &ConvertOptions { name: Some("mine".into()), ..Default::default() }).unwrap();
+    assert_eq!(Weights::from_vec(bytes).unwrap().metadata().str("name"), Some("mine"));
+}
+
+/// `--est-stretch` / `--est-fourier L` runs: the estimators' `w1x` has the wider rows, the
+/// converted first layer `[h1, point_dim + latent]` keeps them first, and the metadata declares
+/// the input.
+#[test]
+fn an_estimator_input_run_converts_its_wide_estimators() {
+    let (sd, run) = load();
+    let config = std::fs::read_to_string(run_dir().join("config.json")).unwrap();
+    let state = std::fs::read_to_string(run_dir().join("ckpt/state.json")).unwrap();
+    let mut c: serde_json::Value = serde_json::from_str(&config).unwrap();
+    c["arch"]["est_stretch"] = true.into();
+    c["arch"]["est_fourier"] = 2.into();
+    let wide = TrainerRun::from_json(&c.to_string(), Some(&state)).unwrap();
+    let input = tmnet_lite::config::EstimatorInput { stretch: true, fourier: 2 };
+    assert_eq!(wide.estimator_input, input);
+    let pd = input.point_dim();
+    assert_eq!(pd, 16);
+    // The fixture's estimators, widened: the xyz rows, then extra rows of seeded values.
+    let mut sd = sd;
+    let h1 = run.head_widths[0];
+    for h in [1, 3] {
+        let name = format!("heads.{h}.w1x");
+        let i = sd.tensors.iter().position(|(n, _)| *n == name).unwrap();
+        let mut v: Vec<f32> = sd.tensors[i].1.to_f64().unwrap().iter().map(|&x| x as f32).collect();
+        v.extend((0..(pd - 3) * h1).map(|k| ((k * 37 % 101) as f32 / 101.0 - 0.5) * 0.1));
+        sd.tensors[i].1 = tmnet_lite_weights::Tensor::from_f32(&[pd, h1], &v);
+    }
+    // The xyz-only description of the run no longer fits the checkpoint.
+    let err = convert_trainer(&sd, &run, &ConvertOptions::default()).unwrap_err();
+    assert!(err.problems().iter().any(|p| p.key.as_deref() == Some("heads.1.w1x")), "{err}");
+    let (bytes, report) = convert_trainer(&sd, &wide, &ConvertOptions::default()).unwrap();
+    assert_eq!(report.config.estimator_input, input);
+    let w = Weights::from_vec(bytes).unwrap();
+    assert_eq!(w.metadata().str("estimator_input"), Some("xyz+stretch+fourier2"));
+    assert_eq!(w.get("estimate1.l1.weight").unwrap().info.shape, vec![h1, pd + run.latent]);
+    assert_eq!(w.get("deform1.l1.weight").unwrap().info.shape, vec![h1, 3 + run.latent]);
+    assert!(Engine::new(w, EngineOptions::default()).is_ok());
+    // verify without a config infers the input from the width.
+    assert_eq!(TrainerRun::infer(&sd).estimator_input, input);
+    assert!(verify(&sd).iter().all(|p| p.severity != Severity::Error));
+    // Values the trainer cannot have written are refused.
+    c["arch"]["est_fourier"] = 13.into();
+    assert!(TrainerRun::from_json(&c.to_string(), None).unwrap_err().to_string().contains("est_fourier"));
+    c["arch"]["est_fourier"] = 0.into();
+    c["arch"]["est_stretch"] = "yes".into();
+    assert!(TrainerRun::from_json(&c.to_string(), None).unwrap_err().to_string().contains("est_stretch"));
 }
