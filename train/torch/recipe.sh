@@ -27,7 +27,10 @@
 #
 #   bash train/torch/recipe.sh DATASET RUNROOT            # e.g. ~/.cache/tmnet-lite/datasets/v1 ~/.cache/tmnet-lite/torch
 #
-# Environment: TMNET_WEIGHTS (default: tmnet-weights on PATH), LT_STEPS="A,B,C" (phase ends, default
+# Environment: LT_ENCODER=MODEL.tmw (warm start: ResNet-18 from that file, e.g. the shipped
+# models/tmnet-lite-default.tmw, its fc refitted to the new latents, batch norm frozen; session 16:
+# LT_ENCODER=models/tmnet-lite-default.tmw LT_STEPS=1500,2400,2400 LT_LR=3e-4,1e-4,1e-4; unset: from
+# scratch), TMNET_WEIGHTS (default: tmnet-weights on PATH), LT_STEPS="A,B,C" (phase ends, default
 # 1800,2800,3300), LT_LR="1e-3,3e-4,1e-4", EST_STEPS="A,B" (default 600,1200), EST_LR="1e-3,3e-4",
 # FT_STEPS="A,B" (unset: no fine-tune; e.g. 900,1350), FT_LR="1e-4,3e-5", D2_STEPS="A,B" (unset: no
 # trained stage 2; e.g. 1500,2000), D2_LR="3e-4,1e-4", E2_STEPS="A,B" (default 600,1200), E2_LR
@@ -50,8 +53,16 @@ mkdir -p "$R"
 
 [ -f "$R/ae.safetensors" ] || "$W" export "$repo/models/tmnet-lite-ae.tmw" -o "$R/ae.safetensors"
 
+LT_WARM=()
+if [ -n "${LT_ENCODER:-}" ]; then
+    # Warm start (session 16): the image encoder of an earlier model file, its last layer refitted by
+    # least squares to the new latents; batch norm frozen, since an exported file's batch norms are
+    # folded (identity statistics) and batch statistics would change the function.
+    [ -f "$R/encoder.safetensors" ] || "$W" export "$LT_ENCODER" -o "$R/encoder.safetensors"
+    LT_WARM=(--init-encoder "$R/encoder.safetensors" --refit-fc 2 --freeze-bn)
+fi
 lt() { # phase end-step lr
-    python3 "$P" latent --data "$D" --run "$R/lt" --init "$R/ae.safetensors" --batch 32 --aug 1 \
+    python3 "$P" latent --data "$D" --run "$R/lt" --init "$R/ae.safetensors" --batch 32 --aug 1 "${LT_WARM[@]}" \
         --lr "$2" --steps "$1" --val-every 300 --threads "$TH" 2>&1 | tee -a "$R/lt.log"
 }
 lt "$s1" "$l1"

@@ -753,6 +753,55 @@ def init_from(model, path, dev):
         print(f"init from {path}: {n} modules taken (authors' layout)", flush=True)
 
 
+def init_encoder_from(model, path, dev):
+    """Take only the image encoder (ResNet-18) from a run directory or exported safetensors: a latent
+    run on a new autoencoder starts from an earlier image model's encoder (e.g. the shipped default)."""
+    path = os.path.expanduser(path)
+    if os.path.isdir(path):
+        ist = torch.load(os.path.join(path, "state.pt"), map_location=dev)["model"]
+        own = model.resnet.state_dict()
+        keep = {k[len("resnet."):]: v for k, v in ist.items()
+                if k.startswith("resnet.") and k[len("resnet."):] in own}
+        if len(keep) != len(own):
+            sys.exit(f"{path}: {len(keep)} of the encoder's {len(own)} tensors")
+        model.resnet.load_state_dict(keep)
+    else:
+        sd, _ = read_safetensors(path)
+        enc = {k: v for k, v in sd.items() if k.startswith("encoder.")}
+        if not enc or import_authors(model, enc) != 1:
+            sys.exit(f"{path}: no image encoder (encoder.*) in it")
+    print(f"image encoder from {path}", flush=True)
+
+
+def refit_fc(resnet, train, targets, dev, views, ridge=1e-3):
+    """Least-squares refit of the encoder's last layer to the latent targets, on the pooled features of
+    `views` views of every training shape (eval mode, no augmentation): an encoder trained for an
+    earlier autoencoder's latents starts on the new ones without relearning its trunk."""
+    resnet.eval()
+    feats, tgt = [], []
+    with torch.no_grad():
+        items = [(i, v) for i in range(len(train)) for v in range(min(views, train.n_views(i)))]
+        for s in range(0, len(items), 64):
+            chunk = items[s:s + 64]
+            x = batch_images(train, chunk, dev)
+            h = F.max_pool2d(F.relu(resnet.bn1(resnet.conv1(x))), 3, 2, 1)
+            for l in resnet.layers:
+                h = l(h)
+            feats.append(h.mean(dim=(2, 3)).double())
+            tgt.append(targets[[i for i, _ in chunk]].double())
+        X = torch.cat(feats)
+        X = torch.cat([X, torch.ones(X.shape[0], 1, dtype=X.dtype, device=X.device)], 1)
+        T = torch.cat(tgt)
+        before = float(((X[:, :-1].float() @ resnet.fc.weight.T + resnet.fc.bias - T.float()) ** 2).mean())
+        A = X.T @ X
+        A += ridge * float(A.diagonal().mean()) * torch.eye(A.shape[0], dtype=A.dtype, device=A.device)
+        W = torch.linalg.solve(A, X.T @ T)
+        after = float(((X @ W - T) ** 2).mean())
+        resnet.fc.weight.copy_(W[:-1].T.float())
+        resnet.fc.bias.copy_(W[-1].float())
+    print(f"refit fc on {X.shape[0]} images: mse {before:.5f} -> {after:.5f}", flush=True)
+
+
 def init_arch(path):
     """(latent, widths, input_size) of what `init_from` would load."""
     path = os.path.expanduser(path)
@@ -783,7 +832,8 @@ def cmd_train(args):
                    input_points=args.input_points, gt_points=args.gt_points, samples=args.samples,
                    w_edge=args.w_edge, w_sample=args.w_sample, input_size=args.input_size,
                    categories=args.categories, seed=args.seed, init=args.init, max_views=args.max_views,
-                   aug=args.aug, est_fourier=args.est_fourier, tau=args.tau, prune_samples=args.prune_samples)
+                   aug=args.aug, est_fourier=args.est_fourier, tau=args.tau, prune_samples=args.prune_samples,
+                   init_encoder=args.init_encoder)
         if args.init:
             # Architecture from the run or model file this one starts from.
             cfg["latent"], cfg["widths"], cfg["input_size"], f = init_arch(args.init)
@@ -812,6 +862,8 @@ def cmd_train(args):
         step = st["step"]
     elif cfg["init"]:
         init_from(model, cfg["init"], dev)
+        if cfg.get("init_encoder"):
+            init_encoder_from(model, cfg["init_encoder"], dev)
         if stage == "estimate2" and not args.keep_estimate2:
             # The authors alias estimate2 to estimate1 at the start of subnet 2: start from it.
             model.heads["estimate2"].load_state_dict(model.heads["estimate1"].state_dict())
@@ -840,6 +892,8 @@ def cmd_train(args):
                                  for s in range(0, len(train), 32)])
         print(f"latent targets: {tuple(targets.shape)}, mean {float(targets.mean()):.4f}, "
               f"std {float(targets.std()):.4f}", flush=True)
+        if st is None and args.refit_fc:
+            refit_fc(model.resnet, train, targets, dev, args.refit_fc)
     frozen = {"estimate": [model.resnet, model.heads["deform1"]],
               "deform2": [model.resnet, model.heads["deform1"], model.heads["estimate1"]],
               "estimate2": [model.resnet, model.heads["deform1"], model.heads["estimate1"],
@@ -1038,6 +1092,10 @@ def main():
         p.add_argument("--data")
         p.add_argument("--init", default="", help="run directory whose weights start this one (e.g. the AE "
                        "run), or safetensors written by `tmnet-weights export MODEL.tmw` (a committed model)")
+        p.add_argument("--init-encoder", default="", help="latent/finetune: take the image encoder from "
+                       "this run directory or exported model instead (e.g. the shipped default)")
+        p.add_argument("--refit-fc", type=int, default=0, help="latent, fresh run: least-squares refit of "
+                       "the encoder's last layer to the targets on this many views per shape first (0: off)")
         p.add_argument("--latent", type=int, default=512)
         p.add_argument("--widths", default="512,256,128")
         p.add_argument("--batch", type=int, default=32)
