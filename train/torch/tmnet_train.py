@@ -773,6 +773,29 @@ def init_encoder_from(model, path, dev):
     print(f"image encoder from {path}", flush=True)
 
 
+def init_heads_from(model, path, heads, dev):
+    """Take the named heads (e.g. `estimate1,deform2`) from a run directory or exported safetensors:
+    a stage on a new stage 1 starts from an earlier model's head instead of a fresh one."""
+    path = os.path.expanduser(path)
+    if os.path.isdir(path):
+        ist = torch.load(os.path.join(path, "state.pt"), map_location=dev)["model"]
+        for h in heads:
+            own = model.heads[h].state_dict()
+            pre = f"heads.{h}."
+            keep = {k[len(pre):]: v for k, v in ist.items() if k.startswith(pre) and k[len(pre):] in own}
+            if len(keep) != len(own):
+                sys.exit(f"{path}: {len(keep)} of head {h}'s {len(own)} tensors")
+            model.heads[h].load_state_dict(keep)
+    else:
+        sd, _ = read_safetensors(path)
+        src = {v: k for k, v in AUTHOR_HEADS.items()}
+        for h in heads:
+            part = {k: v for k, v in sd.items() if k.startswith(src[h] + ".")}
+            if not part or import_authors(model, part) != 1:
+                sys.exit(f"{path}: no head {h} ({src[h]}.*) in it")
+    print(f"heads {','.join(heads)} from {path}", flush=True)
+
+
 def refit_fc(resnet, train, targets, dev, views, ridge=1e-3):
     """Least-squares refit of the encoder's last layer to the latent targets, on the pooled features of
     `views` views of every training shape (eval mode, no augmentation): an encoder trained for an
@@ -833,7 +856,8 @@ def cmd_train(args):
                    w_edge=args.w_edge, w_sample=args.w_sample, input_size=args.input_size,
                    categories=args.categories, seed=args.seed, init=args.init, max_views=args.max_views,
                    aug=args.aug, est_fourier=args.est_fourier, tau=args.tau, prune_samples=args.prune_samples,
-                   init_encoder=args.init_encoder)
+                   init_encoder=args.init_encoder, init_heads=args.init_heads,
+                   init_heads_from=args.init_heads_from)
         if args.init:
             # Architecture from the run or model file this one starts from.
             cfg["latent"], cfg["widths"], cfg["input_size"], f = init_arch(args.init)
@@ -867,6 +891,12 @@ def cmd_train(args):
         if stage == "estimate2" and not args.keep_estimate2:
             # The authors alias estimate2 to estimate1 at the start of subnet 2: start from it.
             model.heads["estimate2"].load_state_dict(model.heads["estimate1"].state_dict())
+        if cfg.get("init_heads"):
+            heads = [h for h in cfg["init_heads"].split(",") if h]
+            bad = [h for h in heads if h not in model.heads]
+            if bad or not cfg.get("init_heads_from"):
+                sys.exit(f"--init-heads {cfg['init_heads']}: needs --init-heads-from and heads of {list(model.heads)}")
+            init_heads_from(model, cfg["init_heads_from"], heads, dev)
     if stage == "ae":
         params = list(model.pointnet.parameters()) + list(model.heads["deform1"].parameters())
     elif stage == "latent":
@@ -1094,6 +1124,9 @@ def main():
                        "run), or safetensors written by `tmnet-weights export MODEL.tmw` (a committed model)")
         p.add_argument("--init-encoder", default="", help="latent/finetune: take the image encoder from "
                        "this run directory or exported model instead (e.g. the shipped default)")
+        p.add_argument("--init-heads", default="", help="heads to take from --init-heads-from instead of "
+                       "--init (comma-separated, e.g. estimate1,deform2; after estimate2's copy of estimate1)")
+        p.add_argument("--init-heads-from", default="", help="run directory or exported model for --init-heads")
         p.add_argument("--refit-fc", type=int, default=0, help="latent, fresh run: least-squares refit of "
                        "the encoder's last layer to the targets on this many views per shape first (0: off)")
         p.add_argument("--latent", type=int, default=512)
