@@ -547,7 +547,7 @@ fn point_clouds_in_three_formats_give_one_mesh() {
     // The engine's answer for the same points, through the library.
     let bytes = std::fs::read(points_model()).unwrap();
     let engine = tmnet_lite::Engine::new(tmnet_lite::Weights::from_bytes(&bytes).unwrap(), Default::default()).unwrap();
-    let opts = tmnet_lite::pipeline::ReconstructOptions { min_samples_per_face: 3, ..Default::default() };
+    let opts = tmnet_lite::ReconstructOptions { min_samples_per_face: 3, ..Default::default() };
     let rec = engine.reconstruct_points(&pts, &opts).unwrap();
     assert_eq!(rec.mesh.faces.len(), read[0].1.len());
 }
@@ -583,12 +583,13 @@ fn point_cloud_errors() {
 /// The shipped image model reconstructs shapes it never saw (procedural shapes of a seed other
 /// than the training set's, 48 of chair, table, bench, plane), on the literature's protocol
 /// (`--protocol bbox`, issue #22): full TMNet's class-mean F-score at 2 % of the diagonal at least
-/// 0.715, and the two stages help: full TMNet's CD is at most 90 % of its own deform-only
-/// baseline's in every category, at most 69 % in the class mean and at most 67 % on chairs
-/// (`docs/results.md` has the test-split figures). Measured (session 14, stage 2 trained longer:
-/// `lt` + `es-cont` + `d2c` + `e2c`): F@2 % 0.726, CD 1.861 -> 1.223 (66 %), chair 3.464 -> 2.177
-/// (63 %), bench 83 %, table 60 %, plane 69 %; session 13's file (`d2` + `e2`) gave 0.709, 71 % and
-/// 70 % and fails; session 12's (identity stage 2) 0.670, 88 % and 81 %; the previous default
+/// 0.75 and its class-mean CD x1000 at most 1.05, and the two stages help: full TMNet's CD is at
+/// most 92 % of its own deform-only baseline's in every category and at most 88 % in the class
+/// mean and on chairs (`docs/results.md` has the test-split figures). Measured (session 16: `lt`
+/// on `ae3`, warm-started from session 14's file, + `es` + `d2` + `e2`): F@2 % 0.762, CD 1.192 ->
+/// 0.980 (82 %), chair 2.124 -> 1.764 (83 %), bench 87 %, table 73 %, plane 86 %. Session 14's
+/// file (`lt` + `es-cont` + `d2c` + `e2c` on `ae1`) gave F@2 % 0.726 and CD 1.861 -> 1.223 and
+/// fails (its deformation is worse, so pruning removed more: 66 %); the native-trainer default
 /// (`fr4`) scored about 0.33 at 2 %.
 #[cfg(all(feature = "data", feature = "eval"))]
 #[test]
@@ -604,16 +605,17 @@ fn default_model_reconstructs_unseen_shapes_and_topology_modification_helps() {
     let (base, full) = (&j["columns"][0], &j["columns"][1]);
     assert_eq!(full["class_mean"]["fscore_thresholds"][1].as_f64(), Some(0.02));
     let f2 = full["class_mean"]["fscore"][1].as_f64().unwrap();
-    assert!(f2 >= 0.715, "full TMNet, class-mean F-score at 2 %: {f2}");
+    assert!(f2 >= 0.75, "full TMNet, class-mean F-score at 2 %: {f2}");
     let (b, f) = (base["class_mean"]["cd"].as_f64().unwrap(), full["class_mean"]["cd"].as_f64().unwrap());
-    assert!(f <= 0.69 * b, "class-mean CD: full {f} vs deform-only {b}");
+    assert!(f * 1000.0 <= 1.05, "full TMNet, class-mean CD x1000: {}", f * 1000.0);
+    assert!(f <= 0.88 * b, "class-mean CD: full {f} vs deform-only {b}");
     let cats = base["categories"].as_array().unwrap();
     assert_eq!(cats.len(), 4);
     for (cb, cf) in cats.iter().zip(full["categories"].as_array().unwrap()) {
         let (x, y) = (cb["cd"].as_f64().unwrap(), cf["cd"].as_f64().unwrap());
-        assert!(y <= x * 0.90, "{}: full {y} vs deform-only {x}", cb["category"]);
+        assert!(y <= x * 0.92, "{}: full {y} vs deform-only {x}", cb["category"]);
         if cb["category"] == "chair" {
-            assert!(y <= 0.67 * x, "chair: full {y} vs deform-only {x}");
+            assert!(y <= 0.88 * x, "chair: full {y} vs deform-only {x}");
         }
     }
 }

@@ -5,9 +5,11 @@
 # phases); the stage-1 error estimator then learns on the frozen deformation (two learning-rate
 # phases); the result is exported as a two-stage model (stage 2's estimator starts from stage 1's,
 # as in the authors' code). This is how the shipped default was made (sessions 11-13; session 13
-# added stage 2: `D2_STEPS=1031,1500 E2_STEPS=600,600` reproduces its schedule). The shipped default
-# was built on session 10's autoencoder `ae1`; since session 15 the committed file is `ae3` (test
-# F@2 0.782 vs 0.680), so a run now builds on it (`git show 3bc2d72:models/tmnet-lite-ae.tmw` is ae1).
+# added stage 2: `D2_STEPS=1031,1500 E2_STEPS=600,600` reproduces its schedule). Since session 15 the
+# committed autoencoder is `ae3` (test F@2 0.782 vs ae1's 0.680; `git show 3bc2d72:models/tmnet-lite-ae.tmw`
+# is ae1), so a run builds on it. The session-16 default is the warm-started run on ae3 that
+# docs/training.md ("The image model on ae3") lists command by command (LT_ENCODER below covers its
+# latent phases; its estimator and stage-2 phases start from the previous file's heads, --init-heads).
 #
 # Optional (FT_STEPS set): between the two, ResNet-18 and the deformation decoder are fine-tuned
 # end to end on the Chamfer loss of the vertices and of surface samples, batch norm frozen to its
