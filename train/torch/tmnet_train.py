@@ -246,11 +246,15 @@ class ResNet18(nn.Module):
         self.fc = nn.Linear(width * 8, latent)
         self.width = width
 
-    def forward(self, x):
+    def features(self, x):
+        """The pooled trunk features the last layer maps to the latent."""
         x = F.max_pool2d(F.relu(self.bn1(self.conv1(x))), 3, 2, 1)
         for l in self.layers:
             x = l(x)
-        return self.fc(x.mean(dim=(2, 3)))
+        return x.mean(dim=(2, 3))
+
+    def forward(self, x):
+        return self.fc(self.features(x))
 
     def canonical(self):
         out = {}
@@ -806,11 +810,7 @@ def refit_fc(resnet, train, targets, dev, views, ridge=1e-3):
         items = [(i, v) for i in range(len(train)) for v in range(min(views, train.n_views(i)))]
         for s in range(0, len(items), 64):
             chunk = items[s:s + 64]
-            x = batch_images(train, chunk, dev)
-            h = F.max_pool2d(F.relu(resnet.bn1(resnet.conv1(x))), 3, 2, 1)
-            for l in resnet.layers:
-                h = l(h)
-            feats.append(h.mean(dim=(2, 3)).double())
+            feats.append(resnet.features(batch_images(train, chunk, dev)).double())
             tgt.append(targets[[i for i, _ in chunk]].double())
         X = torch.cat(feats)
         X = torch.cat([X, torch.ones(X.shape[0], 1, dtype=X.dtype, device=X.device)], 1)
