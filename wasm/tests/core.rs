@@ -5,10 +5,10 @@
 //! reconstruction of the random test model.
 
 mod common;
+#[path = "../../core/tests/support/sampling_reference.rs"]
+mod sampling_reference;
 
 use tmnet_lite::kernels::{self, reference, Act, ConvShape, Ctx, Epilogue, Scratch};
-use tmnet_lite::mesh::template::sphere2562;
-use tmnet_lite::topology::{sample_surface, SplitMix64};
 use tmnet_lite::{
     Engine, EngineOptions, ErrorKind, ImageView, Isa, ReconstructOptions, Weights, WeightsWriter,
 };
@@ -243,52 +243,10 @@ fn weights_parse_and_reject_corruption() {
     assert!(e.message().contains("encoder.conv1"), "{e}");
 }
 
+/// The core's own check (`core/tests/support/sampling_reference.rs`), here on wasm32.
 #[wasm_bindgen_test(unsupported = test)]
 fn sampling_matches_numpy_reference() {
-    let json: serde_json::Value = serde_json::from_str(include_str!(
-        "../../core/src/topology/testdata/sampling_ref.json"
-    ))
-    .unwrap();
-    let m = sphere2562();
-    let v: Vec<[f32; 3]> = m
-        .positions
-        .iter()
-        .map(|p| [p[0] * 1.5, p[1] * 0.7, p[2] * 1.1])
-        .collect();
-    let alive: Vec<bool> = (0..m.faces.len()).map(|f| f % 7 != 3).collect();
-    let cases = json["cases"].as_array().unwrap();
-    assert!(!cases.is_empty());
-    for case in cases {
-        let seed: u64 = case["seed"].as_str().unwrap().parse().unwrap();
-        let stage = case["stage"].as_u64().unwrap() as u32;
-        let n = case["n"].as_u64().unwrap() as usize;
-        let k = case["min_per_face"].as_u64().unwrap() as usize;
-        let mut rng = SplitMix64::for_stage(seed, stage);
-        let s = sample_surface(&v, &m.faces, &alive, n, k, &mut rng).unwrap();
-        assert_eq!(s.len(), case["m"].as_u64().unwrap() as usize);
-        let head: Vec<u32> = case["face_head"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap() as u32)
-            .collect();
-        assert_eq!(&s.face[..head.len()], &head[..]);
-        let bits: Vec<u32> = case["points_bits_head"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap() as u32)
-            .collect();
-        let got: Vec<u32> = s
-            .points
-            .iter()
-            .flat_map(|p| p.iter().map(|c| c.to_bits()))
-            .take(bits.len())
-            .collect();
-        assert_eq!(got, bits, "sampled points are bit-exact on every platform");
-        let state_after: u64 = case["state_after"].as_str().unwrap().parse().unwrap();
-        assert_eq!(rng.state(), state_after);
-    }
+    sampling_reference::check_sampling_reference();
 }
 
 #[wasm_bindgen_test(unsupported = test)]
