@@ -403,25 +403,35 @@ pub(crate) fn check_keys(sd: &StateDict, blocks: &[Block], problems: &mut Vec<Pr
             }
             continue;
         }
-        if t.shape != shape {
-            problems.push(Problem::error(Some(&key), format!("shape {} but the layout needs {}", t.shape_string(), shape_string(&shape))));
-            continue;
-        }
-        let Some(v) = t.to_f64() else {
-            problems.push(Problem::error(Some(&key), format!("dtype {} is not floating point", t.dtype.name())));
-            continue;
-        };
-        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            problems.push(Problem::error(Some(&key), format!("element {} is {} (not finite)", i, v[i])));
-            continue;
-        }
-        if key.ends_with(".running_var") {
-            if let Some(i) = v.iter().position(|&x| x < 0.0) {
-                problems.push(Problem::error(Some(&key), format!("element {} is negative ({})", i, v[i])));
-            }
-        }
+        check_values(&key, t, &shape, "the layout", key.ends_with(".running_var"), problems);
     }
     used
+}
+
+/// The checks every floating-point tensor of a conversion gets (the authors' layouts and trainer
+/// runs alike): `shape` (which `needs` names in the message), a floating-point dtype, finite
+/// values, and no negative element in a batch-norm variance (`is_var`). Pushes the first problem
+/// and returns false, or returns true.
+pub(crate) fn check_values(key: &str, t: &crate::tensor::Tensor, shape: &[usize], needs: &str, is_var: bool, problems: &mut Vec<Problem>) -> bool {
+    if t.shape != shape {
+        problems.push(Problem::error(Some(key), format!("shape {} but {needs} needs {}", t.shape_string(), shape_string(shape))));
+        return false;
+    }
+    let Some(v) = t.to_f64() else {
+        problems.push(Problem::error(Some(key), format!("dtype {} is not floating point", t.dtype.name())));
+        return false;
+    };
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        problems.push(Problem::error(Some(key), format!("element {} is {} (not finite)", i, v[i])));
+        return false;
+    }
+    if is_var {
+        if let Some(i) = v.iter().position(|&x| x < 0.0) {
+            problems.push(Problem::error(Some(key), format!("element {} is negative ({})", i, v[i])));
+            return false;
+        }
+    }
+    true
 }
 
 /// Report keys that no part of the conversion uses.

@@ -378,21 +378,7 @@ fn check(sd: &StateDict, ls: &[Layer], problems: &mut Vec<Problem>) {
             problems.push(Problem::error(Some(&key), format!("missing (expected shape {})", shape_string(&shape))));
             continue;
         };
-        if t.shape != shape {
-            problems.push(Problem::error(Some(&key), format!("shape {} but the run's architecture needs {}", t.shape_string(), shape_string(&shape))));
-            continue;
-        }
-        let Some(v) = t.to_f64() else {
-            problems.push(Problem::error(Some(&key), format!("dtype {} is not floating point", t.dtype.name())));
-            continue;
-        };
-        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            problems.push(Problem::error(Some(&key), format!("element {} is {} (not finite)", i, v[i])));
-        } else if is_var {
-            if let Some(i) = v.iter().position(|&x| x < 0.0) {
-                problems.push(Problem::error(Some(&key), format!("element {} is negative ({})", i, v[i])));
-            }
-        }
+        crate::layout::check_values(&key, t, &shape, "the run's architecture", is_var, problems);
     }
     let (mut pointnet, mut heads) = (0, 0);
     for (k, _) in &sd.tensors {
