@@ -57,26 +57,15 @@ impl Default for Arch {
     }
 }
 
-/// Index of each head in [`TmNet::heads`] (the core's `names::HEADS` order).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HeadId {
-    /// Stage-1 deformation (absolute, tanh).
-    Deform1 = 0,
-    /// Stage-1 error estimator (sigmoid).
-    Estimate1 = 1,
-    /// Stage-2 offset deformation (tanh).
-    Deform2 = 2,
-    /// Stage-2 error estimator (sigmoid).
-    Estimate2 = 3,
-    /// Boundary refinement (tanh).
-    Refine = 4,
-}
+/// The heads, indexed in [`TmNet::heads`] by `h as usize`: the core's own [`tmnet_lite::Head`]
+/// (the `names::HEADS` order), so the trainer, the engine and the weights tool name a head one way.
+pub use tmnet_lite::Head as HeadId;
 
 /// Output width of each head.
-pub const HEAD_OUT: [usize; 5] = [3, 1, 3, 1, 2];
+pub use tmnet_lite::config::names::HEAD_OUT;
 
 /// The heads in [`TmNet::heads`] order.
-pub const HEAD_IDS: [HeadId; 5] = [HeadId::Deform1, HeadId::Estimate1, HeadId::Deform2, HeadId::Estimate2, HeadId::Refine];
+pub const HEAD_IDS: [HeadId; 5] = HeadId::ALL;
 
 /// Deterministic parameter initialisation.
 pub(crate) struct Init {
