@@ -405,14 +405,23 @@ pub fn structured_model(cfg: &ModelConfig, template: Option<(&[[f32; 3]], &[[u32
 /// Output-layer weights over the last hidden width `k`: `coef (u_c - u_{c+3})` on the carried
 /// coordinate `c` (that is `coef` times the coordinate) plus `noise` times random features.
 pub fn coord_row(rng: &mut Values, k: usize, c: Option<usize>, coef: f32, noise: f32) -> Vec<f32> {
-    let mut row = vec![0.0; k];
-    if let Some(c) = c {
-        row[c] = coef;
-        row[c + 3] = -coef;
-    }
+    let mut row = match c {
+        Some(c) => carried_row(k, c, coef),
+        None => vec![0.0; k],
+    };
     for v in row.iter_mut().skip(6) {
         *v = noise * rng.next();
     }
+    row
+}
+
+/// Output-layer weights over the last hidden width `k` that read only the carried coordinate `c`:
+/// `coef (u_c - u_{c+3})`, zeros elsewhere, drawing nothing from the value stream (an estimator's
+/// logit `coef * coordinate`, to which its bias sets the threshold).
+pub fn carried_row(k: usize, c: usize, coef: f32) -> Vec<f32> {
+    let mut row = vec![0.0; k];
+    row[c] = coef;
+    row[c + 3] = -coef;
     row
 }
 

@@ -7,7 +7,7 @@
 //! prunes a cap around +y; stage 2 adds a small offset and prunes a cap around +x; stage 3 moves the
 //! boundary slightly.
 
-use tmnet_lite::testing::{structured_config, structured_model, Scale, Structured, Values};
+use tmnet_lite::testing::{carried_row, coord_row, structured_config, structured_model, Scale, Structured, Values};
 use tmnet_lite::{DType, ModelConfig};
 
 /// The configuration the file declares (`tmnet_lite::testing::structured_config`).
@@ -20,40 +20,16 @@ pub fn config() -> ModelConfig {
 pub fn bytes() -> Vec<u8> {
     // deform1: tanh(0.9 (u_o - u_{o+3}) + 0.05 * random features) = about tanh(0.9 v).
     let deform1 = |rng: &mut Values, k: usize| {
-        let mut m = vec![0.0; 3 * k];
-        for o in 0..3 {
-            m[o * k + o] = 0.9;
-            m[o * k + o + 3] = -0.9;
-            for c in 6..k {
-                m[o * k + c] = 0.05 * rng.next();
-            }
-        }
-        (m, vec![0.0; 3])
+        ((0..3).flat_map(|o| coord_row(rng, k, Some(o), 0.9, 0.05)).collect(), vec![0.0; 3])
     };
     // estimate1: sigmoid(20 (y - 0.6)) prunes the faces near the +y pole.
-    let estimate1 = |_: &mut Values, k: usize| {
-        let mut m = vec![0.0; k];
-        m[1] = 20.0;
-        m[4] = -20.0;
-        (m, vec![-12.0])
-    };
+    let estimate1 = |_: &mut Values, k: usize| (carried_row(k, 1, 20.0), vec![-12.0]);
     // deform2: small image-dependent offsets.
     let deform2 = |rng: &mut Values, k: usize| {
-        let mut m = vec![0.0; 3 * k];
-        for o in 0..3 {
-            for c in 6..k {
-                m[o * k + c] = 0.02 * rng.next();
-            }
-        }
-        (m, vec![0.0; 3])
+        ((0..3).flat_map(|_| coord_row(rng, k, None, 0.0, 0.02)).collect(), vec![0.0; 3])
     };
     // estimate2: sigmoid(20 (x - 0.6)) prunes a second cap around +x.
-    let estimate2 = |_: &mut Values, k: usize| {
-        let mut m = vec![0.0; k];
-        m[0] = 20.0;
-        m[3] = -20.0;
-        (m, vec![-12.0])
-    };
+    let estimate2 = |_: &mut Values, k: usize| (carried_row(k, 0, 20.0), vec![-12.0]);
     // refine: small (alpha, beta).
     let refine = |rng: &mut Values, k: usize| (rng.fill(2 * k, 0.02), vec![0.01, -0.01]);
     let spec = Structured {

@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use tmnet_lite::config::EncoderKind;
-use tmnet_lite::testing::{structured_config, structured_model, Scale, Structured, Values};
+use tmnet_lite::testing::{carried_row, coord_row, structured_config, structured_model, Scale, Structured, Values};
 use tmnet_lite::{DType, ModelConfig};
 
 /// The built `tmnet-lite` binary.
@@ -103,30 +103,12 @@ fn synthetic_bytes(encoder: EncoderKind) -> Vec<u8> {
     }
     // deform1: 0.9 (u_k - u_{k+3}) + 0.05 * random features.
     let deform1 = |rng: &mut Values, k: usize| {
-        let mut m = vec![0.0; 3 * k];
-        for o in 0..3 {
-            m[o * k + o] = 0.9;
-            m[o * k + o + 3] = -0.9;
-            for c in 6..k {
-                m[o * k + c] = 0.05 * rng.next();
-            }
-        }
-        (m, vec![0.0; 3])
+        ((0..3).flat_map(|o| coord_row(rng, k, Some(o), 0.9, 0.05)).collect(), vec![0.0; 3])
     };
     // estimate1: logit 20 (y - 0.6): prunes the faces near the +y pole.
-    let estimate1 = |_: &mut Values, k: usize| {
-        let mut m = vec![0.0; k];
-        m[1] = 20.0;
-        m[4] = -20.0;
-        (m, vec![-12.0])
-    };
+    let estimate1 = |_: &mut Values, k: usize| (carried_row(k, 1, 20.0), vec![-12.0]);
     // estimate2: logit 20 (-y - 0.75): prunes a second cap around -y.
-    let estimate2 = |_: &mut Values, k: usize| {
-        let mut m = vec![0.0; k];
-        m[4] = 20.0;
-        m[1] = -20.0;
-        (m, vec![-15.0])
-    };
+    let estimate2 = |_: &mut Values, k: usize| (carried_row(k, 1, -20.0), vec![-15.0]);
     let zero = |out: usize| move |_: &mut Values, k: usize| (vec![0.0; out * k], vec![0.0; out]);
     let (deform2, refine) = (zero(3), zero(2));
     let spec = Structured {
