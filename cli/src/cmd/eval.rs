@@ -28,10 +28,13 @@ pub enum Column {
 }
 
 impl Column {
-    fn label(self) -> &'static str {
+    /// The column's heading for a model with `model_stages` stages (a model without a refinement
+    /// head has no "+ boundary refinement" step: its full column says so).
+    fn label(self, model_stages: usize) -> &'static str {
         match self {
             Column::Baseline => "baseline (deform only)",
             Column::Topology => "+ topology modification",
+            Column::Full if model_stages < 3 => "full (every stage; no refinement head)",
             Column::Full => "+ boundary refinement",
         }
     }
@@ -209,7 +212,7 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
         .iter()
         .map(|c| {
             let (stages, prune) = c.plan(cfg.stages);
-            (c.label().to_string(), tmnet_lite::pipeline::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
+            (c.label(cfg.stages).to_string(), tmnet_lite::pipeline::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
         })
         .collect();
     for t in &a.tau_sweep {
