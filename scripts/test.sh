@@ -37,6 +37,10 @@ echo "training smoke test: $(cat "$SMOKE_REPORT")"
 # The kernel benchmark (`cargo bench -p tmnet-lite --bench kernels`) is not a test target: type-check
 # it so an API change cannot leave it broken.
 cargo check -q -p tmnet-lite --benches
+# The invocation above unifies the core's features over every package, so the dev-dependencies'
+# `internals` (the unstable kernels/SIMD/stages API of the tests and benches) is on for the front
+# ends too. Check their libraries and binaries alone, on the core's public facade.
+cargo check -q -p tmnet-lite-cli -p tmnet-lite-wasm -p tmnet-lite-capi -p tmnet-lite-eval -p tmnet-lite-data -p tmnet-lite-weights -p tmnet-lite-bench-segment
 
 step "core without std: thumbv7em-none-eabihf and wasm32"
 cargo build -p tmnet-lite --no-default-features --target thumbv7em-none-eabihf

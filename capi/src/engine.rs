@@ -779,7 +779,7 @@ mod tests {
 
     #[test]
     fn default_seed_is_the_engines() {
-        assert_eq!(TMNET_DEFAULT_SEED, tmnet_lite::pipeline::DEFAULT_SEED);
+        assert_eq!(TMNET_DEFAULT_SEED, tmnet_lite::DEFAULT_SEED);
         let d = ReconstructOptions::default();
         assert!(d.prune && d.stages.is_none() && d.tau.is_none() && d.num_samples.is_none() && d.min_samples_per_face == 0);
     }

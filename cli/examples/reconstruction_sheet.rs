@@ -19,8 +19,7 @@
 
 use std::path::PathBuf;
 
-use tmnet_lite::pipeline::ReconstructOptions;
-use tmnet_lite::{Engine, ImageView, Weights};
+use tmnet_lite::{Engine, ImageView, ReconstructOptions, Weights};
 use tmnet_lite_data::contact::resize;
 use tmnet_lite_data::render::render_mesh;
 use tmnet_lite_data::{Dataset, Material, RenderMesh, RenderOptions, RgbaImage, Split, TriMesh};

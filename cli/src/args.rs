@@ -103,7 +103,7 @@ pub struct ImageArgs {
     pub no_crop: bool,
     /// Largest image accepted, in pixels (width x height, read from the header before decoding).
     /// At most the engine's own limit (2^26): a larger value is lowered to it, with a warning.
-    #[arg(long, value_name = "N", default_value_t = tmnet_lite::preprocess::MAX_PIXELS as u64)]
+    #[arg(long, value_name = "N", default_value_t = tmnet_lite::MAX_PIXELS as u64)]
     pub max_pixels: u64,
 }
 

@@ -71,8 +71,8 @@ fn read_file(path: &Path) -> CliResult<Vec<u8>> {
 }
 
 /// The most pixels an image may have whatever `--max-pixels` says: the engine's own limit
-/// ([`tmnet_lite::preprocess::MAX_PIXELS`], 2^26).
-pub const MAX_PIXELS: u64 = tmnet_lite::preprocess::MAX_PIXELS as u64;
+/// ([`tmnet_lite::MAX_PIXELS`], 2^26).
+pub const MAX_PIXELS: u64 = tmnet_lite::MAX_PIXELS as u64;
 
 /// `--max-pixels` as applied: at most [`MAX_PIXELS`], and the warning to print when it was lowered.
 pub fn pixel_limit(requested: u64) -> (u64, Option<String>) {

@@ -1,5 +1,5 @@
 //! `tmnet-lite`: the command-line front end of the tmnet-lite engine. No math lives here: the CLI
-//! reads images, frames them, calls [`tmnet_lite::engine::Engine`], and writes meshes. See
+//! reads images, frames them, calls [`tmnet_lite::Engine`], and writes meshes. See
 //! `docs/cli.md` for every command, flag and exit code.
 
 /// `println!` that ends the process quietly when stdout is closed (`tmnet-lite inspect | head`).

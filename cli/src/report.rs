@@ -1,7 +1,7 @@
 //! JSON pieces shared by the commands.
 
 use serde::Serialize;
-use tmnet_lite::pipeline::Timings;
+use tmnet_lite::Timings;
 
 use crate::exit::CliError;
 

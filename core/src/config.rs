@@ -16,7 +16,7 @@
 //! | `background` | u32[] | [0, 0, 0] | RGB the image's alpha is composited onto |
 //! | `pixel_mean`, `pixel_std` | f32[] | none | optional per-channel normalization after /255 |
 //! | `template` | str | `sphere2562` | `sphere2562` (built in) or `embedded` (tensors `template.vertices`, `template.faces`) |
-//! | `estimator_input` | str | `xyz` | per-sample input of the error estimators: `xyz` (the authors'), `xyz+stretch` (also the log stretch of the sample's face, [`crate::topology::stretch`]), `xyz+fourierL` / `xyz+stretch+fourierL` (also `L` octaves of Fourier features, [`crate::topology::features`]) |
+//! | `estimator_input` | str | `xyz` | per-sample input of the error estimators: `xyz` (the authors'), `xyz+stretch` (also the log stretch of the sample's face, `topology::stretch`), `xyz+fourierL` / `xyz+stretch+fourierL` (also `L` octaves of Fourier features, `topology::features`) |
 //! | `name`, `description`, `source` | str | | provenance |
 
 use alloc::string::String;
@@ -39,13 +39,13 @@ pub enum EncoderKind {
 pub enum TemplateKind {
     /// The authors' level-4 icosphere (2562 vertices, 5120 faces).
     Sphere2562,
-    /// A template stored in the weights file (`template.vertices` [V,3] f32, `template.faces` [F,3] u32).
+    /// A template stored in the weights file (`template.vertices` `[V,3]` f32, `template.faces` `[F,3]` u32).
     Embedded,
 }
 
 /// What the error estimators see of each surface sample (besides the latent): its position, and
-/// optionally the log stretch of its face ([`crate::topology::stretch`]) and Fourier features of its
-/// position ([`crate::topology::features`]). Metadata names: `xyz` (the authors'), `xyz+stretch`,
+/// optionally the log stretch of its face (`topology::stretch`) and Fourier features of its
+/// position (`topology::features`). Metadata names: `xyz` (the authors'), `xyz+stretch`,
 /// `xyz+fourierL`, `xyz+stretch+fourierL` (`L` octaves, 1..=[`EstimatorInput::MAX_FOURIER`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EstimatorInput {
@@ -318,16 +318,16 @@ pub mod names {
     /// Output width of each head in [`HEADS`].
     pub const HEAD_OUT: [usize; 5] = [3, 1, 3, 1, 2];
 
-    /// `<head>.l<i>.weight` ([out, in]) for layer `i` (1-based; the last layer has no batch norm).
+    /// `<head>.l<i>.weight` (`[out, in]`) for layer `i` (1-based; the last layer has no batch norm).
     pub fn head_weight(head: &str, layer: usize) -> String {
         format!("{head}.l{layer}.weight")
     }
-    /// `<head>.l<i>.bias` ([out]).
+    /// `<head>.l<i>.bias` (`[out]`).
     pub fn head_bias(head: &str, layer: usize) -> String {
         format!("{head}.l{layer}.bias")
     }
     /// Encoder conv: `encoder.conv1`, `encoder.layer<L>.<B>.conv<C>`, `encoder.layer<L>.0.downsample`;
-    /// each with `.weight` ([out, in, kh, kw]) and `.bias` ([out]).
+    /// each with `.weight` (`[out, in, kh, kw]`) and `.bias` (`[out]`).
     pub fn encoder_block_conv(layer: usize, block: usize, conv: usize) -> String {
         format!("encoder.layer{layer}.{block}.conv{conv}")
     }

@@ -8,7 +8,8 @@ use crate::format::Weights;
 use crate::kernels::{Act, Ctx, Scratch};
 use crate::nn::{self, PointNet, ResNet18, Store};
 pub use crate::nn::{Packing, Precision};
-use crate::pipeline::{self, Model, ReconstructOptions, Reconstruction};
+use crate::pipeline::{self, Model, PruneOutcome, ReconstructOptions, Reconstruction, Sampling};
+use crate::topology::sampling::Samples;
 use crate::preprocess::{self, ImageView};
 use crate::simd::{self, Isa};
 
@@ -347,7 +348,7 @@ impl<'w> Engine<'w> {
     }
 
     /// [`Engine::head`] on rows of [`Engine::head_point_dim`] values per point (for the
-    /// estimators: the rows of [`crate::topology::features::estimator_rows`]).
+    /// estimators: the rows of `topology::features::estimator_rows`).
     pub fn head_rows(&self, head: Head, latent: &[f32], rows: &[f32]) -> Result<Vec<f32>> {
         self.with_scratch(|s| self.head_rows_with(head, latent, rows, s))
     }
@@ -404,6 +405,32 @@ impl<'w> Engine<'w> {
             bail!(InvalidOptions, "latent has {} values, the model expects {}", latent.len(), self.cfg.latent);
         }
         pipeline::run(self, latent, opts, 0.0)
+    }
+
+    /// One stage's topology modification with the per-sample errors from `errors` instead of the
+    /// stage's error estimator: the pipeline's samples of the live faces of (`positions`, the
+    /// template's faces) for `stage` (1 or 2; the same seeded stream and counts as
+    /// [`Engine::reconstruct`]), its `max e^2 > tau / 10` rule and its cleanup, updating `alive`.
+    /// `errors` gets the samples and returns one unsquared error per sample; giving it each
+    /// sample's true distance to the ground truth prunes as a perfect estimator would
+    /// (`tmnet-lite eval --oracle-tau`). `positions` is typically
+    /// [`Reconstruction::template_positions`] of a one-stage, unpruned reconstruction.
+    ///
+    /// Errors: `stage` not 1 or 2, or `positions`/`alive` not covering the template:
+    /// [`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions); `errors` failing or
+    /// returning a count other than one per sample: its error, or `InvalidOptions`; every face
+    /// removed: [`ErrorKind::DegenerateMesh`](crate::ErrorKind::DegenerateMesh).
+    #[allow(clippy::too_many_arguments)]
+    pub fn prune_on_errors(
+        &self,
+        positions: &[[f32; 3]],
+        alive: &mut [bool],
+        stage: u32,
+        tau: f32,
+        sampling: &Sampling,
+        errors: impl FnOnce(&Samples) -> Result<Vec<f32>>,
+    ) -> Result<PruneOutcome> {
+        pipeline::prune_on_errors(self, positions, alive, stage, tau, sampling, errors)
     }
 }
 

@@ -22,7 +22,7 @@
 //! 3. **Composite.** Each pixel of the crop is blended onto the background by its mask value,
 //!    `rgb * m + background * (1 - m)`, rounded; the image's own alpha is not used otherwise.
 //!    (Partially transparent pixels are *composited*, where the trainers' preprocessing,
-//!    [`crate::preprocess::AlphaMode::Straight`], keeps their straight colour: see
+//!    `preprocess::AlphaMode::Straight`, keeps their straight colour: see
 //!    `docs/framing.md` for why.)
 //! 4. **Resample** the crop to [`FramingOptions::size`] with a separable triangle filter in `f32`
 //!    (the arithmetic of the `image` crate's `resize(.., FilterType::Triangle)`, which the CLI used
@@ -327,7 +327,7 @@ pub fn frame(image: &ImageView<'_>, mask: Option<MaskView<'_>>, opts: &FramingOp
 ///
 /// Errors: those of [`segment::grabcut`] (the box or the strokes:
 /// [`ErrorKind::InvalidPrompt`](crate::ErrorKind::InvalidPrompt)) and of [`frame`]; a cut that
-/// keeps no pixel is an [`ErrorKind::InvalidMask`] error that says so.
+/// keeps no pixel is an [`ErrorKind::InvalidMask`](crate::ErrorKind::InvalidMask) error that says so.
 pub fn frame_prompt(image: &ImageView<'_>, prompt: &segment::Prompt<'_>, seg: &segment::SegmentOptions, opts: &FramingOptions) -> Result<(Framed, segment::Segmentation)> {
     opts.validate()?;
     let cut = segment::grabcut(image, prompt, seg)?;

@@ -106,6 +106,7 @@ pub enum AlphaMode {
     #[default]
     Straight,
     /// Every pixel is blended: rgb * a + background * (1 - a).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     Composite,
 }
 
@@ -185,6 +186,7 @@ fn pass(src: &[u8], w: usize, h: usize, out_w: usize, out_h: usize, horizontal: 
 /// Resize packed RGBA8 like Pillow's `Image.resize(size, BILINEAR)` (premultiplied, fixed point).
 /// Panics when a buffer cannot be allocated (the engine's preprocessing returns an
 /// [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error instead).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn resize_rgba_pil(rgba: &[u8], w: usize, h: usize, out_w: usize, out_h: usize) -> Vec<u8> {
     expect_alloc(try_resize_rgba_pil(rgba, w, h, out_w, out_h))
 }

@@ -4,8 +4,8 @@
 //! else a typed error, before any allocation sized by the claimed geometry.
 
 use proptest::prelude::*;
-use tmnet_lite::preprocess::{image_to_tensor_with, resize_rgba_pil, MAX_PIXELS};
-use tmnet_lite::{AlphaMode, ErrorKind, ImageView, ModelConfig, PixelFormat};
+use tmnet_lite::preprocess::{image_to_tensor_with, resize_rgba_pil, AlphaMode, MAX_PIXELS};
+use tmnet_lite::{ErrorKind, ImageView, ModelConfig, PixelFormat};
 
 fn any_size() -> impl Strategy<Value = usize> {
     prop_oneof![0..80usize, Just(usize::MAX), Just(usize::MAX / 3), Just(1 << 30), Just(1 << 32), Just((1 << 13) + 1), any::<usize>()]

@@ -5,8 +5,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use tmnet_lite::preprocess::{image_to_tensor_with, resize_rgba_pil};
-use tmnet_lite::{AlphaMode, ErrorKind, ImageView, ModelConfig, PixelFormat};
+use tmnet_lite::preprocess::{image_to_tensor_with, resize_rgba_pil, AlphaMode};
+use tmnet_lite::{ErrorKind, ImageView, ModelConfig, PixelFormat};
 use tmnet_lite_fuzz::Input;
 
 fuzz_target!(|data: &[u8]| {

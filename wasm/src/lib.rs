@@ -116,7 +116,7 @@ pub fn build_flavour() -> String {
 /// Names of the instruction sets this module can run (best first), e.g. `["simd128", "generic"]`.
 #[wasm_bindgen(js_name = availableIsas)]
 pub fn available_isas() -> Array {
-    tmnet_lite::simd::available()
+    Isa::available()
         .into_iter()
         .map(|i| JsValue::from_str(i.name()))
         .collect()

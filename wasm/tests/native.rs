@@ -84,7 +84,7 @@ fn native_mesh_for_the_wasm_comparison() {
 #[test]
 fn every_native_isa_gives_the_same_mesh() {
     let (best, _) = reconstruct(None);
-    for isa in tmnet_lite::simd::available() {
+    for isa in tmnet_lite::Isa::available() {
         let (m, _) = reconstruct(Some(isa));
         let d = best.compare(&m).unwrap_or_else(|e| panic!("{isa}: {e}"));
         assert!(d <= 1e-4, "{isa}: max vertex difference {d}");

@@ -1,7 +1,7 @@
 //! `tmnet-lite bench`: per-stage timings (best of N runs), the ISA, and the encoder's GFLOP/s.
 
 use serde_json::json;
-use tmnet_lite::pipeline::Timings;
+use tmnet_lite::Timings;
 use tmnet_lite::ImageView;
 
 use crate::args::BenchArgs;
@@ -74,7 +74,7 @@ pub fn run(a: &BenchArgs) -> CliResult<Code> {
             "image": image_name,
             "isa": engine.isa().name(),
             "head_kernel": engine.head_kernel_name(),
-            "available_isas": tmnet_lite::simd::available().iter().map(|i| i.name()).collect::<Vec<_>>(),
+            "available_isas": tmnet_lite::Isa::available().iter().map(|i| i.name()).collect::<Vec<_>>(),
             "threads": engine.threads(),
             "runs": a.runs,
             "warmup": a.warmup,

@@ -205,11 +205,11 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
     ));
     // Every column's options, the same for every view.
     let base = crate::cmd::reconstruct_options(&a.pipeline, false)?;
-    let mut runs: Vec<(String, tmnet_lite::pipeline::ReconstructOptions)> = columns
+    let mut runs: Vec<(String, tmnet_lite::ReconstructOptions)> = columns
         .iter()
         .map(|c| {
             let (stages, prune) = c.plan(cfg.stages);
-            (c.label().to_string(), tmnet_lite::pipeline::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
+            (c.label().to_string(), tmnet_lite::ReconstructOptions { stages: Some(stages), prune, ..base.clone() })
         })
         .collect();
     for t in &a.tau_sweep {
@@ -217,9 +217,9 @@ pub fn run(a: &EvalArgs) -> CliResult<Code> {
             Some(t2) => [t.first, t2],
             None => [t.first, t.first * ratio],
         };
-        runs.push((t.label(), tmnet_lite::pipeline::ReconstructOptions { tau: Some(tau), prune: true, ..base.clone() }));
+        runs.push((t.label(), tmnet_lite::ReconstructOptions { tau: Some(tau), prune: true, ..base.clone() }));
     }
-    let stage1 = tmnet_lite::pipeline::ReconstructOptions { stages: Some(1), prune: false, ..base.clone() };
+    let stage1 = tmnet_lite::ReconstructOptions { stages: Some(1), prune: false, ..base.clone() };
     let mut items = Vec::new();
     let mut gt = GroundTruth::new();
     let mut failures = 0usize;
@@ -317,7 +317,7 @@ fn oracle_columns(
     z: &[f32],
     gt_points: &[[f32; 3]],
     taus: &[f32],
-    stage1: &tmnet_lite::pipeline::ReconstructOptions,
+    stage1: &tmnet_lite::ReconstructOptions,
     category: &str,
     id: &str,
     ui: &Ui,
@@ -328,7 +328,7 @@ fn oracle_columns(
     }
     let v1 = engine.reconstruct_latent(z, stage1).map_err(|e| from_core(e, id))?.template_positions;
     let tree = tmnet_lite_eval::KdTree::new(gt_points);
-    let sampling = tmnet_lite::pipeline::Sampling {
+    let sampling = tmnet_lite::Sampling {
         num_samples: stage1.num_samples.unwrap_or(engine.config().num_samples),
         min_samples_per_face: stage1.min_samples_per_face,
         seed: stage1.seed,
@@ -339,7 +339,7 @@ fn oracle_columns(
         // Stage 1's mesh pruned as the pipeline prunes it, each sample's error its true distance to
         // the nearest ground-truth point.
         let mut alive = vec![true; faces.len()];
-        let pruned = tmnet_lite::pipeline::prune_on_errors(engine, &v1, &mut alive, 1, t, &sampling, |samples| {
+        let pruned = engine.prune_on_errors(&v1, &mut alive, 1, t, &sampling, |samples| {
             Ok(samples.points.iter().map(|&p| tree.nearest(p).map_or(f32::INFINITY, |(_, d2)| d2.sqrt())).collect())
         })
         .and_then(|_| tmnet_lite::Mesh::compact(&v1, faces, &alive));

@@ -54,7 +54,7 @@ pub fn run(a: &InspectArgs) -> CliResult<Code> {
     let (major, minor) = w.version();
     let computed = checksum64(&bytes[HEADER_LEN.min(bytes.len())..]);
     let config = ModelConfig::from_metadata(w.metadata());
-    let engine = tmnet_lite::Weights::from_bytes(bytes).and_then(|w2| tmnet_lite::engine::Engine::new(w2, Default::default())).map(|_| ());
+    let engine = tmnet_lite::Weights::from_bytes(bytes).and_then(|w2| tmnet_lite::Engine::new(w2, Default::default())).map(|_| ());
     let tensors: Vec<TensorJson> = w
         .tensors()
         .iter()

@@ -10,9 +10,7 @@ pub mod reconstruct;
 #[cfg(feature = "train")]
 pub mod train;
 
-use tmnet_lite::engine::{Engine, EngineOptions};
-use tmnet_lite::pipeline::{ReconstructOptions, DEFAULT_SEED};
-use tmnet_lite::simd::Isa;
+use tmnet_lite::{Engine, EngineOptions, Isa, Precision, ReconstructOptions, DEFAULT_SEED};
 
 use crate::args::{EngineArgs, PipelineArgs};
 use crate::exit::{CliError, CliResult, Code};
@@ -67,7 +65,7 @@ pub fn load_engine(a: &EngineArgs) -> CliResult<(Engine<'static>, ModelJson)> {
 /// error (exit 2) naming what is missing, before the model is read. The engine would refuse it too
 /// (`InvalidOptions`), but that error would be reported as the model's (exit 5).
 fn check_bf16(isa: Option<Isa>) -> CliResult<()> {
-    if !tmnet_lite::simd::bf16_available() {
+    if !Precision::Bf16.is_available() {
         return Err(CliError::msg(
             Code::Usage,
             format!(
@@ -76,7 +74,7 @@ fn check_bf16(isa: Option<Isa>) -> CliResult<()> {
             ),
         ));
     }
-    let chosen = isa.unwrap_or_else(tmnet_lite::simd::detect);
+    let chosen = isa.unwrap_or_else(Isa::detect);
     if chosen != Isa::Avx512 {
         let how = if isa.is_some() { "--isa" } else { "TMNET_ISA" };
         return Err(CliError::msg(Code::Usage, format!("--precision bf16 runs only with the avx512 instruction set, but {how} chose '{}'", chosen.name())));

@@ -5,10 +5,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 use tmnet_lite::config::EncoderKind;
-use tmnet_lite::engine::Engine;
 use tmnet_lite::mesh::Mesh;
-use tmnet_lite::pipeline::{ReconstructOptions, Reconstruction};
-use tmnet_lite::ImageView;
+use tmnet_lite::{Engine, ImageView, ReconstructOptions, Reconstruction};
 
 use crate::args::ReconstructArgs;
 use crate::exit::{from_core, CliError, CliResult, Code};

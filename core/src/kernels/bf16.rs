@@ -143,11 +143,13 @@ impl Bf16Matrix {
     /// ([`crate::simd::bf16_available`]). Panics when `a` is too short or `lda < k`, and when the
     /// packed matrix cannot be allocated ([`Bf16Matrix::try_with_kernel`] returns that as an
     /// error).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn new(m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
         Self::with_kernel(Bf16Kernel::detect()?, m, k, a, lda)
     }
 
     /// [`Bf16Matrix::new`] for a given kernel, or `None` when this process cannot run it.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn with_kernel(kernel: Bf16Kernel, m: usize, k: usize, a: &[f32], lda: usize) -> Option<Self> {
         expect_alloc(Self::try_with_kernel(kernel, m, k, a, lda))
     }
@@ -198,17 +200,19 @@ impl Bf16Matrix {
     }
 
     /// Rows (`m`).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn rows(&self) -> usize {
         self.m
     }
 
     /// Columns (`k`).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn cols(&self) -> usize {
         self.k
     }
 
     /// Bytes of packed data held (2 per element; AVX512-BF16: k rounded up to even, m to
-    /// [`MR`]; AMX: k rounded up to 32, m to 16).
+    /// `MR`; AMX: k rounded up to 32, m to 16).
     pub fn heap_bytes(&self) -> usize {
         self.data.capacity() * 4
     }
@@ -508,6 +512,7 @@ impl GemmProblem for Args {
 /// Panics when a slice is too short for its shape and stride, and when the scratch cannot grow
 /// ([`try_gemm_bf16`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn gemm_bf16(ctx: &Ctx, s: &mut Scratch, a: &Bf16Matrix, n: usize, b: &[f32], ldb: usize, c: &mut [f32], ldc: usize, epi: Epilogue) {
     expect_alloc(try_gemm_bf16(ctx, s, a, n, b, ldb, c, ldc, epi))
 }

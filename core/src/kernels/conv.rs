@@ -34,6 +34,7 @@ use crate::simd::{Isa, Simd, SimdOp};
 /// error). For weights used more than once, [`ConvWeights`] + [`conv2d_prepared`] is faster
 /// (packed weights; Winograd for 3x3 stride 1).
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn conv2d(
     ctx: &Ctx,
     s: &mut Scratch,
@@ -77,6 +78,7 @@ pub fn try_conv2d(
 ///
 /// Panics as [`conv2d`] does, and when an int8 tensor has fewer than `c_out` scales.
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn conv2d_narrow(
     ctx: &Ctx,
     s: &mut Scratch,
@@ -187,12 +189,14 @@ impl ConvWeights {
     /// packed GEMM otherwise); any input size may follow. Panics when `weight` is too short, and
     /// when the prepared weights cannot be allocated ([`ConvWeights::try_new`] returns that as an
     /// error).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn new(isa: Isa, shape: ConvShape, weight: &[f32]) -> Self {
         Self::with_algorithm(isa, shape, weight, ConvAlgo::Auto)
     }
 
     /// As [`ConvWeights::new`] with the algorithm forced (`Winograd` on a shape other than
     /// 3x3 stride-1 pad-1 falls back to `Gemm`).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn with_algorithm(isa: Isa, shape: ConvShape, weight: &[f32], algo: ConvAlgo) -> Self {
         expect_alloc(Self::try_with_algorithm(isa, shape, weight, algo))
     }
@@ -238,6 +242,7 @@ impl ConvWeights {
     }
 
     /// The ISA the weights were prepared for (the one [`conv2d_prepared`] runs).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn isa(&self) -> Isa {
         match &self.kind {
             WeightsKind::Winograd(w) => w.isa,
@@ -267,6 +272,7 @@ impl ConvWeights {
 /// Panics when `shape` does not match the weights ([`ConvWeights::fits`]) or a slice is too
 /// short, and when the scratch cannot grow ([`try_conv2d_prepared`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn conv2d_prepared(
     ctx: &Ctx,
     s: &mut Scratch,

@@ -950,6 +950,7 @@ impl GemmProblem for GemmArgs {
 /// Panics when a slice is too short for its shape and stride, or a stride is below its width,
 /// and when the scratch cannot grow ([`try_gemm`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn gemm(
     ctx: &Ctx,
     s: &mut Scratch,
@@ -1075,6 +1076,7 @@ impl PackedMatrix {
     /// Packs row-major `a` (`m x k`, row stride `lda`) for the kernel of `isa` (an unavailable
     /// ISA packs for the generic kernel). Panics when `a` is too short or `lda < k`, and when the
     /// packed matrix cannot be allocated ([`PackedMatrix::try_new`] returns that as an error).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn new(isa: Isa, m: usize, k: usize, a: &[f32], lda: usize) -> Self {
         expect_alloc(Self::try_new(isa, m, k, a, lda))
     }
@@ -1094,11 +1096,13 @@ impl PackedMatrix {
     }
 
     /// Rows (`m`).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn rows(&self) -> usize {
         self.m
     }
 
     /// Columns (`k`).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn cols(&self) -> usize {
         self.k
     }
@@ -1124,6 +1128,7 @@ impl PackedMatrix {
 /// Panics when a slice is too short for its shape and stride, and when the scratch cannot grow
 /// ([`try_gemm_packed`] returns that as an error).
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn gemm_packed(
     ctx: &Ctx,
     s: &mut Scratch,
@@ -1183,6 +1188,7 @@ pub fn try_gemm_packed(
 /// or a stride is below its width, and when the scratch cannot grow ([`try_gemm_narrow`]
 /// returns that as an error).
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn gemm_narrow(
     ctx: &Ctx,
     s: &mut Scratch,
@@ -1203,6 +1209,7 @@ pub fn gemm_narrow(
 /// [`gemm_narrow`], with an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory) error
 /// (and C untouched) when the scratch's packing buffers cannot grow.
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn try_gemm_narrow(
     ctx: &Ctx,
     s: &mut Scratch,

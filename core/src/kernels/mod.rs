@@ -17,7 +17,7 @@
 //!   f16, bf16 or int8 storage ([`Narrow`]) and widened one micro-panel at a time into the
 //!   packing buffer, bit for bit the f32 result on the widened weights.
 //! * [`gemv`], [`max_pool2d`] / [`max_pool2d_ctx`], [`global_avg_pool`], [`act_inplace`].
-//! * [`reference`]: plain scalar twins used by the tests.
+//! * [`mod@reference`]: plain scalar twins used by the tests.
 //!
 //! Multi-threading (`std` only): [`Ctx::threads`] > 1 splits a GEMM's output along N or M
 //! (whichever balances better), a Winograd convolution by bands of output rows (or, for a
@@ -58,13 +58,25 @@ use alloc::vec::Vec;
 use crate::simd::{self, Isa};
 
 #[cfg(target_arch = "x86_64")]
+pub use bf16::{try_gemm_bf16, Bf16Kernel, Bf16Matrix};
+pub use conv::{try_conv2d, try_conv2d_narrow, try_conv2d_prepared, ConvAlgo, ConvWeights};
+pub use gemm::{try_gemm, try_gemm_packed, PackedMatrix};
+pub use gemv::gemv;
+pub use pool::{global_avg_pool, max_pool2d_ctx};
+// The panicking twins of the `try_` functions and the kernel names: for the tests, the benches
+// and the fuzz targets (the engine uses the fallible versions).
+#[cfg(target_arch = "x86_64")]
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
 pub use amx::KERNEL_NAME as AMX_BF16_KERNEL_NAME;
 #[cfg(target_arch = "x86_64")]
-pub use bf16::{gemm_bf16, try_gemm_bf16, Bf16Kernel, Bf16Matrix, KERNEL_NAME as BF16_KERNEL_NAME};
-pub use conv::{conv2d, conv2d_narrow, conv2d_prepared, try_conv2d, try_conv2d_narrow, try_conv2d_prepared, ConvAlgo, ConvWeights};
-pub use gemm::{gemm, gemm_narrow, gemm_packed, try_gemm, try_gemm_narrow, try_gemm_packed, PackedMatrix};
-pub use gemv::gemv;
-pub use pool::{global_avg_pool, max_pool2d, max_pool2d_ctx};
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
+pub use bf16::{gemm_bf16, KERNEL_NAME as BF16_KERNEL_NAME};
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
+pub use conv::{conv2d, conv2d_narrow, conv2d_prepared};
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
+pub use gemm::{gemm, gemm_narrow, gemm_packed, try_gemm_narrow};
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
+pub use pool::max_pool2d;
 
 /// Activation applied by an [`Epilogue`] or by [`act_inplace`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -120,6 +132,7 @@ impl Narrow<'_> {
     }
 
     /// True when no element is stored.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -127,7 +140,8 @@ impl Narrow<'_> {
     /// Every element widened to f32, with rows `lda` elements apart (for int8, element `i`
     /// takes the scale of row `i / lda`). The kernels never do this; it is for tests and
     /// references.
-    pub fn to_f32(&self, lda: usize) -> Vec<f32> {
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
+    pub fn to_f32(self, lda: usize) -> Vec<f32> {
         match self {
             Narrow::F16(v) => v.iter().map(|&h| simd::f16_to_f32(h)).collect(),
             Narrow::Bf16(v) => v.iter().map(|&b| simd::bf16_to_f32(b)).collect(),
@@ -152,6 +166,7 @@ impl Ctx {
     }
 
     /// `isa` on `threads` threads.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn with(isa: Isa, threads: usize) -> Self {
         Ctx { isa, threads }
     }
@@ -191,6 +206,7 @@ pub fn kernel_name(isa: Isa) -> &'static str {
 }
 
 /// Applies `act` to every element of `x` in place (vectorised for `isa`).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn act_inplace(isa: Isa, x: &mut [f32], act: Act) {
     act::act_inplace(effective(isa), x, act)
 }
@@ -228,6 +244,7 @@ impl ConvShape {
     }
 
     /// Multiply-accumulates done by the convolution.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn macs(&self) -> usize {
         self.c_out * self.out_h() * self.out_w() * self.c_in * self.kh * self.kw
     }
@@ -259,11 +276,13 @@ pub struct Scratch {
 
 impl Scratch {
     /// An empty scratch (allocates on first use).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn new() -> Self {
         Scratch::default()
     }
 
     /// Bytes currently held.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn capacity_bytes(&self) -> usize {
         let f = |b: &AlignedBuf| b.data.capacity() * 4;
         self.pack.iter().map(f).sum::<usize>()

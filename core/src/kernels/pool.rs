@@ -9,6 +9,7 @@ use crate::simd::{self, Isa, Simd, SimdOp};
 ///
 /// Panics when `stride == 0`, `k == 0`, the window does not fit, or a slice is too short.
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn max_pool2d(input: &[f32], c: usize, h: usize, w: usize, k: usize, stride: usize, pad: usize, out: &mut [f32]) {
     max_pool2d_isa(simd::detect(), 1, input, c, h, w, k, stride, pad, out);
 }

@@ -3,6 +3,10 @@
 //! Dot products accumulate in `f64` and are rounded once, so these are a better ground truth
 //! than a naive `f32` loop; the epilogue is then applied in `f32` in the same order as the
 //! kernels: `act((acc + bias) + residual)`.
+//!
+//! Only [`act`] serves the library itself; the rest is for the tests and, through the `internals`
+//! feature, the workspace's tests and benches.
+#![cfg_attr(not(feature = "internals"), allow(dead_code))]
 
 use super::{Act, ConvShape, Epilogue};
 

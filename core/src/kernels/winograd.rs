@@ -138,6 +138,7 @@ pub(crate) struct WinoBuf {
 }
 
 impl WinoBuf {
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub(crate) fn capacity_bytes(&self) -> usize {
         let f = |b: &AlignedBuf| b.data.capacity() * 4;
         self.pack.iter().map(f).sum::<usize>() + f(&self.q) + f(&self.v) + f(&self.m)

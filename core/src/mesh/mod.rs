@@ -18,7 +18,9 @@ use alloc::vec::Vec;
 
 use crate::error::{bail, expect_alloc, try_collect, try_vec, try_with_capacity, Result};
 
-pub mod edges;
+internal_mod! {
+    mod edges;
+}
 pub mod obj;
 pub mod ply;
 pub mod template;

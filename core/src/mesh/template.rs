@@ -206,7 +206,7 @@ fn normalize64(p: &[f64; 3]) -> [f64; 3] {
 /// Vertex `i * n + j` is at `(i / (n-1), j / (n-1), 0)`. Cell `(i, j)` (0 <= i, j < n-1) with corners
 /// `v00 = i*n+j`, `v10 = v00+n`, `v11 = v10+1`, `v01 = v00+1` gives faces `[v00, v10, v11]` then
 /// `[v00, v11, v01]`, cells in row-major order. Note: the corners `(1, 0)` and `(0, 1)` are each used by
-/// one face only, so the authors' single-use cleanup ([`crate::topology::prune::cleanup`]) removes those
+/// one face only, so the authors' single-use cleanup (`topology::prune::cleanup`) removes those
 /// two corner faces at the first prune.
 ///
 /// `n < 2` or `n > MAX_GRID_SIDE` is an [`ErrorKind::InvalidOptions`](crate::ErrorKind::InvalidOptions) error.

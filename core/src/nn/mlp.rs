@@ -90,6 +90,7 @@ impl Head {
     /// Load head `name` (one of [`names::HEADS`]) with hidden `widths`, output `out` and final `act`,
     /// packing the per-point weights for `isa` unless `packing` is [`Packing::None`].
     #[allow(clippy::too_many_arguments)]
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn load(w: &Weights<'_>, isa: Isa, packing: Packing, name: &str, latent: usize, widths: &[usize], out: usize, act: Act) -> Result<Head> {
         Self::load_with(w, isa, packing, Precision::F32, name, 3, latent, widths, out, act)
     }
@@ -175,6 +176,7 @@ impl Head {
     }
 
     /// Output values per point.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn out_dim(&self) -> usize {
         self.out
     }
@@ -258,6 +260,7 @@ impl Head {
     /// Evaluate a 3-input head at `points` with the precomputed [`Head::latent_bias`]; returns
     /// one row of `out_dim()` values per point. Panics when a buffer cannot be allocated
     /// ([`Head::try_forward_rows`] returns that as an error).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn forward(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], points: &[[f32; 3]]) -> Vec<f32> {
         assert_eq!(self.pdim, 3, "this head takes {} values per point: use forward_rows", self.pdim);
         self.forward_rows(st, ctx, s, bias1, points.as_flattened())
@@ -266,6 +269,7 @@ impl Head {
     /// Evaluate the head at `rows` (`point_dim()` values per point, row-major); returns one row of
     /// `out_dim()` values per point. Panics when a buffer cannot be allocated
     /// ([`Head::try_forward_rows`] returns that as an error).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn forward_rows(&self, st: &Store<'_>, ctx: &Ctx, s: &mut Scratch, bias1: &[f32], rows: &[f32]) -> Vec<f32> {
         expect_alloc(self.try_forward_rows(st, ctx, s, bias1, rows))
     }

@@ -7,7 +7,9 @@ mod mlp;
 mod pointnet;
 mod resnet18;
 
-pub use mlp::{Head, CHUNK};
+pub use mlp::Head;
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
+pub use mlp::CHUNK;
 pub use pointnet::PointNet;
 pub use resnet18::ResNet18;
 
@@ -21,7 +23,7 @@ use crate::kernels::Narrow;
 /// How much of the weights an engine prepares (packs or transforms) once at load, trading memory
 /// held next to the weights file for speed. A ResNet convolution that is not prepared runs on the
 /// file's bytes: f32 in place, f16, bf16 and int8 widened one weight micro-panel at a time
-/// ([`crate::kernels::conv2d_narrow`]). The other tensors stored as f16, bf16 or int8 (the heads'
+/// (`kernels::conv2d_narrow`). The other tensors stored as f16, bf16 or int8 (the heads'
 /// layers after the first, biases, the fc layer) are converted to f32 at load.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
 pub enum Packing {
@@ -30,12 +32,12 @@ pub enum Packing {
     /// heads. The other convolutions (ResNet layers 3-4, strided) run on the file's bytes, where
     /// the plain implicit-im2col GEMM is about as fast as the prepared one. That holds for f16,
     /// bf16 and int8 storage too where the ISA widens with vector instructions
-    /// ([`crate::simd::widens_in_hardware`]: x86-64 AVX-512F, or AVX2 with F16C). With the
+    /// (`simd::widens_in_hardware`: x86-64 AVX-512F, or AVX2 with F16C). With the
     /// portable widening (generic, NEON, wasm) Auto converts and prepares those convolutions
     /// once instead, as before, because widening per call slows the small-output layers.
     #[default]
     Auto,
-    /// Prepare every convolution with its best algorithm ([`crate::kernels::ConvAlgo::auto`]).
+    /// Prepare every convolution with its best algorithm (`kernels::ConvAlgo::auto`).
     All,
     /// Prepare nothing: every layer runs on the weights as stored (least memory).
     None,
@@ -62,6 +64,16 @@ impl Precision {
         match self {
             Precision::F32 => "f32",
             Precision::Bf16 => "bf16",
+        }
+    }
+
+    /// Whether this host can run the heads at this precision: always for `F32`; for `Bf16`, an
+    /// x86-64 CPU with AVX512-BF16 (and the AVX-512F/BW/VL it is used with). An engine with `Bf16`
+    /// also needs the [`Isa::Avx512`](crate::Isa::Avx512) kernels (the detected or forced ISA).
+    pub fn is_available(self) -> bool {
+        match self {
+            Precision::F32 => true,
+            Precision::Bf16 => crate::simd::bf16_available(),
         }
     }
 
@@ -110,6 +122,7 @@ impl Tensor {
     }
 
     /// True when the values are borrowed from the weights file.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn is_borrowed(&self) -> bool {
         matches!(self.param, Param::File { .. })
     }
@@ -163,6 +176,7 @@ impl NarrowTensor {
     }
 
     /// Storage type.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn dtype(&self) -> DType {
         self.dtype
     }

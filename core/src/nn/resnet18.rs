@@ -190,6 +190,7 @@ impl ResNet18 {
 
     /// `(step, algorithm)` of each convolution in the order [`ResNet18::forward_marked`] runs
     /// and names them (a block's downsample between its two convolutions).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn step_algorithms(&self) -> Vec<(&'static str, &'static str)> {
         let algo = |c: &Conv| match &c.w {
             ConvParam::Plain(_) | ConvParam::Narrow(_) => "plain",
@@ -208,6 +209,7 @@ impl ResNet18 {
     }
 
     /// Side of the square input.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn input_size(&self) -> usize {
         self.input_size
     }

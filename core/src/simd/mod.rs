@@ -42,7 +42,10 @@ pub use widen::{bf16_to_f32, f16_to_f32, widens_in_hardware, Widen};
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub use wasm32::Simd128;
 #[cfg(target_arch = "x86_64")]
-pub use x86::{AmxBf16, Avx2, Avx512, Avx512Bf16, Bf16Op, Bf16Pairs, TileConfig};
+pub use x86::{AmxBf16, Avx2, Avx512, Avx512Bf16, Bf16Op, TileConfig};
+#[cfg(target_arch = "x86_64")]
+#[cfg_attr(not(feature = "internals"), allow(unused_imports))]
+pub use x86::Bf16Pairs;
 
 use alloc::vec::Vec;
 
@@ -98,6 +101,24 @@ impl Isa {
             #[allow(unreachable_patterns)]
             _ => false,
         }
+    }
+
+    /// The ISA an [`Engine`](crate::Engine) picks when [`EngineOptions::isa`](crate::EngineOptions::isa)
+    /// is `None`: the best one this host can run, or the one `TMNET_ISA=<name>` names (`std`
+    /// only; an unknown or unavailable name is ignored). Detected once and cached; without `std`
+    /// the choice is made at compile time from `cfg!(target_feature)`.
+    pub fn detect() -> Isa {
+        detect()
+    }
+
+    /// The best ISA this host can run, ignoring `TMNET_ISA`.
+    pub fn best() -> Isa {
+        best()
+    }
+
+    /// Every ISA this host can run, best first; always ends with [`Isa::Generic`].
+    pub fn available() -> Vec<Isa> {
+        available()
     }
 
     fn to_u8(self) -> u8 {
@@ -187,6 +208,7 @@ pub fn bf16_available() -> bool {
 /// OS saving the tile state (XCR0) and granting this process the tile permission (requested on
 /// the first call, Linux with `std` only), plus [`bf16_available`]. Always false without `std`,
 /// off Linux or on other architectures.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn amx_bf16_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -257,6 +279,7 @@ pub fn dispatch<Op: SimdOp>(isa: Isa, op: Op) -> Op::Output {
 /// The pointer-taking methods must access exactly the memory their documentation states.
 pub unsafe trait Simd: Copy + Send + Sync + core::fmt::Debug + 'static {
     /// The ISA this token stands for.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     const ISA: Isa;
     /// Number of `f32` lanes in [`Simd::F32`].
     const LANES: usize;
@@ -264,6 +287,7 @@ pub unsafe trait Simd: Copy + Send + Sync + core::fmt::Debug + 'static {
     type F32: Copy;
 
     /// The token, if the running CPU supports the ISA.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     fn try_new() -> Option<Self>;
 
     /// Runs `op.eval(self)` inside a function compiled with this ISA's target features.

@@ -695,6 +695,8 @@ impl AmxBf16 {
 /// `TILEZERO`, `TILELOADD` and `TILESTORED` for one tile register each.
 macro_rules! amx_tile_io {
     ($($zero:ident, $load:ident, $store:ident => $t:literal;)*) => {
+        // Every tile register's instructions, whether the GEMM's plan uses that register or not.
+        #[cfg_attr(not(feature = "internals"), allow(dead_code))]
         impl AmxBf16 {
             $(
                 #[doc = concat!("`TILEZERO tmm", $t, "`.")]

@@ -36,8 +36,8 @@ pub fn boundary_vertices(faces: &[[u32; 3]], alive: &[bool]) -> Vec<u32> {
 /// "every row whose next row has the same first vertex" rule; their cyclic wrap from the last row to
 /// the first (which indexes out of bounds when it fires) is not reproduced.
 ///
-/// [`crate::topology::refine::apply`] writes the pairs in this order, so for a vertex with several pairs
-/// the **last** one, `(v, n_{d-2}, n_{d-1})`, wins (the authors' `scatter`).
+/// The boundary refinement (the pipeline's stage 3) writes the pairs in this order, so for a vertex
+/// with several pairs the **last** one, `(v, n_{d-2}, n_{d-1})`, wins (the authors' `scatter`).
 ///
 /// A self-loop edge `[v, v]` (from a degenerate face) contributes neighbour `v` twice, as in the original.
 pub fn boundary_pairs(faces: &[[u32; 3]], alive: &[bool]) -> Vec<[u32; 3]> {

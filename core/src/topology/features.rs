@@ -35,6 +35,7 @@ pub fn push_fourier(out: &mut Vec<f32>, p: [f32; 3], octaves: u8) {
 /// One row per point of `points` (`input.point_dim()` values each, row-major). `stretch[i]` is the
 /// log stretch of point `i`'s face and is read only when the input has the stretch (then it must
 /// have one value per point; missing values count as 0).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn estimator_rows(input: EstimatorInput, points: &[[f32; 3]], stretch: &[f32]) -> Vec<f32> {
     expect_alloc(try_estimator_rows(input, points, stretch))
 }

@@ -18,25 +18,35 @@
 //! refine::apply(&mut v, &pairs, &alpha_beta);                             // refine
 //! ```
 //!
+//! Public: [`sampling`] (the seeded surface sampling of `docs/sampling.md`), [`rng`] (its
+//! SplitMix64 stream) and [`boundary`] (the open boundary of a face mask). The pruning (`prune`),
+//! the refinement (`refine`), the estimator features (`features`) and the face stretch (`stretch`)
+//! are the pipeline's and public only with the unstable `internals` feature (the trainer and the
+//! tests mirror them).
+//!
 //! Memory: [`sample_surface`] returns an [`ErrorKind::OutOfMemory`](crate::ErrorKind::OutOfMemory)
 //! error when a buffer cannot be allocated. The other functions keep their plain return types and
-//! panic with that error's message instead; the pipeline ([`crate::pipeline`]) runs crate-internal
+//! panic with that error's message instead; the pipeline (`crate::pipeline`) runs crate-internal
 //! fallible versions of them, so a reconstruction never panics or aborts for lack of memory there.
 #![forbid(unsafe_code)]
 
 pub mod boundary;
-pub mod features;
-pub mod prune;
-pub mod refine;
 pub mod rng;
 pub mod sampling;
-pub mod stretch;
+internal_mod! {
+    mod features;
+    mod prune;
+    mod refine;
+    mod stretch;
+}
 
 #[cfg(test)]
 mod tests;
 
 pub use boundary::{boundary_edges, boundary_loops, boundary_pairs, boundary_vertices};
+#[cfg(feature = "internals")]
 pub use prune::{cleanup, face_errors, prune, CleanupReport};
+#[cfg(feature = "internals")]
 pub use refine::boundary_refine_inputs;
 pub use rng::SplitMix64;
 pub use sampling::{sample_surface, Samples};

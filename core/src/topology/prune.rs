@@ -16,6 +16,7 @@ use crate::mesh::edges::try_boundary_edges;
 /// makes its face `+inf` (always pruned: an error the model cannot estimate is not trusted). Samples
 /// whose face id is `>= n_faces` are ignored; if the two slices differ in length the extra entries of
 /// the longer one are ignored. Squares are computed in `f32` (`e * e`).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn face_errors(n_faces: usize, sample_face: &[u32], sample_err: &[f32]) -> Vec<f32> {
     expect_alloc(try_face_errors(n_faces, sample_face, sample_err))
 }
@@ -70,6 +71,7 @@ pub struct CleanupReport {
 
 impl CleanupReport {
     /// Total faces removed.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn removed(&self) -> usize {
         self.removed_pinch + self.removed_single_use
     }
@@ -95,6 +97,7 @@ impl CleanupReport {
 ///
 /// Rows beyond the shorter of `faces` / `alive` are ignored. Indices are never used to address memory,
 /// so any `u32` values are safe.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn cleanup(faces: &[[u32; 3]], alive: &mut [bool]) -> CleanupReport {
     expect_alloc(try_cleanup(faces, alive))
 }

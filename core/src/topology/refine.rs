@@ -9,6 +9,7 @@ use crate::error::{expect_alloc, try_collect, try_with_capacity, Result};
 /// The point the refine MLP is evaluated at for each pair: `p_v` of `(v, a, b)`, one per pair (so a
 /// vertex with several pairs appears several times, as in the original). A pair whose `v` is out of
 /// range gets `[0, 0, 0]` (and is skipped by [`apply`]).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn boundary_refine_inputs(positions: &[[f32; 3]], pairs: &[[u32; 3]]) -> Vec<[f32; 3]> {
     expect_alloc(try_boundary_refine_inputs(positions, pairs))
 }
@@ -37,6 +38,7 @@ pub fn edge_unit(from: [f32; 3], to: [f32; 3]) -> [f32; 3] {
 /// [`crate::topology::boundary::boundary_pairs`]). Pairs with any index out of range are skipped; if
 /// `pairs` and `alpha_beta` differ in length the extra entries are ignored. Non-finite inputs propagate
 /// into the written positions but never panic. Returns the number of pairs applied.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn apply(positions: &mut [[f32; 3]], pairs: &[[u32; 3]], alpha_beta: &[[f32; 2]]) -> usize {
     expect_alloc(try_apply(positions, pairs, alpha_beta))
 }

@@ -36,6 +36,7 @@ pub fn face_stretch(positions: &[[f32; 3]], template: &[[f32; 3]], f: [u32; 3]) 
 
 /// [`face_stretch`] of every face in `faces` (vertex indices into both vertex lists, which have
 /// the same length).
+#[cfg_attr(not(feature = "internals"), allow(dead_code))]
 pub fn face_stretches(positions: &[[f32; 3]], template: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<f32> {
     expect_alloc(try_face_stretches(positions, template, faces))
 }
