@@ -15,6 +15,7 @@ pub mod data;
 pub mod dataset;
 pub mod eval;
 pub mod export;
+pub mod fast;
 pub mod geom;
 pub mod import;
 pub mod infer;
@@ -69,6 +70,11 @@ pub struct SessionArgs {
     /// Stop (with a checkpoint) after this many seconds in this invocation.
     #[arg(long)]
     pub max_seconds: Option<f64>,
+    /// Gradients of the `ae` stage: `burn` (autodiff) or `fast` (the hand-written step on the
+    /// core's kernels, checked against burn's gradients). Other stages always use burn; the
+    /// checkpoints, optimizer state and exported files are the same either way.
+    #[arg(long, default_value = "burn", value_parser = ["burn", "fast"])]
+    pub backend: String,
 }
 
 /// `train start`.
@@ -292,7 +298,7 @@ fn init_threads(n: usize) {
 }
 
 fn session(s: &SessionArgs) -> train::Session {
-    train::Session { max_steps: s.max_steps, max_seconds: s.max_seconds, quiet_bar: false }
+    train::Session { max_steps: s.max_steps, max_seconds: s.max_seconds, quiet_bar: false, backend: fast::Backend::parse(&s.backend).unwrap_or_default() }
 }
 
 /// Build the run configuration of `start`.

@@ -616,11 +616,11 @@ pub fn subnet3(model: &TmNet, frozen: &TmNet, fr: &[Arc<Frozen>], batch: &Batch,
     (total, metrics)
 }
 
-/// Autoencoder pretraining: PointNet(GT points) -> latent -> deform1 on random points of the
-/// template's surface (unit sphere, or the unit square), Chamfer against the GT points (the authors' `pretrain.py`, first phase).
-pub fn autoencoder(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device) -> (Tensor<1>, Metrics) {
+/// The random inputs of one autoencoder step: per item, `cfg.gt_points` GT points (the
+/// PointNet's input cloud) and as many random points on the template's surface (unit sphere, or
+/// the unit square) that deform1 moves. Shared by both backends of the `ae` stage.
+pub fn ae_inputs(batch: &Batch, cfg: &RunConfig) -> (Vec<Vec<[f32; 3]>>, Vec<Vec<[f32; 3]>>) {
     use rand::Rng;
-    let pn = model.pointnet.as_ref().expect("a run with an `ae` stage has a PointNet");
     let bsz = batch.items.len();
     let m = cfg.gt_points;
     let mut inputs = Vec::with_capacity(bsz);
@@ -644,22 +644,42 @@ pub fn autoencoder(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device) 
             .collect();
         sphere.push(pts);
     }
-    let z = pn.forward(stack_pts(&inputs, dev));
-    let d1 = model.head(HeadId::Deform1);
-    let out = d1.forward(stack_pts(&sphere, dev), d1.latent_term(z)).tanh();
-    let outc = to_pts(out.clone().detach());
+    (inputs, sphere)
+}
+
+/// The Chamfer targets of one autoencoder step given the predicted points `out` (`[B * m]`
+/// rows, item-major): the GT subset of every item (`[B * m]` rows) and the nearest-neighbour
+/// indices of each direction (global rows: `pred_to_gt` into the GT rows, `gt_to_pred` into the
+/// predicted rows). The loss is `nn_term(out, gt, pred_to_gt) + nn_term(gt, out, gt_to_pred)`.
+pub fn ae_targets(out: &[[f32; 3]], batch: &Batch, cfg: &RunConfig) -> (Vec<[f32; 3]>, Vec<u32>, Vec<u32>) {
+    let bsz = batch.items.len();
+    let m = cfg.gt_points;
     let idx: Vec<(Vec<[f32; 3]>, ChamferIdx)> = (0..bsz)
         .into_par_iter()
         .map(|b| {
             let mut rng = rng_for(cfg.seed, batch.step, b, 7);
-            let (gp, _, idx) = chamfer_item(&outc[b * m..(b + 1) * m], &batch.shapes[b], m, &mut rng, (b * m) as u32, (b * m) as u32);
+            let (gp, _, idx) = chamfer_item(&out[b * m..(b + 1) * m], &batch.shapes[b], m, &mut rng, (b * m) as u32, (b * m) as u32);
             (gp, idx)
         })
         .collect();
     let gp: Vec<[f32; 3]> = idx.iter().flat_map(|i| i.0.iter().copied()).collect();
-    let gt_t = t_pts(&gp, dev);
     let p2g: Vec<u32> = idx.iter().flat_map(|i| i.1.pred_to_gt.iter().copied()).collect();
     let g2p: Vec<u32> = idx.iter().flat_map(|i| i.1.gt_to_pred.iter().copied()).collect();
+    (gp, p2g, g2p)
+}
+
+/// Autoencoder pretraining: PointNet(GT points) -> latent -> deform1 on random points of the
+/// template's surface (unit sphere, or the unit square), Chamfer against the GT points (the authors' `pretrain.py`, first phase).
+/// [`crate::fast::ae`] computes the same step by hand.
+pub fn autoencoder(model: &TmNet, batch: &Batch, cfg: &RunConfig, dev: &Device) -> (Tensor<1>, Metrics) {
+    let pn = model.pointnet.as_ref().expect("a run with an `ae` stage has a PointNet");
+    let (inputs, sphere) = ae_inputs(batch, cfg);
+    let z = pn.forward(stack_pts(&inputs, dev));
+    let d1 = model.head(HeadId::Deform1);
+    let out = d1.forward(stack_pts(&sphere, dev), d1.latent_term(z)).tanh();
+    let outc = to_pts(out.clone().detach());
+    let (gp, p2g, g2p) = ae_targets(&outc, batch, cfg);
+    let gt_t = t_pts(&gp, dev);
     let cd = nn_term(out.clone(), gt_t.clone(), &p2g, dev) + nn_term(gt_t, out, &g2p, dev);
     let v = scalar(&cd);
     (cd, vec![("loss", v), ("cd", v)])

@@ -245,6 +245,15 @@ pub struct Session {
     pub max_seconds: Option<f64>,
     /// Print a line per log interval even when a progress bar is shown.
     pub quiet_bar: bool,
+    /// Which implementation computes the gradients of the stages that have a fast path (`ae`).
+    /// The weights, checkpoints and optimizer state are the same either way.
+    pub backend: crate::fast::Backend,
+}
+
+/// What a step hands to the optimizer: burn's graph of the loss, or gradients computed by hand.
+enum StepGrads {
+    Graph(burn::tensor::Tensor<1>),
+    Grads(GradientsParams),
 }
 
 /// Which stage count a stage kind completes.
@@ -399,6 +408,7 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
         }
         let frozen = model.valid();
         let mut cache = FrozenCache::new();
+        let mut kern = crate::fast::Kern::default();
         let plan = Plan { seed: data::mix(cfg.seed ^ ((si as u64 + 1) * 0x1000_0001)), n: train_src.len(), views: views.clone(), max_views: cfg.max_views };
         let rx = data::spawn_loader(shapes.clone(), plan, cfg.batch, cfg.arch.input_size, state.step, st.steps, st.kind != StageKind::Ae);
         let pb = ProgressBar::with_draw_target(Some(st.steps as u64), ProgressDrawTarget::stderr_with_hz(2));
@@ -417,7 +427,12 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
             let batch = rx.recv().context("loader thread stopped")??;
             debug_assert_eq!(batch.step, state.step);
             let lr = st.lr_at(state.step);
-            let (loss, metrics) = match st.kind {
+            let fast_ae = st.kind == StageKind::Ae && session.backend == crate::fast::Backend::Fast;
+            let (loss, metrics) = if fast_ae {
+                let (metrics, grads) = crate::fast::ae::trainer_step(&model, &batch, &scfg, &mut kern);
+                (StepGrads::Grads(grads), metrics)
+            } else {
+                let (loss, metrics) = match st.kind {
                 StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &scfg, &geo, &dev, true),
                 StageKind::Pretrain => steps::subnet1(&model, &batch, &scfg, &geo, &dev, false),
                 StageKind::Ae => steps::autoencoder(&model, &batch, &scfg, &dev),
@@ -431,6 +446,8 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                         _ => steps::subnet2(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
                     }
                 }
+                };
+                (StepGrads::Graph(loss), metrics)
             };
             let lv = metrics[0].1;
             if !lv.is_finite() {
@@ -444,7 +461,10 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
             if no_signal {
                 pb.println(format!("  {} step {}: no boundary vertex in the batch, nothing to train", st.kind.name(), state.step + 1));
             } else {
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                let grads = match loss {
+                    StepGrads::Graph(loss) => GradientsParams::from_grads(loss.backward(), &model),
+                    StepGrads::Grads(grads) => grads,
+                };
                 model = optim.step(lr, model, grads);
             }
             let tb1 = tb.elapsed().as_secs_f64();

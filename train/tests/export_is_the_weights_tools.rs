@@ -43,7 +43,7 @@ fn tiny_run(dir: &Path, input: InputKind, template: TemplateChoice, est_stretch:
     };
     std::fs::create_dir_all(dir).unwrap();
     std::fs::write(dir.join("config.json"), serde_json::to_string_pretty(&cfg).unwrap()).unwrap();
-    let st = tmnet_lite_train::train::train(dir, &tmnet_lite_train::train::Session { max_steps: None, max_seconds: None, quiet_bar: true }).unwrap();
+    let st = tmnet_lite_train::train::train(dir, &tmnet_lite_train::train::Session { max_steps: None, max_seconds: None, quiet_bar: true, backend: Default::default() }).unwrap();
     assert!(st.done && st.stages_trained == 3, "{st:?}");
 }
 
