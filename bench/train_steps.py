@@ -10,7 +10,10 @@ by `torch.utils.flop_counter`, the same network for both).
 
 Step kinds (batch 16, 128 px, latent 512, heads 256-128-64 unless told otherwise):
   image     subnet 1: ResNet-18 + deform1 + estimate1 (2500 samples), Chamfer + regularisers + MSE
-  ae        subnet 1 with `--input points`: PointNet on 2500 GT points + deform1
+  ae        the `ae` stage: PointNet on 2562 GT points + deform1 on 2562 random sphere points,
+            Chamfer; ours once per `--backends` entry (`burn`: autodiff, `fast`: the hand-written
+            step of issue #23, `tmnet-lite train start --backend fast`)
+  aeimage   subnet 1 with `--input points`: PointNet on 2500 GT points + deform1 on the template
   estimate  the `estimate` stage: frozen encoder and deformations, estimate1 + estimate2 trained
   subnet3   the refinement head on the stage-2 mesh's boundary vertices + sample Chamfer
 
@@ -18,9 +21,11 @@ Differences that make the comparison approximate (printed with the table): the b
 heads have batch norm, PyTorch's here do not; our subnet3 trains only boundary vertices (how many
 depends on the pruning of an untrained model), PyTorch's refinement here runs on 10 % of the
 vertices; our step time includes the trainer's geometry (k-d trees, sampling) and data loading,
-PyTorch's includes its nearest-neighbour search (scipy k-d trees) but not data loading.
+PyTorch's includes its nearest-neighbour search (scipy k-d trees) but not data loading. For `ae`,
+PyTorch's step deforms the 2562 template vertices and adds the edge loss, ours deforms 2562 random
+sphere points without it (the `ae` stage's loss); the dense layers, which dominate, are the same.
 
-  python3 bench/train_steps.py --cli target/release/tmnet-lite --threads 1,2 [--kinds image,ae] [--steps 5]
+  python3 bench/train_steps.py --cli target/release/tmnet-lite --threads 1,2 [--kinds image,ae] [--steps 5] [--backends burn,fast]
 """
 import argparse
 import csv
@@ -36,14 +41,17 @@ sys.path.insert(0, os.path.join(HERE, "..", "train", "torch"))
 
 SCHEDULE = {
     "image": ("subnet1:{n}", "subnet1", []),
-    "ae": ("subnet1:{n}", "subnet1", ["--input", "points", "--input-points", "2500"]),
+    "ae": ("ae:{n}", "ae", ["--input", "points", "--input-points", "2562", "--gt-points", "2562"]),
+    "aeimage": ("subnet1:{n}", "subnet1", ["--input", "points", "--input-points", "2500"]),
     "estimate": ("subnet1:1,estimate:{n}", "estimate", []),
     "subnet3": ("subnet1:1,subnet2:1,subnet3:{n}", "subnet3", []),
 }
 
 
-def ours(cli, kind, threads, a):
+def ours(cli, kind, threads, a, backend="burn"):
     sched, stage, extra = SCHEDULE[kind]
+    if backend != "burn":
+        extra = extra + ["--backend", backend]
     n = a.warmup + a.steps
     with tempfile.TemporaryDirectory() as d:
         run = os.path.join(d, "run")
@@ -68,7 +76,7 @@ def torch_step(kind, threads, a):
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     widths = [int(w) for w in a.widths.split(",")]
-    model = T.TmNet(a.latent, widths, "points" if kind == "ae" else "image")
+    model = T.TmNet(a.latent, widths, "points" if kind in ("ae", "aeimage") else "image")
     sv, sf = T.load_sphere()
     sphere = torch.from_numpy(sv).unsqueeze(0).expand(a.batch, -1, -1)
     faces = torch.from_numpy(sf)
@@ -80,7 +88,7 @@ def torch_step(kind, threads, a):
     heads = model.heads
     if kind == "image":
         params = list(model.resnet.parameters()) + list(heads["deform1"].parameters()) + list(heads["estimate1"].parameters())
-    elif kind == "ae":
+    elif kind in ("ae", "aeimage"):
         params = list(model.pointnet.parameters()) + list(heads["deform1"].parameters())
     elif kind == "estimate":
         params = list(heads["estimate1"].parameters()) + list(heads["estimate2"].parameters())
@@ -89,8 +97,8 @@ def torch_step(kind, threads, a):
     opt = torch.optim.Adam(params, lr=1e-4)
 
     def step():
-        if kind in ("image", "ae"):
-            z = model.pointnet(cloud) if kind == "ae" else model.resnet(x)
+        if kind in ("image", "ae", "aeimage"):
+            z = model.pointnet(cloud) if kind != "image" else model.resnet(x)
             v1 = heads["deform1"](sphere, z)
             loss = T.chamfer(v1, gt) + 0.05 * T.edge_loss(v1, edges)
             if kind == "image":
@@ -140,17 +148,21 @@ def main():
     ap.add_argument("--widths", default="256,128,64")
     ap.add_argument("--steps", type=int, default=5, help="timed steps (median)")
     ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--backends", default="burn,fast", help="our backends timed for the `ae` kind")
     a = ap.parse_args()
     print(f"batch {a.batch}, {a.size} px, latent {a.latent}, heads {a.widths}; median of {a.steps} steps "
           f"after {a.warmup} warm-up; FLOPs: PyTorch's step, forward + backward\n")
-    print("| step | threads | ours s/step | PyTorch s/step | ours / PyTorch | GFLOP/step | ours GFLOP/s | PyTorch GFLOP/s |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("| step | threads | ours (backend) | ours s/step | PyTorch s/step | ours / PyTorch | burn / ours | GFLOP/step | ours GFLOP/s | PyTorch GFLOP/s |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|")
     for kind in a.kinds.split(","):
         for t in [int(x) for x in a.threads.split(",")]:
-            o = ours(a.cli, kind, t, a)
+            backends = a.backends.split(",") if kind == "ae" else ["burn"]
+            times = {b: ours(a.cli, kind, t, a, b) for b in backends}
             p, flops = torch_step(kind, t, a)
             g = flops / 1e9
-            print(f"| {kind} | {t} | {o:.3f} | {p:.3f} | {o / p:.2f} | {g:.1f} | {g / o:.1f} | {g / p:.1f} |", flush=True)
+            for b, o in times.items():
+                vs = f"{times['burn'] / o:.2f}" if "burn" in times else "-"
+                print(f"| {kind} | {t} | {b} | {o:.3f} | {p:.3f} | {o / p:.2f} | {vs} | {g:.1f} | {g / o:.1f} | {g / p:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
