@@ -93,6 +93,10 @@ struct CaseResult {
     /// One per variant.
     grabcut: Vec<Timed>,
     border_source: MaskSource,
+    /// IoU of the truth itself after a round trip through a grid of the first options' size
+    /// (area average, bilinear back, threshold 0.5): what a perfect cut on that grid scores
+    /// without edge-aware refinement.
+    grid_ceiling: f64,
     /// One `frame` call.
     border: Timed,
 }
@@ -142,6 +146,7 @@ fn parse_variant(base: SegmentOptions, spec: &str) -> Result<SegmentOptions, Str
             "min_island" => o.min_island = v.parse().map_err(|e| bad(&e))?,
             "local_background" => o.local_background = v.parse().map_err(|e| bad(&e))?,
             "region_margin" => o.region_margin = v.parse().map_err(|e| bad(&e))?,
+            "edge_prior" => o.edge_prior = v.parse().map_err(|e| bad(&e))?,
             other => return Err(format!("--variant {spec}: unknown option `{other}`")),
         }
     }
@@ -223,7 +228,7 @@ fn run(args: &Args) -> Result<(), String> {
         let r = CaseResult { photo: photos[pi].file_stem().unwrap().to_string_lossy().into_owned(), ..r };
         if args.per_case {
             eprintln!(
-                "case {case:3} {:20} {:48} scale {:.2} blur {:.2}: grabcut {} ({:.0} CPU ms/MP), border {:.3} [{}]",
+                "case {case:3} {:20} {:48} scale {:.2} blur {:.2}: grabcut {} ({:.0} CPU ms/MP), border {:.3} [{}], grid ceiling {:.3}",
                 r.photo,
                 r.mesh,
                 r.scale,
@@ -231,7 +236,8 @@ fn run(args: &Args) -> Result<(), String> {
                 r.grabcut.iter().map(|g| format!("{:.3}", g.iou)).collect::<Vec<_>>().join(" "),
                 r.grabcut[0].cpu_ms / r.megapixels,
                 r.border.iou,
-                r.border_source.as_str()
+                r.border_source.as_str(),
+                r.grid_ceiling
             );
         }
         results.push(r);
@@ -341,6 +347,7 @@ fn run_case(args: &Args, variants: &[(String, SegmentOptions)], rng: &mut Rng, c
         }
     }
     let (border, border_source, border_t) = border_estimate(&view)?;
+    let grid_ceiling = grid_round_trip(&truth, pw as usize, ph as usize, variants[0].1.max_side);
 
     if let Some(dir) = &args.save {
         let stem = format!("case{case:03}");
@@ -350,6 +357,27 @@ fn run_case(args: &Args, variants: &[(String, SegmentOptions)], rng: &mut Rng, c
         save("truth", grey(&truth))?;
         save("grabcut", grey(&gc))?;
         save("border", grey(&border))?;
+        // The box's neighbourhood with the errors coloured: object kept (the photo), wrongly
+        // kept (red), missed (blue), background (dimmed); the prompt box in yellow.
+        let [bx0, by0, bx1, by1] = [rect.x.max(0.0) as u32, rect.y.max(0.0) as u32, ((rect.x + rect.width) as u32).min(pw - 1), ((rect.y + rect.height) as u32).min(ph - 1)];
+        let m = ((bx1 - bx0).max(by1 - by0) / 10).max(4);
+        let (cx0, cy0, cx1, cy1) = (bx0.saturating_sub(m), by0.saturating_sub(m), (bx1 + m).min(pw), (by1 + m).min(ph));
+        let mut ov = image::RgbImage::new(cx1 - cx0, cy1 - cy0);
+        for y in cy0..cy1 {
+            for x in cx0..cx1 {
+                let i = (y * pw + x) as usize;
+                let p = [rgb[i * 3], rgb[i * 3 + 1], rgb[i * 3 + 2]];
+                let c = match (gc[i], truth[i]) {
+                    (true, true) => p,
+                    (true, false) => [255, p[1] / 3, p[2] / 3],
+                    (false, true) => [p[0] / 3, p[1] / 3, 255],
+                    (false, false) => p.map(|v| v / 3),
+                };
+                let edge = ((x == bx0 || x == bx1) && (by0..=by1).contains(&y)) || ((y == by0 || y == by1) && (bx0..=bx1).contains(&x));
+                ov.put_pixel(x - cx0, y - cy0, image::Rgb(if edge { [255, 255, 0] } else { c }));
+            }
+        }
+        save("overlay", image::DynamicImage::ImageRgb8(ov))?;
     }
     Ok(CaseResult {
         photo: String::new(),
@@ -361,6 +389,7 @@ fn run_case(args: &Args, variants: &[(String, SegmentOptions)], rng: &mut Rng, c
         grabcut,
         border_source,
         border: Timed { iou: iou(&border, &truth), ..border_t },
+        grid_ceiling,
     })
 }
 
@@ -385,6 +414,37 @@ fn border_estimate(view: &ImageView<'_>) -> Result<(Vec<bool>, MaskSource, Timed
         }
     }
     Ok((m, a.mask_source, Timed { iou: 0.0, wall_ms, cpu_ms }))
+}
+
+/// The truth through a grid whose longer side is `max_side` and back (see `CaseResult::grid_ceiling`).
+fn grid_round_trip(truth: &[bool], w: usize, h: usize, max_side: usize) -> f64 {
+    let s = (max_side as f64 / w.max(h) as f64).min(1.0);
+    let (cw, ch) = (((w as f64 * s).round() as usize).max(1), ((h as f64 * s).round() as usize).max(1));
+    let mut grid = vec![0f64; cw * ch];
+    let mut cnt = vec![0f64; cw * ch];
+    for y in 0..h {
+        for x in 0..w {
+            let g = (y * ch / h) * cw + x * cw / w;
+            grid[g] += truth[y * w + x] as u8 as f64;
+            cnt[g] += 1.0;
+        }
+    }
+    grid.iter_mut().zip(&cnt).for_each(|(g, c)| *g /= c.max(1.0));
+    let tap = |o: usize, n: usize, cn: usize| {
+        let u = ((o as f64 + 0.5) * cn as f64 / n as f64 - 0.5).clamp(0.0, (cn - 1) as f64);
+        let lo = u.floor() as usize;
+        (lo, (lo + 1).min(cn - 1), u - lo as f64)
+    };
+    let m: Vec<bool> = (0..w * h)
+        .map(|i| {
+            let (x0, x1, fx) = tap(i % w, w, cw);
+            let (y0, y1, fy) = tap(i / w, h, ch);
+            let r0 = grid[y0 * cw + x0] * (1.0 - fx) + grid[y0 * cw + x1] * fx;
+            let r1 = grid[y1 * cw + x0] * (1.0 - fx) + grid[y1 * cw + x1] * fx;
+            r0 * (1.0 - fy) + r1 * fy >= 0.5
+        })
+        .collect();
+    iou(&m, truth)
 }
 
 fn bounds(m: &[bool], w: usize, h: usize) -> Option<[usize; 4]> {
@@ -475,8 +535,8 @@ fn print_report(args: &Args, variants: &[(String, SegmentOptions)], rs: &[CaseRe
     let mp: f64 = rs.iter().map(|r| r.megapixels).sum::<f64>() / n.max(1) as f64;
     let o = &variants[0].1;
     println!(
-        "Segmentation benchmark: {n} composites (seed {}), photos resized to {:.2} MP on average; GrabCut options: iterations {}, components {}, gamma {}, max_side {}, refine_radius {}, refine_eps {}, min_island {}, local_background {}, region_margin {}; one thread; {wall:.0} s wall in all.",
-        args.seed, mp, o.iterations, o.components, o.gamma, o.max_side, o.refine_radius, o.refine_eps, o.min_island, o.local_background, o.region_margin
+        "Segmentation benchmark: {n} composites (seed {}), photos resized to {:.2} MP on average; GrabCut options: iterations {}, components {}, gamma {}, max_side {}, refine_radius {}, refine_eps {}, min_island {}, local_background {}, region_margin {}, edge_prior {}; one thread; {wall:.0} s wall in all.",
+        args.seed, mp, o.iterations, o.components, o.gamma, o.max_side, o.refine_radius, o.refine_eps, o.min_island, o.local_background, o.region_margin, o.edge_prior
     );
     println!();
     println!("| method | cases | mean IoU | median IoU | min IoU | IoU >= 0.90 | CPU ms / MP (mean) | CPU ms / MP (max) | wall ms / MP (mean) |");
@@ -505,6 +565,8 @@ fn print_report(args: &Args, variants: &[(String, SegmentOptions)], rs: &[CaseRe
     }
     row("border estimate (`framing::frame`)", rs.iter().map(|r| (r.border, r.megapixels)).collect());
     let fell_back = rs.iter().filter(|r| r.border_source == MaskSource::None).count();
+    println!();
+    println!("Grid ceiling (the truth through the first options' cut grid and back, bilinear, no refinement): mean IoU {:.3}.", rs.iter().map(|r| r.grid_ceiling).sum::<f64>() / n.max(1) as f64);
     println!();
     println!("The border estimate's time is one `frame` call (the benchmark makes two to read the mask back). It found nothing usable and fell back to the whole image in {fell_back} of {n} cases.");
     println!();

@@ -53,7 +53,9 @@ pub struct Params {
 /// component of it (`1 / components` of the side's pixels), so that a short stroke across a
 /// wrongly labelled region moves the region's colour to the stroke's side, not only the stroked
 /// cells (with weight 1, a 1-pixel line is lost among the box's pixels).
-pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Option<&[bool]>, alpha: &mut [bool], p: &Params) -> Result<u32> {
+///
+/// `fg_penalty`, when given, is added to each cell's object cost (nats): a spatial prior.
+pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Option<&[bool]>, fg_penalty: Option<&[f32]>, alpha: &mut [bool], p: &Params) -> Result<u32> {
     debug_assert!(colours.len() == w * h && trimap.len() == w * h && alpha.len() == w * h);
     for (a, &t) in alpha.iter_mut().zip(trimap) {
         match t {
@@ -195,7 +197,8 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
                     FG => hard,
                     _ => {
                         let z = colours[i];
-                        let d = (bg.cost(z).0 - fg.cost(z).0).clamp(-MAX_DATA, MAX_DATA);
+                        let prior = fg_penalty.map_or(0.0, |f| f[i]);
+                        let d = (bg.cost(z).0 - fg.cost(z).0 - prior).clamp(-MAX_DATA, MAX_DATA);
                         libm::roundf(d * UNITS) as i64
                     }
                 };

@@ -4,7 +4,9 @@
 //! The method is GrabCut (Rother, Kolmogorov & Blake, SIGGRAPH 2004): everything outside the box
 //! is background, colour mixtures of object and background (5 components each, Orchard-Bouman
 //! initialisation) are fitted and the 8-connected pixel grid is cut with the contrast-sensitive
-//! smoothness term, a few times over. To keep a photo of any size well under a second on one core,
+//! smoothness term, a few times over. One addition to the paper: a spatial prior
+//! ([`SegmentOptions::edge_prior`]) makes object more expensive near the box's edges, which are
+//! mostly background (the object fills the middle of the box the user drew). To keep a photo of any size well under a second on one core,
 //! the cut runs on a grid whose longer side is at most [`SegmentOptions::max_side`] pixels (area
 //! averaging), and the mask comes back to full resolution through a colour-guided filter fitted on
 //! that grid and applied to the full-resolution colours (edge-aware upsampling), then the box and
@@ -141,11 +143,15 @@ pub struct SegmentOptions {
     /// pixels: a small object in a large photo gets a finer grid (thin legs stay apart). The rest
     /// of the image is background, as it is outside the box. 0 cuts on the whole image (0..=10).
     pub region_margin: f32,
+    /// A spatial prior: extra object cost, in nats, of a cell on the box's edge, falling linearly
+    /// to 0 at a quarter of the box's size from it (objects fill the middle of their box, its
+    /// edges are mostly background) (0..=50; 0: none).
+    pub edge_prior: f32,
 }
 
 impl Default for SegmentOptions {
     fn default() -> Self {
-        SegmentOptions { iterations: 5, components: 5, gamma: 50.0, max_side: 400, refine_radius: 2, refine_eps: 1e-3, min_island: 0.05, local_background: 0.0, region_margin: 0.0 }
+        SegmentOptions { iterations: 5, components: 5, gamma: 50.0, max_side: 400, refine_radius: 2, refine_eps: 1e-3, min_island: 0.05, local_background: 0.0, region_margin: 0.0, edge_prior: 2.0 }
     }
 }
 
@@ -178,6 +184,9 @@ impl SegmentOptions {
         }
         if !(self.region_margin.is_finite() && (0.0..=10.0).contains(&self.region_margin)) {
             bail!(InvalidOptions, "segmentation region_margin {} is outside 0..=10", self.region_margin);
+        }
+        if !(self.edge_prior.is_finite() && (0.0..=50.0).contains(&self.edge_prior)) {
+            bail!(InvalidOptions, "segmentation edge_prior {} is outside 0..=50", self.edge_prior);
         }
         Ok(())
     }
@@ -413,12 +422,30 @@ fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>
     } else {
         None
     };
+    // The spatial prior on the grid.
+    let box_cells = grabcut::bounds(cw, ch, |i| trimap[i] == grabcut::UNKNOWN);
+    let fg_penalty: Option<Vec<f32>> = match box_cells {
+        Some([bx0, by0, bx1, by1]) if opts.edge_prior > 0.0 => {
+            let (bw, bh) = ((bx1 - bx0) as f32, (by1 - by0) as f32);
+            let mut f = try_vec(cw * ch, 0f32, GRID)?;
+            for y in by0..by1 {
+                for x in bx0..bx1 {
+                    // Distance from the nearest edge in units of the box's size on that axis.
+                    let tx = ((x - bx0) as f32 + 0.5).min((bx1 - x) as f32 - 0.5) / bw;
+                    let ty = ((y - by0) as f32 + 0.5).min((by1 - y) as f32 - 0.5) / bh;
+                    f[y * cw + x] = opts.edge_prior * (1.0 - tx.min(ty) / 0.25).max(0.0);
+                }
+            }
+            Some(f)
+        }
+        _ => None,
+    };
     let params = grabcut::Params { iterations: opts.iterations, components: opts.components, gamma: opts.gamma, bg_region };
     let stroked: Option<Vec<bool>> = match &small_hints {
         Some(sh) => Some(try_collect(sh.iter().map(|&v| v != STROKE_NONE), GRID)?),
         None => None,
     };
-    let iterations = grabcut::run(cw, ch, &colours, &trimap, stroked.as_deref(), &mut alpha, &params)?;
+    let iterations = grabcut::run(cw, ch, &colours, &trimap, stroked.as_deref(), fg_penalty.as_deref(), &mut alpha, &params)?;
     grabcut::remove_islands(cw, ch, &mut alpha, &trimap, opts.min_island)?;
 
     // Back to full resolution.

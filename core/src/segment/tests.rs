@@ -401,3 +401,52 @@ fn random_prompts_never_panic() {
         }
     }
 }
+
+/// In the box's corner, next to the object, a patch in one of the object's colours that the
+/// background outside the box also has (a strip along the top of the image): both colour models
+/// explain it, so only its place in the box says it is background.
+fn scene_with_ambiguous_corner(w: usize, h: usize) -> (Scene, Rect, [usize; 4]) {
+    let mut s = ellipse_scene(w, h, 1);
+    let rect = s.box_around(0.1);
+    let [x0, y0, x1, y1] = rect.clip(w, h).unwrap();
+    let patch = [x0, y0, x0 + (x1 - x0) / 4, y0 + (y1 - y0) / 4];
+    let mut rng = SplitMix64::new(21);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let in_patch = (patch[0]..patch[2]).contains(&x) && (patch[1]..patch[3]).contains(&y);
+            if !s.truth[i] && (in_patch || y < y0 / 2) {
+                let c = noisy(&mut rng, [200, 150, 10], 6);
+                s.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
+            }
+        }
+    }
+    (s, rect, patch)
+}
+
+/// The spatial prior (`edge_prior`) charges object near the box's edges: the more it charges, the
+/// less of an ambiguous patch in the box's corner is object, and an object in the middle of its
+/// box is untouched.
+#[test]
+fn the_edge_prior_keeps_object_off_the_box_edges() {
+    let (s, rect, patch) = scene_with_ambiguous_corner(240, 180);
+    let in_patch = |x: usize, y: usize| (patch[0]..patch[2]).contains(&x) && (patch[1]..patch[3]).contains(&y) && !s.truth[y * s.w + x];
+    let mut shares = Vec::new();
+    for prior in [0.0, 2.0, 8.0, 50.0] {
+        let seg = segment(&s.view(), rect, None, &SegmentOptions { edge_prior: prior, ..SegmentOptions::default() }).unwrap();
+        let share = s.object_share(&seg, in_patch);
+        if let Some(&last) = shares.last() {
+            assert!(share <= last + 1e-9, "edge_prior {prior}: {share} of the patch is object, more than {last} with less prior");
+        }
+        shares.push(share);
+    }
+    assert!(shares[0] > 0.5 && shares[3] < 0.05, "without the prior the patch is kept, with a strong one dropped ({shares:?})");
+    let e = ellipse_scene(240, 180, 1);
+    for prior in [0.0, 2.0, 8.0] {
+        let iou = e.iou(&segment(&e.view(), e.box_around(0.1), None, &SegmentOptions { edge_prior: prior, ..SegmentOptions::default() }).unwrap());
+        assert!(iou > 0.97, "edge_prior {prior}: IoU {iou}");
+    }
+    for bad in [-1.0, 51.0, f32::NAN] {
+        assert!(matches!(SegmentOptions { edge_prior: bad, ..SegmentOptions::default() }.validate(), Err(e) if e.kind() == ErrorKind::InvalidOptions), "{bad}");
+    }
+}
