@@ -33,7 +33,7 @@ const MAX_DATA: f32 = 200.0;
 
 /// What the iterations need besides the grid.
 #[derive(Debug, Clone, Copy)]
-pub struct Params {
+pub struct Params<'a> {
     /// Most iterations (stops earlier when no label changes).
     pub iterations: u32,
     /// Components per colour model.
@@ -43,6 +43,8 @@ pub struct Params {
     /// When set, only known background inside this grid rectangle `[x0, y0, x1, y1)` (and
     /// background strokes anywhere) feeds the background model.
     pub bg_region: Option<[usize; 4]>,
+    /// When set, added to each cell's object cost (nats): a spatial prior.
+    pub fg_penalty: Option<&'a [f32]>,
 }
 
 /// Run GrabCut on a `w x h` grid of colours (0..255). `trimap` holds [`BG`] / [`UNKNOWN`] / [`FG`];
@@ -53,9 +55,7 @@ pub struct Params {
 /// component of it (`1 / components` of the side's pixels), so that a short stroke across a
 /// wrongly labelled region moves the region's colour to the stroke's side, not only the stroked
 /// cells (with weight 1, a 1-pixel line is lost among the box's pixels).
-///
-/// `fg_penalty`, when given, is added to each cell's object cost (nats): a spatial prior.
-pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Option<&[bool]>, fg_penalty: Option<&[f32]>, alpha: &mut [bool], p: &Params) -> Result<u32> {
+pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Option<&[bool]>, alpha: &mut [bool], p: &Params<'_>) -> Result<u32> {
     debug_assert!(colours.len() == w * h && trimap.len() == w * h && alpha.len() == w * h);
     for (a, &t) in alpha.iter_mut().zip(trimap) {
         match t {
@@ -197,7 +197,7 @@ pub fn run(w: usize, h: usize, colours: &[[f32; 3]], trimap: &[u8], stroked: Opt
                     FG => hard,
                     _ => {
                         let z = colours[i];
-                        let prior = fg_penalty.map_or(0.0, |f| f[i]);
+                        let prior = p.fg_penalty.map_or(0.0, |f| f[i]);
                         let d = (bg.cost(z).0 - fg.cost(z).0 - prior).clamp(-MAX_DATA, MAX_DATA);
                         libm::roundf(d * UNITS) as i64
                     }

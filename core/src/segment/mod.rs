@@ -440,12 +440,12 @@ fn cut(image: &ImageView<'_>, [x0, y0, x1, y1]: [usize; 4], hints: Option<&[u8]>
         }
         _ => None,
     };
-    let params = grabcut::Params { iterations: opts.iterations, components: opts.components, gamma: opts.gamma, bg_region };
+    let params = grabcut::Params { iterations: opts.iterations, components: opts.components, gamma: opts.gamma, bg_region, fg_penalty: fg_penalty.as_deref() };
     let stroked: Option<Vec<bool>> = match &small_hints {
         Some(sh) => Some(try_collect(sh.iter().map(|&v| v != STROKE_NONE), GRID)?),
         None => None,
     };
-    let iterations = grabcut::run(cw, ch, &colours, &trimap, stroked.as_deref(), fg_penalty.as_deref(), &mut alpha, &params)?;
+    let iterations = grabcut::run(cw, ch, &colours, &trimap, stroked.as_deref(), &mut alpha, &params)?;
     grabcut::remove_islands(cw, ch, &mut alpha, &trimap, opts.min_island)?;
 
     // Back to full resolution.
