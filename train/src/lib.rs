@@ -73,8 +73,8 @@ pub struct SessionArgs {
     /// Gradients of the `ae` stage: `burn` (autodiff) or `fast` (the hand-written step on the
     /// core's kernels, checked against burn's gradients). Other stages always use burn; the
     /// checkpoints, optimizer state and exported files are the same either way.
-    #[arg(long, default_value = "burn", value_parser = ["burn", "fast"])]
-    pub backend: String,
+    #[arg(long, value_enum, default_value_t = fast::Backend::Burn)]
+    pub backend: fast::Backend,
 }
 
 /// `train start`.
@@ -298,7 +298,7 @@ fn init_threads(n: usize) {
 }
 
 fn session(s: &SessionArgs) -> train::Session {
-    train::Session { max_steps: s.max_steps, max_seconds: s.max_seconds, quiet_bar: false, backend: fast::Backend::parse(&s.backend).unwrap_or_default() }
+    train::Session { max_steps: s.max_steps, max_seconds: s.max_seconds, quiet_bar: false, backend: s.backend }
 }
 
 /// Build the run configuration of `start`.

@@ -433,19 +433,19 @@ pub fn train(dir: &Path, session: &Session) -> Result<State> {
                 (StepGrads::Grads(grads), metrics)
             } else {
                 let (loss, metrics) = match st.kind {
-                StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &scfg, &geo, &dev, true),
-                StageKind::Pretrain => steps::subnet1(&model, &batch, &scfg, &geo, &dev, false),
-                StageKind::Ae => steps::autoencoder(&model, &batch, &scfg, &dev),
-                StageKind::Subnet2 | StageKind::Subnet3 | StageKind::Estimate => {
-                    let need_v2 = st.kind != StageKind::Subnet2;
-                    steps::fill_frozen(&mut cache, &frozen, &batch, &geo, &scfg, need_v2, &plain);
-                    let fr: Vec<_> = batch.items.iter().map(|k| cache[k].clone()).collect();
-                    match st.kind {
-                        StageKind::Subnet3 => steps::subnet3(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
-                        StageKind::Estimate => steps::estimators(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
-                        _ => steps::subnet2(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
+                    StageKind::Subnet1 | StageKind::Finetune => steps::subnet1(&model, &batch, &scfg, &geo, &dev, true),
+                    StageKind::Pretrain => steps::subnet1(&model, &batch, &scfg, &geo, &dev, false),
+                    StageKind::Ae => steps::autoencoder(&model, &batch, &scfg, &dev),
+                    StageKind::Subnet2 | StageKind::Subnet3 | StageKind::Estimate => {
+                        let need_v2 = st.kind != StageKind::Subnet2;
+                        steps::fill_frozen(&mut cache, &frozen, &batch, &geo, &scfg, need_v2, &plain);
+                        let fr: Vec<_> = batch.items.iter().map(|k| cache[k].clone()).collect();
+                        match st.kind {
+                            StageKind::Subnet3 => steps::subnet3(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
+                            StageKind::Estimate => steps::estimators(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
+                            _ => steps::subnet2(&model, &frozen, &fr, &batch, &scfg, &geo, &dev, &plain),
+                        }
                     }
-                }
                 };
                 (StepGrads::Graph(loss), metrics)
             };

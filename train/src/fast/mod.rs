@@ -31,25 +31,14 @@ pub mod pointnet;
 use rayon::prelude::*;
 use tmnet_lite::kernels::{self, Ctx, Epilogue, Scratch};
 
-/// Which implementation computes a training step's gradients.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Which implementation computes a training step's gradients (`--backend burn|fast`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Backend {
     /// burn's autodiff (the reference; every stage).
     #[default]
     Burn,
     /// The hand-written steps of this module where a stage has one (`ae`), burn elsewhere.
     Fast,
-}
-
-impl Backend {
-    /// `burn` or `fast`.
-    pub fn parse(s: &str) -> anyhow::Result<Self> {
-        match s {
-            "burn" => Ok(Backend::Burn),
-            "fast" => Ok(Backend::Fast),
-            o => anyhow::bail!("unknown backend '{o}' (burn, fast)"),
-        }
-    }
 }
 
 /// The GEMM context of a step: ISA, threads and the kernels' packing buffers.
@@ -63,7 +52,7 @@ pub struct Kern {
 impl Kern {
     /// The best ISA on `threads` threads.
     pub fn new(threads: usize) -> Self {
-        Kern { ctx: Ctx::with(tmnet_lite::simd::detect(), threads.max(1)), scratch: Scratch::new() }
+        Kern { ctx: Ctx::with(tmnet_lite::Isa::detect(), threads.max(1)), scratch: Scratch::new() }
     }
 
     /// `C[m x n] = A[m x k] B[k x n] (+ bias[row])`, row-major with row strides `lda`, `ldb`,
